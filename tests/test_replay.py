@@ -1,0 +1,396 @@
+"""Tests for dqnlib.replay: vector and frame-stacking replay buffers."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.wrappers import FrameStackObservation, TimeLimit
+
+from dqnlib.replay import Batch, FrameReplayBuffer, ReplayBuffer
+
+# ---------------------------------------------------------------------------
+# 1. Vector buffer
+# ---------------------------------------------------------------------------
+
+
+def _vec_transition(t: int):
+    obs = np.array([t, -t, 0.5 * t], dtype=np.float32)
+    next_obs = np.array([t + 1, -(t + 1), 0.5 * (t + 1)], dtype=np.float32)
+    return obs, t % 3, 10.0 * t, next_obs, t == 4, t == 6
+
+
+def test_vector_buffer_before_wrap():
+    buf = ReplayBuffer(capacity=5, obs_shape=(3,), seed=0)
+    assert len(buf) == 0 and buf.pos == 0 and not buf.full
+    for t in range(3):
+        buf.add(*_vec_transition(t))
+    assert len(buf) == 3 and buf.pos == 3 and not buf.full
+    assert buf.actions[:3].tolist() == [0, 1, 2]
+
+
+def test_vector_buffer_wraparound_and_sample():
+    buf = ReplayBuffer(capacity=5, obs_shape=(3,), device=torch.device("cpu"), seed=0)
+    for t in range(8):
+        buf.add(*_vec_transition(t))
+    assert len(buf) == 5
+    assert buf.pos == 3  # 8 adds into 5 slots: next write goes to slot 8 % 5
+    assert buf.full
+    # Slot i holds the transition t in 3..7 with t % 5 == i.
+    assert buf.obs[:, 0].tolist() == [5, 6, 7, 3, 4]
+    assert buf.next_obs[:, 0].tolist() == [6, 7, 8, 4, 5]
+    assert buf.actions.tolist() == [2, 0, 1, 0, 1]
+    assert buf.rewards.tolist() == [50, 60, 70, 30, 40]
+    assert buf.terminated.tolist() == [0, 0, 0, 0, 1]  # only t=4 terminated
+    assert buf.truncated.tolist() == [False, True, False, False, False]  # only t=6
+    assert buf.valid_indices().tolist() == [3, 4, 0, 1, 2]
+
+    batches = [buf.sample(5) for _ in range(40)]  # batch_size may not exceed len == 5
+    b = Batch(*(torch.cat(fields) for fields in zip(*batches, strict=True)))
+    assert isinstance(batches[0], Batch)
+    assert batches[0].obs.shape == (5, 3) and batches[0].next_obs.shape == (5, 3)
+    assert b.actions.shape == b.rewards.shape == b.terminated.shape == (200,)
+    assert b.obs.dtype == torch.float32 and b.next_obs.dtype == torch.float32
+    assert b.actions.dtype == torch.int64
+    assert b.rewards.dtype == torch.float32 and b.terminated.dtype == torch.float32
+    assert all(x.device == torch.device("cpu") for x in batches[0])
+
+    seen = set()
+    for k in range(200):
+        t = int(b.obs[k, 0])
+        assert 3 <= t <= 7
+        seen.add(t)
+        obs, a, r, nxt, term, _trunc = _vec_transition(t)
+        assert b.obs[k].tolist() == obs.tolist()
+        assert b.next_obs[k].tolist() == nxt.tolist()
+        assert int(b.actions[k]) == a
+        assert float(b.rewards[k]) == r
+        # terminated and truncated are kept apart: t=6 was truncated, not terminated.
+        assert float(b.terminated[k]) == (1.0 if t == 4 else 0.0)
+    assert seen == {3, 4, 5, 6, 7}
+
+
+def test_vector_buffer_keeps_uint8():
+    buf = ReplayBuffer(4, (2, 2), obs_dtype=np.uint8, device="cpu")
+    o = np.full((2, 2), 7, dtype=np.uint8)
+    buf.add(o, 1, 0.0, o + 1, False, False)
+    b = buf.sample(1)
+    assert b.obs.dtype == torch.uint8 and b.obs.shape == (1, 2, 2)
+    assert b.next_obs.tolist() == [[[8, 8], [8, 8]]]
+    assert buf.nbytes == 2 * 4 * 4 * 1 + 4 * (8 + 4 + 4 + 1)
+
+
+# ---------------------------------------------------------------------------
+# 2./3. Frame buffer vs gymnasium FrameStackObservation
+# ---------------------------------------------------------------------------
+
+FRAME = (3, 4)
+
+
+def _frame(episode: int, t: int) -> np.ndarray:
+    """Frame t of an episode: pixel [0,0] = episode id, [0,1] = step, rest a pattern."""
+    f = ((np.arange(12) * 13 + episode * 37 + t * 11) % 256).astype(np.uint8).reshape(FRAME)
+    f[0, 0] = episode
+    f[0, 1] = t
+    return f
+
+
+class _ImageEnv(gym.Env):
+    """Emits distinct frames; episode e terminates after lengths[e] steps."""
+
+    def __init__(self, lengths: list[int]):
+        self.lengths = lengths
+        self.observation_space = gym.spaces.Box(0, 255, FRAME, dtype=np.uint8)
+        self.action_space = gym.spaces.Discrete(3)
+        self.episode = -1
+        self.t = 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.episode += 1
+        self.t = 0
+        return _frame(self.episode, 0), {}
+
+    def step(self, action):
+        self.t += 1
+        terminated = self.t >= self.lengths[self.episode]
+        reward = float(self.episode * 100 + self.t + action / 10)
+        return _frame(self.episode, self.t), reward, terminated, False, {}
+
+
+MAX_STEPS = 6  # TimeLimit: episodes longer than this end by truncation
+# Natural lengths: > 6 get truncated at 6, exactly 6 ends terminated and truncated.
+LENGTHS = [3, 9, 1, 5, 12, 2, 6, 4, 1, 1, 8, 7, 1, 2, 10, 3, 1, 1, 1, 5]
+
+
+def _make_env(padding_type="reset"):
+    env = TimeLimit(_ImageEnv(LENGTHS), max_episode_steps=MAX_STEPS)
+    return FrameStackObservation(env, 4, padding_type=padding_type)
+
+
+def _ids(stack: np.ndarray) -> list[tuple[int, int]]:
+    return [(int(f[0, 0]), int(f[0, 1])) for f in stack]
+
+
+def _expected_sampleable(ref, stored_frames, capacity, n_frames):
+    """Brute force: among the last `capacity` transitions, those whose frames (by id)
+    are all among the last `n_frames` frames stored."""
+    kept = set(stored_frames[-n_frames:])
+    return [
+        k
+        for k in range(max(0, len(ref) - capacity), len(ref))
+        if set(_ids(ref[k]["obs"])) | set(_ids(ref[k]["next_obs"])) <= kept
+    ]
+
+
+def _check_against_reference(buf, ref, expected):
+    valid = buf.valid_indices()
+    assert len(buf) == len(expected) == len(valid)
+    # Sampleable transitions are the most recent ones, in add order.
+    assert valid.tolist() == [k % buf.capacity for k in expected]
+    b = buf.batch_at(valid)
+    for row, k in enumerate(expected):
+        r = ref[k]
+        assert np.array_equal(b.obs[row].numpy(), r["obs"])
+        assert np.array_equal(b.next_obs[row].numpy(), r["next_obs"])
+        assert int(b.actions[row]) == r["action"]
+        assert float(b.rewards[row]) == np.float32(r["reward"])
+        assert float(b.terminated[row]) == float(r["terminated"])
+        # 3. no stack mixes two episodes (episode id is pixel [0, 0])
+        eps = set(b.obs[row, :, 0, 0].tolist()) | set(b.next_obs[row, :, 0, 0].tolist())
+        assert eps == {r["episode"]}
+
+
+def _run_episodes(buf, check_every_add=True):
+    env = _make_env()
+    rng = np.random.default_rng(1)
+    ref, stored_frames = [], []
+    for e in range(len(LENGTHS)):
+        obs, _ = env.reset()
+        stored_frames.append((e, 0))
+        assert obs.shape == (4, *FRAME)
+        while True:
+            a = int(rng.integers(3))
+            next_obs, r, term, trunc, _ = env.step(a)
+            buf.add(obs, a, r, next_obs, term, trunc)
+            ref.append(
+                dict(
+                    obs=obs,
+                    action=a,
+                    reward=r,
+                    next_obs=next_obs,
+                    terminated=term,
+                    truncated=trunc,
+                    episode=e,
+                )
+            )
+            stored_frames.append(_ids(next_obs)[-1])
+            if check_every_add:
+                expected = _expected_sampleable(ref, stored_frames, buf.capacity, buf.n_frames)
+                _check_against_reference(buf, ref, expected)
+            obs = next_obs
+            if term or trunc:
+                break
+    return ref, stored_frames
+
+
+def test_reference_env_behaves_as_assumed():
+    env = _make_env()
+    obs, _ = env.reset()
+    assert _ids(obs) == [(0, 0)] * 4
+    obs, *_ = env.step(0)
+    assert _ids(obs) == [(0, 0), (0, 0), (0, 0), (0, 1)]
+    # episode 1 (natural length 9) is truncated by TimeLimit at step 6
+    for _ in range(2):
+        obs, _, term, trunc, _ = env.step(0)
+    assert term and not trunc
+    env.reset()
+    flags = [env.step(0)[2:4] for _ in range(MAX_STEPS)]
+    assert flags[-1] == (False, True) and all(f == (False, False) for f in flags[:-1])
+
+
+@pytest.mark.parametrize("capacity", [20, 200])
+def test_frame_buffer_matches_frame_stack_observation(capacity):
+    buf = FrameReplayBuffer(capacity=capacity, frame_shape=FRAME, stack=4, seed=0)
+    assert buf.n_frames == capacity + 4 + 1 + capacity // 20
+    ref, stored_frames = _run_episodes(buf)
+    n_total = sum(min(n, MAX_STEPS) for n in LENGTHS)
+    assert len(ref) == n_total == 67
+    assert any(r["truncated"] and not r["terminated"] for r in ref)
+    assert any(r["truncated"] and r["terminated"] for r in ref)  # length-6 episode
+    expected = _expected_sampleable(ref, stored_frames, capacity, buf.n_frames)
+    if capacity == 200:
+        assert expected == list(range(67))  # nothing overwritten
+    else:
+        assert buf.full and 0 < len(expected) <= 20
+    _check_against_reference(buf, ref, expected)
+
+    # Sampled transitions are reference ones (match on all fields).
+    allowed = {k: ref[k] for k in expected}
+    for _ in range(5):
+        b = buf.sample(16)
+        for row in range(16):
+            matches = [
+                k
+                for k, r in allowed.items()
+                if np.array_equal(b.obs[row].numpy(), r["obs"])
+                and np.array_equal(b.next_obs[row].numpy(), r["next_obs"])
+                and int(b.actions[row]) == r["action"]
+                and float(b.rewards[row]) == np.float32(r["reward"])
+                and float(b.terminated[row]) == float(r["terminated"])
+            ]
+            assert len(matches) == 1
+        assert b.obs.dtype == torch.uint8 and b.obs.shape == (16, 4, *FRAME)
+        assert b.actions.dtype == torch.int64 and b.terminated.dtype == torch.float32
+
+
+def _stack_after(frames: list[np.ndarray], stack: int) -> np.ndarray:
+    """Reset-padded stack ending at the last frame of `frames` (one episode)."""
+    padded = [frames[0]] * (stack - 1) + frames
+    return np.stack(padded[-stack:])
+
+
+def test_short_episodes_make_old_transitions_unsampleable():
+    # capacity 4, stack 2 -> n_frames = 4 + 2 + 1 + 0 = 7. Ten 1-step episodes write two
+    # frames each (reset + final): frames 0..19, the ring keeps 13..19, so only episodes
+    # 7, 8, 9 (frames 14..19) are complete: 3 sampleable transitions, not 4.
+    buf = FrameReplayBuffer(4, (1, 1), stack=2)
+    assert buf.n_frames == 7
+    for e in range(10):
+        f0, f1 = np.full((1, 1), 2 * e, np.uint8), np.full((1, 1), 2 * e + 1, np.uint8)
+        buf.add(_stack_after([f0], 2), e, 0.0, _stack_after([f0, f1], 2), e % 2 == 0, e % 2)
+    assert len(buf) == 3
+    b = buf.batch_at(buf.valid_indices())
+    assert b.actions.tolist() == [7, 8, 9]
+    assert b.obs.flatten(1).tolist() == [[14, 14], [16, 16], [18, 18]]
+    assert b.next_obs.flatten(1).tolist() == [[14, 15], [16, 17], [18, 19]]
+    assert b.terminated.tolist() == [0.0, 1.0, 0.0]
+
+
+def test_long_episode_wraparound_keeps_capacity():
+    # capacity 4, stack 2 -> 7 frames; one 10-step episode writes frames 0..10, the ring
+    # keeps 4..10; the last 4 transitions need frames 5..10: all 4 sampleable.
+    buf = FrameReplayBuffer(4, (1, 1), stack=2)
+    frames = [np.full((1, 1), 0, np.uint8)]
+    for t in range(1, 11):
+        obs = _stack_after(frames, 2)
+        frames.append(np.full((1, 1), t, np.uint8))
+        buf.add(obs, t, float(t), _stack_after(frames, 2), t == 10, False)
+    assert len(buf) == 4 and buf.pos == 2 and buf.full
+    b = buf.batch_at(buf.valid_indices())
+    assert b.obs.flatten(1).tolist() == [[5, 6], [6, 7], [7, 8], [8, 9]]
+    assert b.next_obs.flatten(1).tolist() == [[6, 7], [7, 8], [8, 9], [9, 10]]
+    assert b.rewards.tolist() == [7.0, 8.0, 9.0, 10.0]
+
+
+# ---------------------------------------------------------------------------
+# 4. Memory bound
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n", [1000, 100_000])
+def test_memory_bound(n, record_property):
+    buf = FrameReplayBuffer(capacity=n, frame_shape=(84, 84), stack=4)
+    assert buf.frames.nbytes == (n + 5 + n // 20) * 84 * 84
+    assert buf.frames.nbytes <= 1.1 * n * 84 * 84
+    # per transition: 2 int64 frame indices + int64 action + f32 reward + f32 term + bool
+    assert buf.nbytes == buf.frames.nbytes + 33 * n
+    record_property("frame_replay_nbytes", buf.nbytes)
+    print(f"FrameReplayBuffer(capacity={n}): nbytes={buf.nbytes} ({buf.nbytes / 2**20:.1f} MiB)")
+
+
+# ---------------------------------------------------------------------------
+# 5. Bad inputs
+# ---------------------------------------------------------------------------
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ValueError, match="capacity.*0"):
+        ReplayBuffer(0, (3,))
+    with pytest.raises(ValueError, match="capacity.*0"):
+        FrameReplayBuffer(0, (84, 84), 4)
+    with pytest.raises(ValueError, match="stack.*0"):
+        FrameReplayBuffer(10, (84, 84), 0)
+
+    buf = ReplayBuffer(5, (3,))
+    with pytest.raises(ValueError, match="empty"):
+        buf.sample(1)
+    for t in range(2):
+        buf.add(*_vec_transition(t))
+    with pytest.raises(ValueError, match="3.*only 2"):
+        buf.sample(3)
+    with pytest.raises(ValueError, match="shape"):
+        buf.add(np.zeros(4), 0, 0.0, np.zeros(3), False, False)
+
+    fbuf = FrameReplayBuffer(10, FRAME, 4)
+    with pytest.raises(ValueError, match="empty"):
+        fbuf.sample(1)
+
+
+def test_zero_padded_first_obs_raises():
+    env = _make_env(padding_type="zero")
+    obs, _ = env.reset()
+    next_obs, r, term, trunc, _ = env.step(0)
+    buf = FrameReplayBuffer(10, FRAME, 4)
+    with pytest.raises(ValueError, match="padding"):
+        buf.add(obs, 0, r, next_obs, term, trunc)
+    assert len(buf) == 0 and buf.frames_written == 0
+
+
+def test_unchained_add_raises():
+    env = _make_env()
+    buf = FrameReplayBuffer(10, FRAME, 4)
+    obs, _ = env.reset()
+    next_obs, r, term, trunc, _ = env.step(0)
+    buf.add(obs, 0, r, next_obs, term, trunc)
+    obs2, _ = env.reset()  # reset without marking the previous transition terminal
+    next2, r, term, trunc, _ = env.step(0)
+    with pytest.raises(ValueError, match="chained"):
+        buf.add(obs2, 0, r, next2, term, trunc)
+    with pytest.raises(ValueError, match="uint8"):
+        buf.add(next_obs.astype(np.float32), 0, 0.0, next2, False, False)
+
+
+# ---------------------------------------------------------------------------
+# 6. state_dict round trip
+# ---------------------------------------------------------------------------
+
+
+def _assert_batches_equal(a: Batch, b: Batch):
+    for x, y in zip(a, b, strict=True):
+        assert x.dtype == y.dtype and torch.equal(x, y)
+
+
+def test_state_dict_round_trip_vector():
+    a = ReplayBuffer(5, (3,), seed=7)
+    for t in range(8):
+        a.add(*_vec_transition(t))
+    b = ReplayBuffer(5, (3,), seed=123)
+    b.load_state_dict(a.state_dict())
+    assert (b.pos, b.full, len(b)) == (3, True, 5)
+    for _ in range(3):
+        _assert_batches_equal(a.sample(5), b.sample(5))
+
+
+def test_state_dict_round_trip_frames():
+    a = FrameReplayBuffer(20, FRAME, 4, seed=7)
+    _run_episodes(a, check_every_add=False)
+    sd = a.state_dict()
+    b = FrameReplayBuffer(20, FRAME, 4, seed=99)
+    b.load_state_dict(sd)
+    assert (b.pos, b.full, len(b), b.oldest) == (a.pos, a.full, len(a), a.oldest)
+    for _ in range(3):
+        _assert_batches_equal(a.sample(8), b.sample(8))
+    # both keep adding identically after the restore
+    z = np.zeros((4, *FRAME), np.uint8)
+    a.add(z, 1, 1.0, z, False, False)
+    b.add(z, 1, 1.0, z, False, False)
+    _assert_batches_equal(a.sample(8), b.sample(8))
+    # state_dict holds copies: mutating the source buffer afterwards changes nothing.
+    a.frames[:] = 0
+    c = FrameReplayBuffer(20, FRAME, 4)
+    c.load_state_dict(sd)
+    assert np.array_equal(c.frames, sd["frames"]) and c.frames.any()
+    with pytest.raises(ValueError, match="frames"):
+        FrameReplayBuffer(21, FRAME, 4).load_state_dict(sd)
