@@ -1,0 +1,704 @@
+"""RobotNav: a differential-drive robot that drives to a goal among static obstacles (pymunk)."""
+
+from __future__ import annotations
+
+import enum
+import math
+import numbers
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+from gymnasium import spaces
+
+from .scenarios import Scenario, clearance, get_scenario
+
+__all__ = [
+    "CLEARANCE_MARGIN",
+    "COLLISION_REWARD",
+    "DEFAULT_ACTIONS",
+    "DISTANCE_SCALE",
+    "DT",
+    "GOAL_RADIUS",
+    "GOAL_REWARD",
+    "MAX_EPISODE_STEPS",
+    "MAX_WHEEL_SPEED",
+    "MIN_START_GOAL_DISTANCE",
+    "Modes",
+    "PHYSICS_SUBSTEPS",
+    "ROBOT_RADIUS",
+    "RobotNavEnv",
+    "WHEEL_BASE",
+    "wheel_speeds",
+]
+
+# --- robot and simulation constants -------------------------------------------------------
+ROBOT_RADIUS = 0.25  # m, radius of the circular robot body
+WHEEL_BASE = 0.4  # m, distance between the left and right wheel
+MAX_WHEEL_SPEED = 1.5  # m/s, limit on |wheel rim speed| for every action
+DT = 0.1  # s, control time step (one env.step)
+PHYSICS_SUBSTEPS = 10  # pymunk steps per control step (sub-step DT/10 = 0.01 s, 1 cm at 1 m/s)
+WALL_THICKNESS = 1.0  # m, thickness of the border walls (they lie outside the world rectangle)
+CLEARANCE_MARGIN = 0.05  # m, extra gap required between a start/goal robot disc and obstacles
+
+# --- task defaults ---------------------------------------------------------------------------
+GOAL_RADIUS = 0.4  # m, the goal is reached when the robot centre is closer than this
+DISTANCE_SCALE = 0.01  # 1/m, per-step reward is -DISTANCE_SCALE * distance_to_goal
+COLLISION_REWARD = -100.0  # reward of the (terminating) step in which the robot hits something
+GOAL_REWARD = 100.0  # reward of the (terminating) step in which the goal is reached
+MAX_EPISODE_STEPS = 500  # TimeLimit used by the registered "RobotNav-v0"
+MIN_START_GOAL_DISTANCE = 3.0  # m, minimum start-goal distance when sampling them at random
+
+DEFAULT_ACTIONS: tuple[tuple[float, float], ...] = (
+    (1.0, 0.0),  # 0: forward at 1 m/s
+    (1.0, 1.5),  # 1: forward while turning left at 1.5 rad/s
+    (1.0, -1.5),  # 2: forward while turning right at 1.5 rad/s
+)
+"""Default discrete actions as ``(v, omega)`` pairs in (m/s, rad/s)."""
+
+_ROBOT_COLLISION_TYPE = 1
+_STATIC_COLLISION_TYPE = 2
+
+
+def wheel_speeds(v: float, omega: float) -> tuple[float, float]:
+    """Left and right wheel rim speeds (m/s) realising body speed ``v`` and turn rate ``omega``.
+
+    >>> wheel_speeds(1.0, 1.5)
+    (0.7, 1.3)
+    """
+    half = 0.5 * WHEEL_BASE * omega
+    return (round(v - half, 12), round(v + half, 12))
+
+
+class Modes(enum.Enum):
+    """Observation modes of :class:`RobotNavEnv` (``mode=`` accepts a member or its name)."""
+
+    PoseOnly = "PoseOnly"
+    """3 floats: goal direction in the world frame (2) and heading / pi (1)."""
+    PoseAndLocalMapInline = "PoseAndLocalMapInline"
+    """The 3 pose floats followed by the flattened ``map_size x map_size`` local map."""
+    PoseAndLocalMap2D = "PoseAndLocalMap2D"
+    """A Dict: ``"pose"`` (3 floats) and ``"local_map"`` (``map_size x map_size`` array)."""
+
+
+def _validate_actions(actions) -> tuple[tuple[float, float], ...]:
+    if actions is None:
+        return DEFAULT_ACTIONS
+    expected = "a non-empty list of (v, omega) pairs of finite numbers"
+    if isinstance(actions, str | bytes | dict):
+        raise ValueError(f"actions must be {expected}, got {actions!r}")
+    try:
+        items = list(actions)
+    except TypeError:
+        raise ValueError(f"actions must be {expected}, got {actions!r}") from None
+    if not items:
+        raise ValueError(f"actions must be {expected}, got an empty {type(actions).__name__}")
+    out = []
+    for i, act in enumerate(items):
+        if isinstance(act, str | bytes) or not hasattr(act, "__len__") or len(act) != 2:
+            raise ValueError(f"actions[{i}] must be a (v, omega) pair, got {act!r}")
+        pair = []
+        for val in act:
+            if isinstance(val, bool) or not isinstance(val, numbers.Real):
+                raise ValueError(f"actions[{i}] = {act!r}: {val!r} is not a real number")
+            if not math.isfinite(float(val)):
+                raise ValueError(f"actions[{i}] = {act!r}: {val!r} is not finite")
+            pair.append(float(val))
+        left, right = wheel_speeds(*pair)
+        if max(abs(left), abs(right)) > MAX_WHEEL_SPEED + 1e-9:
+            raise ValueError(
+                f"actions[{i}] = {act!r} needs wheel speeds ({left:g}, {right:g}) m/s, beyond "
+                f"MAX_WHEEL_SPEED = {MAX_WHEEL_SPEED} m/s (|v| + |omega| * {WHEEL_BASE / 2:g} "
+                f"must be <= {MAX_WHEEL_SPEED})"
+            )
+        out.append((pair[0], pair[1]))
+    return tuple(out)
+
+
+def _as_mode(mode) -> Modes:
+    if isinstance(mode, Modes):
+        return mode
+    if isinstance(mode, str):
+        for m in Modes:
+            if mode == m.name:
+                return m
+    raise ValueError(f"unknown mode {mode!r}; valid modes: {[m.name for m in Modes]}")
+
+
+def _wrap_angle(theta: float) -> float:
+    """Wrap an angle to ``[-pi, pi)``."""
+    return (theta + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class RobotNavEnv(gym.Env):
+    r"""Drive a circular differential-drive robot to a goal without hitting anything.
+
+    ## Description
+
+    A circular robot (radius `ROBOT_RADIUS` = 0.25 m, wheel base `WHEEL_BASE` = 0.4 m) lives
+    in a 10 m x 10 m world closed by border walls and, in the `"obstacles"` scenario, a few
+    static boxes and circles. Physics and collision detection use pymunk. Each `step` lasts
+    `DT` = 0.1 s and is integrated in `PHYSICS_SUBSTEPS` = 10 pymunk steps. The chosen action
+    is a body speed `v` (m/s, along the heading) and a turn rate `omega` (rad/s); every
+    sub-step sets the robot's velocity so that its motion follows the exact unicycle arc
+    (velocity `v * sinc(omega*h/2)` along the mid-sub-step heading, angular velocity `omega`).
+    Without collisions, driving straight for `T` seconds therefore moves exactly `v*T` along
+    the heading, and turning changes the heading by exactly `omega*T`, the position moving
+    along the circular arc of radius `v/omega`.
+
+    World frame: `+x` right, `+y` up, angles counter-clockwise from `+x`, in metres/radians.
+
+    ## Action Space
+
+    `Discrete(len(actions))`. Action `i` applies the pair `actions[i] = (v, omega)`. The
+    default `DEFAULT_ACTIONS` are:
+
+    - 0: forward, `(1.0, 0.0)`
+    - 1: forward while turning left, `(1.0, 1.5)`
+    - 2: forward while turning right, `(1.0, -1.5)`
+
+    Pass `actions=[...]` to use your own list, e.g. add a rotation on the spot `(0.0, 2.0)`
+    or a reverse `(-0.5, 0.0)`. Every pair must be reachable by the wheels:
+    `|v| + |omega| * WHEEL_BASE / 2 <= MAX_WHEEL_SPEED` (1.5 m/s).
+
+    ## Observation Space
+
+    With `d = goal - position` (world frame) and heading `theta` wrapped to `[-pi, pi)`:
+
+    | Num | Observation                          | Min  | Max |
+    |-----|--------------------------------------|------|-----|
+    | 0   | `d_x / ||d||` (goal direction, x)    | -1   | 1   |
+    | 1   | `d_y / ||d||` (goal direction, y)    | -1   | 1   |
+    | 2   | `theta / pi` (robot heading)         | -1   | 1   |
+    | 3.. | local map cells (Inline mode only)   | 0    | 1   |
+
+    - `Modes.PoseOnly`: `Box(-1, 1, (3,), float32)`, entries 0-2.
+    - `Modes.PoseAndLocalMapInline`: `Box((3 + map_size**2,), float32)`: entries 0-2 then the
+      local map flattened in row-major (C) order.
+    - `Modes.PoseAndLocalMap2D`: `Dict(pose=Box(-1, 1, (3,)), local_map=Box(0, 1,
+      (map_size, map_size)))`, both float32.
+
+    The distance itself is not observed (only the direction); at zero distance the direction
+    is `(0, 0)`.
+
+    The local map is a `map_size x map_size` occupancy grid (1 = occupied, 0 = free) of cells
+    of `map_resolution` metres, centred on the robot: the centre cell `(c, c)`, `c =
+    map_size // 2`, is centred on the robot position. It is aligned with the world axes (not
+    rotated with the robot), because the goal direction in the pose part is also expressed in
+    the world frame together with the absolute heading: the agent sees one consistent frame.
+    Row 0 is the *top* (`+y`) and column 0 the *left* (`-x`), as in an image of the world:
+    cell `[i, j]` covers the square of side `map_resolution` centred at
+    `(x + (j - c) * map_resolution, y - (i - c) * map_resolution)`. A cell is occupied when
+    its square overlaps an obstacle (positive-area overlap) or extends outside the world
+    rectangle, so walls and everything beyond them count as occupied.
+
+    ## Rewards
+
+    - every step: `-distance_scale * ||d||` (default `distance_scale` = 0.01 per metre),
+      `||d||` measured after the step;
+    - the step in which the robot collides: exactly `collision_reward` (default -100);
+    - the step in which the goal is reached (`||d|| < goal_radius`): exactly `goal_reward`
+      (default +100).
+
+    The defaults make crashing never pay: the largest possible sum of distance penalties in
+    a 500-step episode is `500 * 0.01 * 14.15 m (the world diagonal) = 70.7 < 100`, so even
+    wandering until the time limit returns more than any crash, and reaching the goal more.
+
+    ## Starting State
+
+    Each scenario has a default start pose `(x, y, theta)` and goal `(x, y)`; both built-in
+    scenarios use start `(1.5, 1.5, pi/4)` and goal `(8.5, 8.5)`. They can be overridden by the
+    constructor (`start=`, `goal=`), by `reset(options={"start": (x, y, theta), "goal": (x,
+    y)})`, or sampled uniformly from free space with `self.np_random` (`random_start_goal=True`
+    or `options={"random": True}`; values given explicitly in `options` are kept), with a start
+    heading uniform in `[-pi, pi)` and `||goal - start|| >= min_start_goal_distance`. Start and
+    goal must lie in the world with at least `ROBOT_RADIUS + CLEARANCE_MARGIN` (0.3 m) to any
+    wall or obstacle, otherwise a ValueError is raised.
+
+    ## Episode End
+
+    1. Termination: the robot touches a wall or an obstacle (detected by pymunk, the robot
+       stops at the contact point).
+    2. Termination: the robot centre is within `goal_radius` of the goal (`info["is_success"]`).
+    3. Truncation: the registered `"RobotNav-v0"` is wrapped in a `TimeLimit` of
+       `MAX_EPISODE_STEPS` = 500 steps; the env itself never truncates.
+
+    `info` holds `distance` (m), `is_success`, `collision`, `pose` `(x, y, theta)` and `goal`.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import robotnav_env
+    env = gym.make("RobotNav-v0", mode="PoseAndLocalMapInline", scenario="obstacles")
+    ```
+
+    - `mode` (`Modes` or its name, default `Modes.PoseOnly`): observation layout.
+    - `scenario` (`"empty"`, `"obstacles"` or a `Scenario`; default `"empty"`).
+    - `obstacles` (list, default `None`): replaces the scenario's obstacles (`Box`,
+      `Circle`, `("box", cx, cy, w, h)` or `("circle", cx, cy, r)`).
+    - `actions` (list of `(v, omega)`, default `DEFAULT_ACTIONS`).
+    - `start`, `goal` (default `None` = the scenario's): default start pose / goal.
+    - `random_start_goal` (bool, default `False`): sample start and goal at every reset.
+    - `min_start_goal_distance` (m, default 3.0), `goal_radius` (m, default 0.4).
+    - `distance_scale` (default 0.01), `collision_reward` (default -100.0),
+      `goal_reward` (default 100.0).
+    - `map_size` (odd int, default 11), `map_resolution` (m per cell, default 0.25).
+    - `render_mode` (`None` or `"rgb_array"`), `render_size` (pixels of the longer image side,
+      default 480), `render_local_map` (bool, default `False`: shade the local-map window).
+
+    Besides `render()`, `render_background()`, `render_frame(...)` and
+    `render_trajectory(poses, ...)` draw figures (available whatever the `render_mode`).
+
+    ## Version History
+
+    - v0: initial version.
+
+    ## Example
+
+    >>> import gymnasium as gym
+    >>> import robotnav_env
+    >>> env = gym.make("RobotNav-v0", mode="PoseAndLocalMapInline")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, obs.dtype
+    ((124,), dtype('float32'))
+    >>> [round(float(v), 4) for v in obs[:3]]  # goal straight ahead at 45 deg, heading pi/4
+    [0.7071, 0.7071, 0.25]
+    >>> obs, reward, terminated, truncated, info = env.step(0)
+    >>> round(reward, 4), terminated, [round(v, 4) for v in info["pose"][:2]]
+    (-0.098, False, [1.5707, 1.5707])
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / DT))}
+
+    def __init__(
+        self,
+        mode=Modes.PoseOnly,
+        scenario="empty",
+        obstacles=None,
+        actions=None,
+        start=None,
+        goal=None,
+        random_start_goal: bool = False,
+        min_start_goal_distance: float = MIN_START_GOAL_DISTANCE,
+        goal_radius: float = GOAL_RADIUS,
+        distance_scale: float = DISTANCE_SCALE,
+        collision_reward: float = COLLISION_REWARD,
+        goal_reward: float = GOAL_REWARD,
+        map_size: int = 11,
+        map_resolution: float = 0.25,
+        render_mode: str | None = None,
+        render_size: int = 480,
+        render_local_map: bool = False,
+    ):
+        super().__init__()
+        self.mode = _as_mode(mode)
+        sc = get_scenario(scenario)
+        if obstacles is not None:
+            if isinstance(obstacles, str | bytes | dict):
+                raise ValueError(f"obstacles must be a list of obstacle specs, got {obstacles!r}")
+            sc = sc.with_obstacles(obstacles)
+        self.scenario: Scenario = sc
+        self.world_size = (sc.width, sc.height)
+        self.actions = _validate_actions(actions)
+
+        if isinstance(map_size, bool) or not isinstance(map_size, numbers.Integral):
+            raise ValueError(f"map_size must be an odd positive int, got {map_size!r}")
+        if map_size < 1 or map_size % 2 == 0:
+            raise ValueError(f"map_size must be an odd positive int, got {map_size!r}")
+        self.map_size = int(map_size)
+        self.map_resolution = self._positive(map_resolution, "map_resolution")
+        self.goal_radius = self._positive(goal_radius, "goal_radius")
+        self.min_start_goal_distance = float(min_start_goal_distance)
+        if not math.isfinite(self.min_start_goal_distance) or self.min_start_goal_distance < 0:
+            raise ValueError(
+                f"min_start_goal_distance must be >= 0, got {min_start_goal_distance!r}"
+            )
+        self.distance_scale = float(distance_scale)
+        self.collision_reward = float(collision_reward)
+        self.goal_reward = float(goal_reward)
+        self.random_start_goal = bool(random_start_goal)
+
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.render_size = int(render_size)
+        self.render_local_map = bool(render_local_map)
+
+        # Defaults: validated now so a bad constructor argument fails early.
+        self.default_start = self._check_start(sc.start if start is None else start, "start")
+        self.default_goal = self._check_goal(sc.goal if goal is None else goal, "goal")
+        self._check_pair(self.default_start, self.default_goal)
+
+        # --- spaces ---
+        pose_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        n = self.map_size
+        if self.mode is Modes.PoseOnly:
+            self.observation_space = pose_space
+        elif self.mode is Modes.PoseAndLocalMapInline:
+            low = np.zeros(3 + n * n, dtype=np.float32)
+            low[:3] = -1.0
+            self.observation_space = spaces.Box(low, np.ones_like(low), dtype=np.float32)
+        else:
+            self.observation_space = spaces.Dict(
+                {
+                    "pose": pose_space,
+                    "local_map": spaces.Box(0.0, 1.0, shape=(n, n), dtype=np.float32),
+                }
+            )
+        self.action_space = spaces.Discrete(len(self.actions))
+
+        self._build_space()
+        self._build_map_geometry()
+
+        self._goal = self.default_goal
+        self._collided = False
+        self._success = False
+        self._bg_cache = None
+        self._set_pose(*self.default_start)
+
+    # ------------------------------------------------------------------ validation helpers
+    @staticmethod
+    def _positive(value, what: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"{what} must be a positive number, got {value!r}")
+        out = float(value)
+        if not math.isfinite(out) or out <= 0:
+            raise ValueError(f"{what} must be a positive number, got {value!r}")
+        return out
+
+    def _check_point(self, value, n: int, what: str) -> tuple[float, ...]:
+        form = "(x, y, theta)" if n == 3 else "(x, y)"
+        if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != n:
+            raise ValueError(f"{what} must be {form}, got {value!r}")
+        vals = []
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                raise ValueError(f"{what} must be {form} of finite numbers, got {value!r}")
+            vals.append(float(v))
+        x, y = vals[0], vals[1]
+        w, h = self.world_size
+        if not (0.0 < x < w and 0.0 < y < h):
+            raise ValueError(f"{what} {value!r} is outside the world [0, {w:g}] x [0, {h:g}]")
+        need = ROBOT_RADIUS + CLEARANCE_MARGIN
+        clr = float(clearance(self.scenario, x, y))
+        if clr < need:
+            raise ValueError(
+                f"{what} {value!r} is inside or too close to an obstacle or wall: clearance "
+                f"{clr:.3f} m < {need:g} m (ROBOT_RADIUS + CLEARANCE_MARGIN)"
+            )
+        return tuple(vals)
+
+    def _check_start(self, value, what: str = "start") -> tuple[float, float, float]:
+        x, y, th = self._check_point(value, 3, what)
+        return (x, y, th)
+
+    def _check_goal(self, value, what: str = "goal") -> tuple[float, float]:
+        x, y = self._check_point(value, 2, what)
+        return (x, y)
+
+    def _check_pair(self, start, goal) -> None:
+        d = math.hypot(goal[0] - start[0], goal[1] - start[1])
+        if d < self.goal_radius:
+            raise ValueError(
+                f"start {start!r} is already within goal_radius={self.goal_radius:g} m of "
+                f"goal {goal!r}"
+            )
+
+    # ------------------------------------------------------------------ world construction
+    def _build_space(self) -> None:
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        static = space.static_body
+        w, h = self.world_size
+        t = WALL_THICKNESS
+        walls = [
+            (-t, -t, 0.0, h + t),  # left
+            (w, -t, w + t, h + t),  # right
+            (0.0, -t, w, 0.0),  # bottom
+            (0.0, h, w, h + t),  # top
+        ]
+        shapes = []
+        for x0, y0, x1, y1 in walls:
+            shapes.append(pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]))
+        for obs in self.scenario.obstacles:
+            if hasattr(obs, "radius"):
+                shapes.append(pymunk.Circle(static, obs.radius, offset=(obs.cx, obs.cy)))
+            else:
+                x0, y0, x1, y1 = obs.bounds
+                shapes.append(pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]))
+        for s in shapes:
+            s.collision_type = _STATIC_COLLISION_TYPE
+        space.add(*shapes)
+
+        body = pymunk.Body(1.0, pymunk.moment_for_circle(1.0, 0.0, ROBOT_RADIUS))
+        shape = pymunk.Circle(body, ROBOT_RADIUS)
+        shape.collision_type = _ROBOT_COLLISION_TYPE
+        space.add(body, shape)
+
+        def _begin(arbiter, _space, _data):
+            self._collided = True
+            arbiter.process_collision = False  # keep the robot where it touched
+
+        space.on_collision(_ROBOT_COLLISION_TYPE, _STATIC_COLLISION_TYPE, begin=_begin)
+        self._space = space
+        self._body = body
+        self._robot_shape = shape
+
+    def _build_map_geometry(self) -> None:
+        n, res = self.map_size, self.map_resolution
+        c = n // 2
+        self._map_offsets = (np.arange(n, dtype=np.float64) - c) * res
+        boxes = [o for o in self.scenario.obstacles if not hasattr(o, "radius")]
+        circles = [o for o in self.scenario.obstacles if hasattr(o, "radius")]
+        if boxes:
+            b = np.array([o.bounds for o in boxes], dtype=np.float64)  # (K, 4)
+            self._box_lo_x, self._box_lo_y = b[:, 0:1], b[:, 1:2]
+            self._box_hi_x, self._box_hi_y = b[:, 2:3], b[:, 3:4]
+        self._has_boxes = bool(boxes)
+        if circles:
+            cc = np.array([(o.cx, o.cy, o.radius) for o in circles], dtype=np.float64)
+            self._circ_x, self._circ_y = cc[:, 0:1], cc[:, 1:2]
+            self._circ_r2 = (cc[:, 2] ** 2)[:, None, None]
+        self._has_circles = bool(circles)
+
+    # ------------------------------------------------------------------ state helpers
+    def _set_pose(self, x: float, y: float, theta: float) -> None:
+        body = self._body
+        # Re-adding the robot shape clears contact state left over from a previous episode.
+        self._space.remove(self._robot_shape)
+        body.position = (x, y)
+        body.angle = theta
+        body.velocity = (0.0, 0.0)
+        body.angular_velocity = 0.0
+        self._space.add(self._robot_shape)
+        self._space.reindex_shapes_for_body(body)
+        self._collided = False
+        self._success = False
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """Robot pose ``(x, y, theta)``, theta wrapped to ``[-pi, pi)``."""
+        x, y = self._body.position
+        return (float(x), float(y), _wrap_angle(self._body.angle))
+
+    @property
+    def goal(self) -> tuple[float, float]:
+        """Current goal ``(x, y)``."""
+        return self._goal
+
+    def local_map(self, x: float | None = None, y: float | None = None) -> np.ndarray:
+        """Occupancy grid (``map_size x map_size`` float32, 1 = occupied) centred at ``(x, y)``.
+
+        Defaults to the robot position. World-aligned; row 0 is ``+y`` (top), column 0 is
+        ``-x`` (left); cell ``[i, j]`` is centred at ``(x + (j-c)*res, y - (i-c)*res)``.
+        """
+        if x is None or y is None:
+            px, py = self._body.position
+            x = px if x is None else x
+            y = py if y is None else y
+        off = self._map_offsets
+        half = 0.5 * self.map_resolution
+        xs_lo = x + off - half
+        xs_hi = x + off + half
+        ys_lo = y - off - half  # row i is centred at y - off[i]
+        ys_hi = y - off + half
+        w, h = self.world_size
+        occ = ((ys_lo < 0.0) | (ys_hi > h))[:, None] | ((xs_lo < 0.0) | (xs_hi > w))[None, :]
+        if self._has_boxes:
+            ox = (xs_lo < self._box_hi_x) & (xs_hi > self._box_lo_x)  # (K, n) columns
+            oy = (ys_lo < self._box_hi_y) & (ys_hi > self._box_lo_y)  # (K, n) rows
+            occ |= (oy.T.astype(np.float32) @ ox.astype(np.float32)) > 0.0
+        if self._has_circles:
+            # nearest point of each cell to each circle centre, per axis
+            ddx = (np.clip(self._circ_x, xs_lo, xs_hi) - self._circ_x) ** 2  # (Kc, n)
+            ddy = (np.clip(self._circ_y, ys_lo, ys_hi) - self._circ_y) ** 2  # (Kc, n)
+            occ |= ((ddy[:, :, None] + ddx[:, None, :]) < self._circ_r2).any(axis=0)
+        return occ.astype(np.float32)
+
+    def _pose_obs(self) -> np.ndarray:
+        x, y = self._body.position
+        dx, dy = self._goal[0] - x, self._goal[1] - y
+        d = math.hypot(dx, dy)
+        if d > 0.0:
+            ux = min(1.0, max(-1.0, dx / d))
+            uy = min(1.0, max(-1.0, dy / d))
+        else:
+            ux = uy = 0.0
+        th = min(1.0, max(-1.0, _wrap_angle(self._body.angle) / math.pi))
+        return np.array((ux, uy, th), dtype=np.float32)
+
+    def _get_obs(self):
+        pose = self._pose_obs()
+        if self.mode is Modes.PoseOnly:
+            return pose
+        grid = self.local_map()
+        if self.mode is Modes.PoseAndLocalMapInline:
+            return np.concatenate((pose, grid.ravel()))
+        return {"pose": pose, "local_map": grid}
+
+    def _get_info(self) -> dict:
+        x, y, th = self.pose
+        return {
+            "distance": math.hypot(self._goal[0] - x, self._goal[1] - y),
+            "is_success": self._success,
+            "collision": self._collided,
+            "pose": (x, y, th),
+            "goal": self._goal,
+        }
+
+    def _sample_free(self, n: int = 64) -> np.ndarray:
+        """``(n, 2)`` uniform candidate points with enough clearance (may return fewer)."""
+        w, h = self.world_size
+        need = ROBOT_RADIUS + CLEARANCE_MARGIN
+        pts = self.np_random.uniform((need, need), (w - need, h - need), size=(n, 2))
+        ok = clearance(self.scenario, pts[:, 0], pts[:, 1]) >= need
+        return pts[ok]
+
+    def _sample_start_goal(self, start, goal):
+        for _ in range(200):
+            if start is None:
+                cand = self._sample_free()
+                if len(cand) == 0:
+                    continue
+                theta = float(self.np_random.uniform(-math.pi, math.pi))
+                start = (float(cand[0, 0]), float(cand[0, 1]), theta)
+            if goal is None:
+                cand = self._sample_free()
+                far = np.hypot(cand[:, 0] - start[0], cand[:, 1] - start[1])
+                cand = cand[far >= max(self.min_start_goal_distance, self.goal_radius)]
+                if len(cand) == 0:
+                    continue
+                goal = (float(cand[0, 0]), float(cand[0, 1]))
+            return start, goal
+        raise RuntimeError(
+            "could not sample a free start/goal pair; lower min_start_goal_distance "
+            f"(= {self.min_start_goal_distance} m) or remove obstacles"
+        )
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = {} if options is None else dict(options)
+        unknown = set(options) - {"start", "goal", "random"}
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {sorted(unknown)}; valid: ['goal', 'random', 'start']"
+            )
+        start = options.get("start")
+        goal = options.get("goal")
+        start = None if start is None else self._check_start(start)
+        goal = None if goal is None else self._check_goal(goal)
+        if bool(options.get("random", self.random_start_goal)):
+            start, goal = self._sample_start_goal(start, goal)
+        else:
+            start = self.default_start if start is None else start
+            goal = self.default_goal if goal is None else goal
+        self._check_pair(start, goal)
+        self._goal = goal
+        self._set_pose(*start)
+        return self._get_obs(), self._get_info()
+
+    def step(self, action):
+        try:
+            v, omega = self.actions[int(action)]
+            if int(action) != action or int(action) < 0:
+                raise IndexError
+        except (IndexError, TypeError, ValueError):
+            raise ValueError(
+                f"action must be an int in [0, {len(self.actions) - 1}], got {action!r}"
+            ) from None
+        body = self._body
+        space = self._space
+        h = DT / PHYSICS_SUBSTEPS
+        half_turn = 0.5 * omega * h
+        # Exact unicycle integration: over a sub-step the chord has length
+        # v*h*sinc(omega*h/2) and points along the mid-sub-step heading.
+        speed = v * (math.sin(half_turn) / half_turn if half_turn != 0.0 else 1.0)
+        self._collided = False
+        for _ in range(PHYSICS_SUBSTEPS):
+            heading = body.angle + half_turn
+            body.velocity = (speed * math.cos(heading), speed * math.sin(heading))
+            body.angular_velocity = omega
+            space.step(h)
+            if self._collided:
+                body.velocity = (0.0, 0.0)
+                body.angular_velocity = 0.0
+                break
+
+        x, y = body.position
+        dist = math.hypot(self._goal[0] - x, self._goal[1] - y)
+        if self._collided:
+            reward, terminated = self.collision_reward, True
+        elif dist < self.goal_radius:
+            self._success = True
+            reward, terminated = self.goal_reward, True
+        else:
+            reward, terminated = -self.distance_scale * dist, False
+        return self._get_obs(), float(reward), terminated, False, self._get_info()
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        """RGB frame (``H x W x 3`` uint8) when ``render_mode == "rgb_array"``, else None."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without render_mode; make the env with render_mode='rgb_array'"
+            )
+            return None
+        return self.render_frame()
+
+    def render_background(self) -> np.ndarray:
+        """Frame with only the floor, walls and obstacles (no robot, no goal)."""
+        from . import rendering
+
+        if self._bg_cache is None:
+            self._bg_cache = rendering.draw_background(self)
+        return self._bg_cache.copy()
+
+    def render_frame(
+        self,
+        show_robot: bool = True,
+        show_goal: bool = True,
+        show_local_map: bool | None = None,
+    ) -> np.ndarray:
+        """Frame of the current state; ``show_local_map`` defaults to ``render_local_map``."""
+        from . import rendering
+
+        frame = self.render_background()
+        if show_local_map is None:
+            show_local_map = self.render_local_map
+        if show_local_map:
+            rendering.draw_local_map(self, frame)
+        if show_goal:
+            rendering.draw_goal(self, frame, self._goal)
+        if show_robot:
+            rendering.draw_robot(self, frame, self.pose)
+        return frame
+
+    def render_trajectory(
+        self,
+        poses,
+        frame: np.ndarray | None = None,
+        color=(220, 50, 40),
+        thickness: int = 2,
+        goal=None,
+        show_robot: bool = True,
+    ) -> np.ndarray:
+        """Draw a trajectory onto ``frame`` (a copy is returned) or onto the background.
+
+        ``poses`` is a sequence of ``(x, y)`` or ``(x, y, theta)`` (e.g. ``info["pose"]`` of
+        every step, plus the reset pose). The start is marked by a hollow circle, the final
+        pose by the robot outline with its heading (if ``show_robot``), and ``goal``
+        (``(x, y)``) by a goal disc in ``color``. Call it several times on the same frame to
+        overlay several start/goal pairs.
+        """
+        from . import rendering
+
+        frame = self.render_background() if frame is None else np.array(frame, copy=True)
+        return rendering.draw_trajectory(self, frame, poses, color, thickness, goal, show_robot)
+
+    def close(self):
+        self._bg_cache = None
