@@ -218,7 +218,8 @@ class RobotNavEnv(gym.Env):
     ## Episode End
 
     1. Termination: the robot touches a wall or an obstacle (detected by pymunk, the robot
-       stops at the contact point).
+       stops at the contact point; stepping on without `reset` keeps it stuck there and
+       repeats the collision).
     2. Termination: the robot centre is within `goal_radius` of the goal (`info["is_success"]`).
     3. Truncation: the registered `"RobotNav-v0"` is wrapped in a `TimeLimit` of
        `MAX_EPISODE_STEPS` = 500 steps; the env itself never truncates.
@@ -618,8 +619,8 @@ class RobotNavEnv(gym.Env):
         # Exact unicycle integration: over a sub-step the chord has length
         # v*h*sinc(omega*h/2) and points along the mid-sub-step heading.
         speed = v * (math.sin(half_turn) / half_turn if half_turn != 0.0 else 1.0)
-        self._collided = False
-        for _ in range(PHYSICS_SUBSTEPS):
+        # A crashed robot stays stuck (and keeps reporting the collision) until reset().
+        for _ in range(0 if self._collided else PHYSICS_SUBSTEPS):
             heading = body.angle + half_turn
             body.velocity = (speed * math.cos(heading), speed * math.sin(heading))
             body.angular_velocity = omega
