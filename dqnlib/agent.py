@@ -1,0 +1,155 @@
+"""The DQN-family agent: TD target (eq. 4 / eq. 5), epsilon-greedy acting, update, target sync.
+
+>>> import torch
+>>> td_target(torch.tensor([1.0]), torch.tensor([0.0]), torch.tensor([[2.0, 3.0]]), gamma=0.5)
+tensor([2.5000])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .config import DQNConfig
+from .networks import build_qnet
+
+
+def default_device() -> torch.device:
+    """CUDA when present, else CPU (never hard-coded, so Colab's GPU is used as it is)."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def td_target(
+    rewards: torch.Tensor,
+    terminated: torch.Tensor,
+    next_q_target: torch.Tensor,
+    gamma: float,
+    next_q_online: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Bootstrapped target y for a batch.
+
+    DQN (eq. 4):        y = r + gamma * (1 - terminated) * max_a' Q(s', a'; theta')
+    Double DQN (eq. 5): y = r + gamma * (1 - terminated) * Q(s', argmax_a' Q(s', a'; theta); theta')
+
+    Args:
+        rewards: (B,) rewards r.
+        terminated: (B,) 1.0 where s' is terminal. Truncation (a time limit) is *not* termination:
+            pass 0 there so the target still bootstraps.
+        next_q_target: (B, A) target-net values Q(s', .; theta').
+        gamma: discount factor.
+        next_q_online: (B, A) online-net values Q(s', .; theta) for Double DQN; None for DQN.
+    """
+    if next_q_online is None:
+        next_v = next_q_target.max(dim=1).values
+    else:  # Double DQN: the online net picks a', the target net scores it
+        best = next_q_online.argmax(dim=1, keepdim=True)
+        next_v = next_q_target.gather(1, best).squeeze(1)
+    return rewards + gamma * (1.0 - terminated) * next_v
+
+
+def linear_epsilon(step: int, start: float, end: float, decay_steps: int) -> float:
+    """Epsilon decayed linearly from ``start`` to ``end`` over ``decay_steps`` steps, then flat.
+
+    >>> [linear_epsilon(s, 1.0, 0.1, 10) for s in (0, 5, 10, 99)]
+    [1.0, 0.55, 0.1, 0.1]
+    """
+    if decay_steps <= 0 or step >= decay_steps:
+        return end
+    return start + (end - start) * (step / decay_steps)
+
+
+class DQNAgent:
+    """Online net, target net and optimizer; Double and Dueling are flags of the config.
+
+    >>> agent = DQNAgent((4,), 2, DQNConfig(hidden=(8,), batch_size=2, learning_starts=2))
+    >>> agent.act(np.zeros(4, np.float32), epsilon=0.0) in (0, 1)
+    True
+    """
+
+    def __init__(
+        self,
+        obs_shape: Sequence[int],
+        n_actions: int,
+        config: DQNConfig,
+        device: torch.device | str | None = None,
+    ):
+        self.config = config
+        self.obs_shape = tuple(obs_shape)
+        self.n_actions = int(n_actions)
+        self.device = torch.device(device) if device is not None else default_device()
+        torch.manual_seed(config.seed)
+        self.online = self._build().to(self.device)
+        self.target = self._build().to(self.device)
+        self.target.load_state_dict(self.online.state_dict())
+        self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
+        self.rng = np.random.default_rng(config.seed)  # exploration only
+        self.updates = 0
+
+    def _build(self) -> torch.nn.Module:
+        c = self.config
+        return build_qnet(self.obs_shape, self.n_actions, c.conv, c.hidden, c.dueling)
+
+    def epsilon(self, step: int) -> float:
+        """The exploration rate of the config's schedule at agent step ``step``."""
+        c = self.config
+        return linear_epsilon(step, c.eps_start, c.eps_end, c.eps_decay_steps)
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q(s, .) of the online net for one observation."""
+        x = torch.as_tensor(np.asarray(obs), device=self.device).unsqueeze(0)
+        return self.online(x)[0].float().cpu().numpy()
+
+    def act(self, obs: np.ndarray, epsilon: float) -> int:
+        """Epsilon-greedy action (eq. 1 with probability 1 - epsilon)."""
+        if self.rng.random() < epsilon:
+            return int(self.rng.integers(self.n_actions))
+        return int(np.argmax(self.q_values(obs)))
+
+    def update(self, batch) -> float:
+        """One gradient step on a replay batch; returns the loss value."""
+        c = self.config
+        q = self.online(batch.obs).gather(1, batch.actions.view(-1, 1)).squeeze(1)  # Q(s,a;theta)
+        with torch.no_grad():
+            next_q_target = self.target(batch.next_obs)
+            next_q_online = self.online(batch.next_obs) if c.double else None
+            y = td_target(batch.rewards, batch.terminated, next_q_target, c.gamma, next_q_online)
+        loss = F.smooth_l1_loss(q, y) if c.loss == "huber" else F.mse_loss(q, y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if c.grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(self.online.parameters(), c.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        return float(loss.detach())
+
+    @torch.no_grad()
+    def sync_target(self) -> None:
+        """Hard copy (tau = 1) or Polyak average of the online weights into the target net."""
+        tau = self.config.tau
+        if tau >= 1.0:
+            self.target.load_state_dict(self.online.state_dict())
+            return
+        for p_t, p in zip(self.target.parameters(), self.online.parameters(), strict=True):
+            p_t.mul_(1.0 - tau).add_(p, alpha=tau)
+
+    def state_dict(self) -> dict:
+        """Everything needed to continue training (not the replay buffer)."""
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = int(state["updates"])
+        self.rng.bit_generator.state = state["rng"]

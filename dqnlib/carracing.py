@@ -1,0 +1,217 @@
+"""CarRacing-v3: the brief's flags in one factory, the action sets, the 10-scenario protocol.
+
+The brief's flags map to keyword arguments of :func:`make_carracing`:
+``UseContinuousControl`` -> ``continuous``, ``UseRandomize`` -> ``randomize``; the number of stacked
+frames and the action repeat are ``frame_stack`` and ``action_repeat``.
+
+>>> env = make_carracing(frame_stack=2, action_repeat=2)
+>>> env.observation_space.shape, env.action_space
+((2, 84, 84), Discrete(5))
+>>> obs, info = env.reset(seed=0)
+>>> obs.dtype
+dtype('uint8')
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .evaluate import eval_seeds, evaluate
+from .wrappers import ActionRepeat, DiscreteActionSet, FixedSeedReset, NegativeRewardTermination
+
+DISCRETE_ACTIONS = ("nothing", "right", "left", "gas", "brake")
+"""Gymnasium's order for ``continuous=False``: steer +-0.6, gas 0.2, brake 0.8 inside the env."""
+
+# Named discrete sets over the continuous [steer, gas, brake] (steer -1 = left, +1 = right).
+ACTION_SETS: dict[str, list[list[float]]] = {
+    # The discrete env's five actions, but at the continuous env's full strength.
+    "basic5": [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, 0, 0.8]],
+    # Gentler: half gas, and steering with a little gas so the car keeps moving in turns.
+    "smooth7": [
+        [0, 0, 0],
+        [0, 0.5, 0],
+        [0, 0, 0.6],
+        [-0.6, 0.2, 0],
+        [0.6, 0.2, 0],
+        [-1, 0, 0],
+        [1, 0, 0],
+    ],
+    # 3 steer x {gas, coast, brake}.
+    "grid9": [
+        [s, g, b] for s in (-1.0, 0.0, 1.0) for (g, b) in ((0.5, 0.0), (0.0, 0.0), (0.0, 0.6))
+    ],
+}
+
+DEFAULTS: dict[str, Any] = {
+    "continuous": False,
+    "action_set": None,
+    "randomize": False,
+    "same_track": None,
+    "frame_stack": 4,
+    "action_repeat": 4,
+    "grayscale": True,
+    "resize": 84,
+    "crop_bar": False,
+    "early_stop_patience": None,
+    "early_stop_grace": 12,
+    "fast": True,
+    "lap_complete_percent": 0.95,
+    "max_episode_steps": 1000,
+}
+
+BAR_ROWS = 12
+"""The bottom rows of the 96x96 frame hold the indicator bar (speed, ABS, steering, gyro)."""
+
+
+def action_labels(continuous: bool, action_set: str | None) -> list[str]:
+    """Human-readable labels of the agent's actions, for plots and tables.
+
+    >>> action_labels(False, None)
+    ['nothing', 'right', 'left', 'gas', 'brake']
+    >>> action_labels(True, "basic5")[1]
+    'steer +1.0 gas 0.0 brake 0.0'
+    """
+    if not continuous:
+        return list(DISCRETE_ACTIONS)
+    return [f"steer {s:+.1f} gas {g:.1f} brake {b:.1f}" for s, g, b in ACTION_SETS[action_set]]
+
+
+def make_carracing(
+    *,
+    continuous: bool = False,
+    action_set: str | None = None,
+    randomize: bool = False,
+    same_track: int | None = None,
+    frame_stack: int = 4,
+    action_repeat: int = 4,
+    grayscale: bool = True,
+    resize: int | None = 84,
+    crop_bar: bool = False,
+    early_stop_patience: int | None = None,
+    early_stop_grace: int = 12,
+    fast: bool = True,
+    lap_complete_percent: float = 0.95,
+    max_episode_steps: int = 1000,
+    render_mode: str | None = None,
+) -> gym.Env:
+    """CarRacing-v3, preprocessed and wrapped for DQN.
+
+    Args:
+        continuous: the brief's UseContinuousControl. False: the env's own 5 discrete actions
+            (0 nothing, 1 right, 2 left, 3 gas, 4 brake). True: the continuous env, driven through
+            the discrete ``action_set``.
+        action_set: with ``continuous=True``, a name in ``ACTION_SETS`` (default 'basic5');
+            must be None when ``continuous=False``.
+        randomize: the brief's UseRandomize: the env's ``domain_randomize`` (new colours every
+            episode).
+        same_track: a seed: every episode resets with it, so the track never changes (the brief's
+            easy case). None: a new track per episode.
+        frame_stack: consecutive frames per observation (Gymnasium's FrameStackObservation).
+        action_repeat: env frames per decision; rewards are summed, and the repeat stops early on
+            termination or truncation.
+        grayscale: convert RGB to one luminance channel (Gymnasium's GrayscaleObservation).
+        resize: square side to resize to (Gymnasium's ResizeObservation), or None to keep 96.
+        crop_bar: drop the bottom ``BAR_ROWS`` rows (indicator bar) before resizing.
+        early_stop_patience: training only: truncate an episode after this many consecutive
+            decisions with negative reward (None: off). Keep it off for evaluation.
+        early_stop_grace: decisions at the start of an episode that never count towards it.
+        fast: use the pixel-identical vectorized renderer (falls back to stock with a warning if
+            the installed Gymnasium's CarRacing is not the one it was written against).
+        lap_complete_percent: CarRacing's own setting.
+        max_episode_steps: the time limit in env frames (CarRacing-v3's 1000).
+        render_mode: None, or 'rgb_array' for videos.
+
+    Returns:
+        The env: observations ``(frame_stack, H, W)`` uint8 (grayscale) or
+        ``(frame_stack, H, W, 3)``; actions ``Discrete(n)``.
+
+    Raises:
+        ValueError: an invalid value or combination, naming it.
+    """
+    from .fast_carracing import make_car_racing_env
+
+    for name, v, lo in (("frame_stack", frame_stack, 1), ("action_repeat", action_repeat, 1)):
+        if not (isinstance(v, int) and not isinstance(v, bool) and v >= lo):
+            raise ValueError(f"{name}={v!r} is not allowed: must be an integer >= {lo}")
+    if not continuous and action_set is not None:
+        raise ValueError(
+            f"action_set={action_set!r} needs continuous=True (the discrete env has its own 5)"
+        )
+    if continuous:
+        action_set = action_set or "basic5"
+        if action_set not in ACTION_SETS:
+            raise ValueError(f"unknown action_set {action_set!r}; valid: {list(ACTION_SETS)}")
+    if resize is not None and not (isinstance(resize, int) and 8 <= resize <= 96):
+        raise ValueError(f"resize={resize!r} is not allowed: an integer in [8, 96] or None")
+    if same_track is not None and not isinstance(same_track, int | np.integer):
+        raise ValueError(f"same_track={same_track!r} must be an integer seed or None")
+    if max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps={max_episode_steps!r} must be >= 1")
+
+    env = make_car_racing_env(
+        fast=fast,
+        continuous=continuous,
+        domain_randomize=randomize,
+        lap_complete_percent=lap_complete_percent,
+        render_mode=render_mode,
+        max_episode_steps=max_episode_steps,
+    )
+    if same_track is not None:
+        env = FixedSeedReset(env, int(same_track))
+    if continuous:
+        env = DiscreteActionSet(env, ACTION_SETS[action_set])
+    if crop_bar:
+        h = 96 - BAR_ROWS
+        env = gym.wrappers.TransformObservation(
+            env,
+            lambda o: o[:h],
+            gym.spaces.Box(0, 255, (h, 96, 3), np.uint8),
+        )
+    if grayscale:
+        env = gym.wrappers.GrayscaleObservation(env)
+    if resize is not None and resize != env.observation_space.shape[0]:
+        env = gym.wrappers.ResizeObservation(env, (resize, resize))
+    env = ActionRepeat(env, action_repeat)
+    if early_stop_patience is not None:
+        env = NegativeRewardTermination(env, early_stop_patience, early_stop_grace)
+    return gym.wrappers.FrameStackObservation(env, frame_stack)
+
+
+def eval_env_config(env_config: dict[str, Any], randomize: bool) -> dict[str, Any]:
+    """The evaluation twin of a training config: new tracks, no early stop, given colours."""
+    cfg = {**env_config, "randomize": randomize, "same_track": None, "early_stop_patience": None}
+    cfg.pop("name", None)
+    return cfg
+
+
+def evaluate_carracing(
+    policy: Any,
+    env_config: dict[str, Any] | None = None,
+    n_per_kind: int = 5,
+    seed_offset: int = 0,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """The brief's protocol: ``n_per_kind`` random tracks with static colours, then as many random
+    tracks with random colours; greedy policy, full 1000-frame episodes, no early stop, seeds
+    disjoint from training. ``n_per_kind=5`` gives the 10 scenarios; use 50 for a larger check.
+
+    Returns:
+        ``{"static": {...}, "randomized": {...}, "returns", "mean", "std"}``: per kind the seeds,
+        returns and lengths of :func:`dqnlib.evaluate.evaluate`; overall over all episodes.
+    """
+    env_config = dict(env_config or {})
+    out: dict[str, Any] = {"protocol": f"{n_per_kind} static + {n_per_kind} randomized tracks"}
+    for i, (kind, rand) in enumerate((("static", False), ("randomized", True))):
+        seeds = eval_seeds(n_per_kind, offset=seed_offset + i * n_per_kind)
+        cfg = eval_env_config(env_config, rand)
+        out[kind] = evaluate(
+            policy, lambda cfg=cfg: make_carracing(**cfg), seeds, progress=progress
+        )
+    allr = out["static"]["returns"] + out["randomized"]["returns"]
+    out["returns"] = allr
+    out["mean"] = float(np.mean(allr))
+    out["std"] = float(np.std(allr))
+    return out

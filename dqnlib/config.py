@@ -1,0 +1,164 @@
+"""Hyperparameters: one frozen, validated dataclass and the four named method presets.
+
+>>> cfg = preset("double_dueling", lr=3e-4)
+>>> cfg.double, cfg.dueling, cfg.lr
+(True, True, 0.0003)
+>>> DQNConfig(gamma=1.5)
+Traceback (most recent call last):
+    ...
+ValueError: gamma=1.5 is out of range: must be in [0, 1]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+LOSSES = ("huber", "mse")
+
+# (out_channels, kernel, stride) per conv layer: the Nature-DQN trunk (Mnih et al., 2015).
+NATURE_CONV: tuple[tuple[int, int, int], ...] = ((32, 8, 4), (64, 4, 2), (64, 3, 1))
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Every hyperparameter of a DQN-family agent. Frozen, so a run's config cannot drift."""
+
+    gamma: float = 0.99
+    """Discount factor in eq. 3-5, in [0, 1]."""
+    lr: float = 1e-4
+    """Adam learning rate, > 0."""
+    batch_size: int = 32
+    """Transitions per gradient step (N_b in the brief), >= 1."""
+    buffer_size: int = 100_000
+    """Replay capacity in transitions, >= batch_size."""
+    learning_starts: int = 1_000
+    """Transitions in replay before the first update, >= batch_size."""
+    train_every: int = 4
+    """Agent steps between gradient updates, >= 1."""
+    gradient_steps: int = 1
+    """Gradient steps per update, >= 1."""
+    target_update: int = 1_000
+    """Agent steps between target-network syncs, >= 1."""
+    tau: float = 1.0
+    """Sync weight: 1.0 hard copy; < 1 Polyak: theta' <- tau*theta + (1-tau)*theta'."""
+    eps_start: float = 1.0
+    """Initial epsilon of epsilon-greedy exploration, in [0, 1]."""
+    eps_end: float = 0.05
+    """Final epsilon, in [0, eps_start]."""
+    eps_decay_steps: int = 50_000
+    """Agent steps of the linear decay from eps_start to eps_end, >= 0 (0: eps_end at once)."""
+    loss: str = "huber"
+    """TD loss: 'huber' (smooth L1, delta 1) or 'mse' (eq. 4 as written)."""
+    grad_clip: float | None = 10.0
+    """Max global gradient norm, or None for no clipping."""
+    seed: int = 0
+    """Seed of torch, the agent's exploration RNG, replay sampling and training episodes."""
+    double: bool = False
+    """Double DQN target (eq. 5) instead of DQN's max (eq. 4)."""
+    dueling: bool = False
+    """Dueling head (eq. 7) instead of a plain Q head."""
+    conv: tuple[tuple[int, int, int], ...] = NATURE_CONV
+    """Conv trunk for image observations: (out_channels, kernel, stride) per layer."""
+    hidden: tuple[int, ...] = (512,)
+    """Hidden layer sizes of the MLP head (images) or of the whole MLP (vectors)."""
+    extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
+    """Free-form notes saved with the run (not used by the agent)."""
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> ValueError:
+            return ValueError(f"{name}={getattr(self, name)!r} is out of range: {why}")
+
+        for name in ("gamma", "eps_start", "eps_end"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
+                raise bad(name, "must be in [0, 1]")
+        if not (isinstance(self.lr, int | float) and math.isfinite(self.lr) and self.lr > 0):
+            raise bad("lr", "must be a finite number > 0")
+        if not (0.0 < self.tau <= 1.0):
+            raise bad("tau", "must be in (0, 1]")
+        for name in ("batch_size", "train_every", "gradient_steps", "target_update"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise bad(name, "must be an integer >= 1")
+        for name in ("learning_starts", "eps_decay_steps"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+                raise bad(name, "must be an integer >= 0")
+        if self.buffer_size < self.batch_size:
+            raise bad("buffer_size", f"must be >= batch_size ({self.batch_size})")
+        if self.learning_starts < self.batch_size:
+            raise bad("learning_starts", f"must be >= batch_size ({self.batch_size})")
+        if self.eps_end > self.eps_start:
+            raise bad("eps_end", f"must be <= eps_start ({self.eps_start})")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss={self.loss!r} is not allowed: choose one of {list(LOSSES)}")
+        if self.grad_clip is not None and not self.grad_clip > 0:
+            raise bad("grad_clip", "must be > 0 or None")
+        # JSON gives lists back: normalise to tuples so a loaded config equals the saved one.
+        conv = tuple(tuple(int(x) for x in layer) for layer in self.conv)
+        if any(len(layer) != 3 or min(layer) < 1 for layer in conv):
+            raise bad("conv", "each layer must be (out_channels, kernel, stride), all >= 1")
+        hidden = tuple(int(h) for h in self.hidden)
+        if any(h < 1 for h in hidden):
+            raise bad("hidden", "layer sizes must be >= 1")
+        object.__setattr__(self, "conv", conv)
+        object.__setattr__(self, "hidden", hidden)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict of every field."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DQNConfig:
+        """Inverse of :meth:`to_dict`; unknown keys are an error that names them."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown DQNConfig field(s) {unknown}; valid: {sorted(names)}")
+        return cls(**d)
+
+    def replace(self, **changes: Any) -> DQNConfig:
+        """A copy with some fields changed (validated again)."""
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - names)
+        if unknown:
+            raise ValueError(f"unknown DQNConfig field(s) {unknown}; valid: {sorted(names)}")
+        return dataclasses.replace(self, **changes)
+
+
+PRESETS: dict[str, dict[str, bool]] = {
+    "dqn": {"double": False, "dueling": False},
+    "double": {"double": True, "dueling": False},
+    "dueling": {"double": False, "dueling": True},
+    "double_dueling": {"double": True, "dueling": True},
+}
+
+
+def preset(name: str, **overrides: Any) -> DQNConfig:
+    """The config of a named method, with optional field overrides.
+
+    >>> preset("dueling").dueling
+    True
+    >>> preset("rainbow")
+    Traceback (most recent call last):
+        ...
+    ValueError: unknown method 'rainbow'; valid: ['dqn', 'double', 'dueling', 'double_dueling']
+    """
+    if name not in PRESETS:
+        raise ValueError(f"unknown method {name!r}; valid: {list(PRESETS)}")
+    return DQNConfig().replace(**{**PRESETS[name], **overrides})
+
+
+def method_name(cfg: DQNConfig) -> str:
+    """The preset name matching a config's double/dueling flags.
+
+    >>> method_name(DQNConfig(double=True, dueling=True))
+    'double_dueling'
+    """
+    for name, flags in PRESETS.items():
+        if flags == {"double": cfg.double, "dueling": cfg.dueling}:
+            return name
+    raise AssertionError("unreachable")

@@ -1,0 +1,179 @@
+"""Q-networks: an MLP helper, a dueling head (eq. 7), a conv Q-net for frame stacks, an MLP Q-net.
+
+>>> import torch
+>>> net = MLPQNet(obs_dim=3, n_actions=4, hidden=(16,), dueling=True)
+>>> net(torch.zeros(2, 3)).shape
+torch.Size([2, 4])
+>>> conv = ConvQNet((4, 84, 84), n_actions=5)
+>>> conv(torch.zeros(1, 4, 84, 84, dtype=torch.uint8)).shape
+torch.Size([1, 5])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+
+def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+    """Linear layers of the given sizes with ``activation`` between them (none after the last).
+
+    >>> mlp([3, 8, 2])
+    Sequential(
+      (0): Linear(in_features=3, out_features=8, bias=True)
+      (1): ReLU()
+      (2): Linear(in_features=8, out_features=2, bias=True)
+    )
+    """
+    if len(sizes) < 2:
+        raise ValueError(f"mlp needs at least input and output sizes, got {list(sizes)}")
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(activation())
+    return nn.Sequential(*layers)
+
+
+class DuelingHead(nn.Module):
+    """Q(s,a) = V(s) + A(s,a) - mean_a' A(s,a')  (eq. 7): value and advantage streams.
+
+    The mean is over actions only (dim 1), per sample; averaging over the batch too is a known bug.
+    """
+
+    def __init__(self, in_features: int, n_actions: int, hidden: Sequence[int] = ()):
+        super().__init__()
+        self.value = mlp([in_features, *hidden, 1])
+        self.advantage = mlp([in_features, *hidden, n_actions])
+
+    def combine(self, value: torch.Tensor, advantage: torch.Tensor) -> torch.Tensor:
+        """Eq. 7 on given streams: value (B, 1), advantage (B, A) -> Q (B, A)."""
+        return value + advantage - advantage.mean(dim=1, keepdim=True)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.combine(self.value(features), self.advantage(features))
+
+
+def _head(in_features: int, n_actions: int, hidden: Sequence[int], dueling: bool) -> nn.Module:
+    if dueling:
+        return DuelingHead(in_features, n_actions, hidden)
+    return mlp([in_features, *hidden, n_actions])
+
+
+class MLPQNet(nn.Module):
+    """Q-net for vector observations: an MLP trunk-and-head, plain or dueling.
+
+    With ``dueling`` the hidden layers are split into the two streams (as in Wang et al., 2016).
+    """
+
+    def __init__(
+        self, obs_dim: int, n_actions: int, hidden: Sequence[int] = (64, 64), dueling: bool = False
+    ):
+        super().__init__()
+        self.head = _head(obs_dim, n_actions, hidden, dueling)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.head(obs.float().flatten(1))
+
+
+class ConvQNet(nn.Module):
+    """Q-net for stacked images: conv trunk (configurable) -> flatten -> MLP or dueling head.
+
+    Accepts ``(C, H, W)`` observations (e.g. a grayscale frame stack) or ``(S, H, W, 3)`` stacks of
+    RGB frames, which are folded to ``3S`` channels. uint8 pixels are scaled to [0, 1] inside the
+    net, so replay can keep 1 byte per pixel.
+    """
+
+    def __init__(
+        self,
+        obs_shape: Sequence[int],
+        n_actions: int,
+        conv: Sequence[Sequence[int]] = ((32, 8, 4), (64, 4, 2), (64, 3, 1)),
+        hidden: Sequence[int] = (512,),
+        dueling: bool = False,
+    ):
+        super().__init__()
+        obs_shape = tuple(obs_shape)
+        if len(obs_shape) == 3:
+            channels, height, width = obs_shape
+        elif len(obs_shape) == 4:
+            stack, height, width, rgb = obs_shape
+            channels = stack * rgb
+        else:
+            raise ValueError(f"ConvQNet needs (C,H,W) or (S,H,W,C) observations, got {obs_shape}")
+        self.obs_shape = obs_shape
+        layers: list[nn.Module] = []
+        c_in = channels
+        for c_out, kernel, stride in conv:
+            layers += [nn.Conv2d(c_in, c_out, kernel, stride), nn.ReLU()]
+            c_in = c_out
+        layers.append(nn.Flatten())
+        self.trunk = nn.Sequential(*layers)
+        with torch.no_grad():
+            n_features = self.trunk(torch.zeros(1, channels, height, width)).shape[1]
+        self.n_features = n_features
+        self.head = _head(n_features, n_actions, hidden, dueling)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if obs.dtype == torch.uint8:
+            obs = obs.float().div_(255.0)  # easy to miss: replay stores bytes, the net sees [0, 1]
+        if obs.dim() == 5:  # (B, S, H, W, 3) -> (B, 3S, H, W)
+            b, s, h, w, c = obs.shape
+            obs = obs.permute(0, 1, 4, 2, 3).reshape(b, s * c, h, w)
+        return self.head(self.trunk(obs))
+
+
+def build_qnet(
+    obs_shape: Sequence[int],
+    n_actions: int,
+    conv: Sequence[Sequence[int]],
+    hidden: Sequence[int],
+    dueling: bool,
+) -> nn.Module:
+    """A ConvQNet for image-shaped observations (2+ dims), an MLPQNet for vectors.
+
+    >>> type(build_qnet((3,), 2, (), (8,), False)).__name__
+    'MLPQNet'
+    """
+    obs_shape = tuple(obs_shape)
+    if len(obs_shape) >= 3:
+        return ConvQNet(obs_shape, n_actions, conv, hidden, dueling)
+    dim = 1
+    for d in obs_shape:
+        dim *= d
+    return MLPQNet(dim, n_actions, hidden, dueling)
+
+
+def layer_table(net: nn.Module, obs_shape: Sequence[int]) -> list[dict[str, object]]:
+    """One row per leaf layer: name, type, output shape and parameter count (for notebooks/report).
+
+    >>> rows = layer_table(MLPQNet(3, 2, hidden=(4,)), (3,))
+    >>> [(r["layer"], r["output"], r["params"]) for r in rows]
+    [('head.0', (1, 4), 16), ('head.1', (1, 4), 0), ('head.2', (1, 2), 10)]
+    """
+    rows: list[dict[str, object]] = []
+    hooks = []
+    for name, module in net.named_modules():
+        if len(list(module.children())) == 0:
+
+            def hook(mod, _inp, out, name=name):
+                rows.append(
+                    {
+                        "layer": name,
+                        "type": type(mod).__name__,
+                        "output": tuple(out.shape),
+                        "params": sum(p.numel() for p in mod.parameters()),
+                    }
+                )
+
+            hooks.append(module.register_forward_hook(hook))
+    try:
+        with torch.no_grad():
+            device = next(net.parameters()).device
+            net(torch.zeros(1, *obs_shape, device=device))
+    finally:
+        for h in hooks:
+            h.remove()
+    return rows

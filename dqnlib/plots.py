@@ -1,0 +1,106 @@
+"""Figures drawn from run directories: learning curves and evaluation bars.
+
+Uses matplotlib's non-interactive Agg backend when no backend was chosen, so it works headless.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+if matplotlib.get_backend().lower() not in ("agg",) and not matplotlib.is_interactive():
+    try:  # notebooks keep their inline backend; scripts and CI get Agg
+        import IPython
+
+        if IPython.get_ipython() is None:
+            matplotlib.use("Agg")
+    except ImportError:
+        matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .runs import load_json, read_episodes, rolling_mean  # noqa: E402
+
+
+def learning_curves(
+    runs: Mapping[str, str | Path],
+    window: int = 20,
+    x: str = "frames",
+    goal: float | None = 200.0,
+    ax: plt.Axes | None = None,
+    raw: bool = True,
+) -> plt.Axes:
+    """Return per episode (faint) and its ``window``-episode rolling mean, for each labelled run.
+
+    Args:
+        runs: label -> run directory (each with episodes.csv).
+        window: rolling-mean window (the brief's 20).
+        x: 'frames', 'steps' or 'episode' on the x axis.
+        goal: draw a horizontal line here (the brief's 200), or None.
+        ax: axes to draw into (a new figure if None).
+        raw: also draw the per-episode returns.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4))
+    for label, run in runs.items():
+        eps = read_episodes(run)
+        if not eps:
+            continue
+        xs = np.array([e[x] for e in eps])
+        ys = np.array([e["return"] for e in eps])
+        (line,) = ax.plot(xs, rolling_mean(ys, window), label=f"{label} ({window}-ep mean)")
+        if raw:
+            ax.plot(xs, ys, color=line.get_color(), alpha=0.2, linewidth=0.8)
+    if goal is not None:
+        ax.axhline(goal, color="k", linestyle="--", linewidth=1, label=f"goal {goal:g}")
+    ax.set_xlabel({"frames": "env frames", "steps": "agent steps", "episode": "episode"}[x])
+    ax.set_ylabel("training episode return")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return ax
+
+
+def eval_bars(
+    evals: Mapping[str, str | Path | dict],
+    kinds: Sequence[str] = ("static", "randomized"),
+    ax: plt.Axes | None = None,
+) -> plt.Axes:
+    """Per-scenario returns of each run's ``eval.json`` (CarRacing protocol), grouped by kind."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 3.5))
+    labels = list(evals)
+    width = 0.8 / max(1, len(labels))
+    for i, label in enumerate(labels):
+        ev = evals[label]
+        ev = (
+            ev
+            if isinstance(ev, dict)
+            else load_json(Path(ev) / "eval.json" if Path(ev).is_dir() else ev)
+        )
+        rets = [r for k in kinds for r in ev[k]["returns"]]
+        pos = np.arange(len(rets)) + i * width
+        ax.bar(pos, rets, width=width, label=f"{label} (mean {np.mean(rets):.0f})")
+    n = len(rets)
+    ticks = [f"{k[0].upper()}{j + 1}" for k in kinds for j in range(n // len(kinds))]
+    ax.set_xticks(np.arange(n) + 0.4 - width / 2, ticks)
+    ax.set_ylabel("episode return")
+    ax.set_xlabel("scenario (S = static colours, R = random colours)")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def save(fig_or_ax, path: str | Path, dpi: int = 120) -> Path:
+    """Save a figure (or an axes' figure) to ``path``, creating the folder."""
+    fig = (
+        fig_or_ax.figure
+        if hasattr(fig_or_ax, "figure") and not hasattr(fig_or_ax, "savefig")
+        else fig_or_ax
+    )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    return path

@@ -1,0 +1,294 @@
+"""A run on disk: atomic writes, the checkpoint, the shippable policy file, the episode log.
+
+Run directory layout (every file written atomically: a temp file, then ``os.replace``)::
+
+    config.json     every hyperparameter and env setting, package versions, the seed
+    episodes.csv    one row per finished training episode (see EPISODE_FIELDS)
+    checkpoint.pt   online + target weights, optimizer, counters, RNG states (to resume)
+    replay.pt       the replay buffer, only when asked for (it can be GBs)
+    model.pt        float16 weights of the best and the final policy + what rebuilds the net
+    eval.json       evaluation results, where an evaluation ran
+
+>>> import tempfile, pathlib
+>>> d = pathlib.Path(tempfile.mkdtemp())
+>>> atomic_write_text(d / "x.txt", "hello")
+>>> (d / "x.txt").read_text()
+'hello'
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import pickle
+import platform
+import tempfile
+import zipfile
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .config import DQNConfig
+from .networks import build_qnet
+
+EPISODE_FIELDS = (
+    "episode",
+    "steps",
+    "frames",
+    "return",
+    "length",
+    "epsilon",
+    "wall_time",
+    "mean_loss",
+    "early_stop",
+)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint or model file that cannot be used: missing, corrupt, unsafe or mismatched."""
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that a crash leaves either the old or the new file, whole."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; a run's files are meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
+    """``torch.save`` through :func:`atomic_write_bytes`."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def save_json(path: str | os.PathLike, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def load_json(path: str | os.PathLike) -> Any:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist")
+    return json.loads(path.read_text())
+
+
+def safe_load(path: str | os.PathLike, map_location: Any = "cpu") -> Any:
+    """``torch.load(weights_only=True)``: tensors and plain containers only, never code.
+
+    Raises:
+        CheckpointError: naming the file, if it is missing, corrupt or holds anything but data.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such file")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise CheckpointError(
+            f"{path}: refused to load: it holds objects other than tensors and plain data "
+            f"(weights_only=True). Detail: {str(e).splitlines()[0]}"
+        ) from e
+    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError) as e:
+        raise CheckpointError(f"{path}: corrupt or not a torch file ({e})") from e
+
+
+def to_torch_tree(obj: Any) -> Any:
+    """numpy arrays -> tensors, recursively (weights_only loading accepts tensors, not arrays)."""
+    if isinstance(obj, np.ndarray):
+        return {"__ndarray__": torch.from_numpy(np.ascontiguousarray(obj))}
+    if isinstance(obj, dict):
+        return {k: to_torch_tree(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(to_torch_tree(v) for v in obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def from_torch_tree(obj: Any) -> Any:
+    """Inverse of :func:`to_torch_tree`."""
+    if isinstance(obj, dict):
+        if set(obj) == {"__ndarray__"}:
+            return obj["__ndarray__"].numpy()
+        return {k: from_torch_tree(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(from_torch_tree(v) for v in obj)
+    return obj
+
+
+def load_into(module: torch.nn.Module, state: dict, path: str | os.PathLike) -> None:
+    """``module.load_state_dict`` with a clear error naming the file and the shape mismatch."""
+    try:
+        module.load_state_dict(state)
+    except RuntimeError as e:
+        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+        raise CheckpointError(
+            f"{path}: weights do not fit this network ({'; '.join(lines[1:4]) or lines[0]})"
+        ) from e
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the packages a run depends on."""
+    out = {"python": platform.python_version()}
+    for name in ("torch", "gymnasium", "numpy", "pymunk", "cv2"):
+        try:
+            mod = __import__(name)
+            out[name] = str(getattr(mod, "__version__", "?"))
+        except ImportError:
+            pass
+    return out
+
+
+# --- episode log -------------------------------------------------------------------------------
+
+
+def append_episodes(path: str | os.PathLike, rows: Iterable[dict[str, Any]]) -> None:
+    """Append rows to ``episodes.csv`` (header written on creation) and flush to disk."""
+    path = Path(path)
+    new = not path.exists() or path.stat().st_size == 0
+    with open(path, "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=EPISODE_FIELDS)
+        if new:
+            w.writeheader()
+        for row in rows:
+            w.writerow({k: row.get(k, "") for k in EPISODE_FIELDS})
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def read_episodes(path: str | os.PathLike) -> list[dict[str, float]]:
+    """Rows of an ``episodes.csv`` (or of ``<run_dir>/episodes.csv``) as dicts of numbers."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "episodes.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist")
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [
+        {k: float(v) if v not in ("", None) else float("nan") for k, v in r.items()} for r in rows
+    ]
+
+
+def truncate_episodes(path: str | os.PathLike, n: int) -> None:
+    """Keep the first ``n`` episodes (rows written after the checkpoint are redone on resume)."""
+    path = Path(path)
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=EPISODE_FIELDS, lineterminator="\r\n")
+    w.writeheader()
+    w.writerows(rows[:n])
+    atomic_write_text(path, buf.getvalue())
+
+
+def rolling_mean(values: list[float] | np.ndarray, window: int = 20) -> np.ndarray:
+    """Mean of the last ``window`` values at each index (fewer at the start).
+
+    >>> rolling_mean([1, 2, 3, 4], window=2).tolist()
+    [1.0, 1.5, 2.5, 3.5]
+    """
+    v = np.asarray(values, dtype=np.float64)
+    c = np.concatenate([[0.0], np.cumsum(v)])
+    idx = np.arange(1, len(v) + 1)
+    lo = np.maximum(0, idx - window)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+# --- the shippable policy ----------------------------------------------------------------------
+
+
+def half_state(module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """A CPU float16 copy of a module's weights (small enough to commit)."""
+    return {k: v.detach().to("cpu", torch.float16).clone() for k, v in module.state_dict().items()}
+
+
+def save_model(
+    path: str | os.PathLike,
+    obs_shape: tuple[int, ...],
+    n_actions: int,
+    config: DQNConfig,
+    weights: dict[str, dict[str, torch.Tensor]],
+) -> None:
+    """Write ``model.pt``: float16 policies by name (e.g. 'best', 'final') and the net's spec."""
+    atomic_torch_save(
+        {
+            "obs_shape": list(obs_shape),
+            "n_actions": int(n_actions),
+            "config": json.dumps(config.to_dict()),
+            "weights": weights,
+        },
+        path,
+    )
+
+
+class GreedyPolicy:
+    """A Q-net that acts greedily (eq. 1), with optional epsilon for evaluation noise."""
+
+    def __init__(self, net: torch.nn.Module, n_actions: int, device: torch.device | str = "cpu"):
+        self.net = net.eval()
+        self.n_actions = n_actions
+        self.device = torch.device(device)
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        x = torch.as_tensor(np.asarray(obs), device=self.device).unsqueeze(0)
+        return self.net(x)[0].float().cpu().numpy()
+
+    def act(self, obs: np.ndarray, epsilon: float = 0.0, rng: np.random.Generator | None = None):
+        if epsilon > 0.0:
+            rng = rng if rng is not None else np.random.default_rng()
+            if rng.random() < epsilon:
+                return int(rng.integers(self.n_actions))
+        return int(np.argmax(self.q_values(obs)))
+
+    __call__ = act
+
+
+def load_policy(
+    path: str | os.PathLike, which: str = "best", device: torch.device | str | None = None
+) -> GreedyPolicy:
+    """Rebuild a policy from ``model.pt`` (or a run directory holding one).
+
+    Args:
+        path: a ``model.pt`` file or its run directory.
+        which: 'best' (highest rolling mean during training) or 'final'.
+        device: where to run it; default CUDA when present.
+    """
+    from .agent import default_device
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "model.pt"
+    blob = safe_load(path)
+    if which not in blob["weights"]:
+        raise CheckpointError(f"{path}: no policy {which!r}; it holds {sorted(blob['weights'])}")
+    cfg = DQNConfig.from_dict(json.loads(blob["config"]))
+    dev = torch.device(device) if device is not None else default_device()
+    net = build_qnet(tuple(blob["obs_shape"]), blob["n_actions"], cfg.conv, cfg.hidden, cfg.dueling)
+    state = {k: v.float() for k, v in blob["weights"][which].items()}
+    load_into(net, state, path)
+    return GreedyPolicy(net.to(dev), blob["n_actions"], dev)

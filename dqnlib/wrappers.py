@@ -1,0 +1,121 @@
+"""Small Gymnasium wrappers that are ours: action repeat with a frame count, a named discrete
+action set over a Box action space, a training-only early stop, and a fixed-seed reset.
+
+Frame stacking, grayscale and resize use Gymnasium's own ``FrameStackObservation``,
+``GrayscaleObservation`` and ``ResizeObservation``.
+
+>>> import gymnasium as gym
+>>> env = ActionRepeat(gym.make("CartPole-v1"), 3)
+>>> _ = env.reset(seed=0)
+>>> _, reward, _, _, info = env.step(0)
+>>> reward, info["frames"]
+(3.0, 3)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+class ActionRepeat(gym.Wrapper):
+    """Repeat each action ``repeats`` times, summing rewards; stop early on termination/truncation.
+
+    Like Gymnasium 1.3's ``RepeatAction`` (which our ``gymnasium>=1.1`` floor may lack), and it
+    also reports the env frames actually executed as ``info["frames"]``, so logs count frames.
+    """
+
+    def __init__(self, env: gym.Env, repeats: int):
+        if not (isinstance(repeats, int | np.integer) and repeats >= 1):
+            raise ValueError(f"action_repeat={repeats!r} is not allowed: must be an integer >= 1")
+        super().__init__(env)
+        self.repeats = int(repeats)
+
+    def step(self, action):
+        total = 0.0
+        frames = 0
+        for _ in range(self.repeats):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            frames += 1
+            if terminated or truncated:
+                break
+        info = dict(info)
+        info["frames"] = frames
+        return obs, total, terminated, truncated, info
+
+
+class DiscreteActionSet(gym.ActionWrapper):
+    """Expose a list of continuous actions as ``Discrete(len(actions))``.
+
+    >>> env = gym.make("MountainCarContinuous-v0")
+    >>> env = DiscreteActionSet(env, [[-1.0], [0.0], [1.0]])
+    >>> env.action_space, env.action(2)
+    (Discrete(3), array([1.], dtype=float32))
+    """
+
+    def __init__(self, env: gym.Env, actions: Sequence[Sequence[float]]):
+        super().__init__(env)
+        space = env.action_space
+        if not isinstance(space, gym.spaces.Box):
+            raise TypeError(f"DiscreteActionSet needs a Box action space, got {space}")
+        table = np.asarray(actions, dtype=space.dtype)
+        if table.ndim != 2 or table.shape[0] == 0 or table.shape[1:] != space.shape:
+            raise ValueError(
+                f"actions must be a non-empty list of vectors of shape {space.shape}, "
+                f"got array of shape {table.shape}"
+            )
+        if np.any(table < space.low) or np.any(table > space.high):
+            raise ValueError(f"actions outside the bounds [{space.low}, {space.high}]: {table}")
+        self.table = table
+        self.action_space = gym.spaces.Discrete(len(table))
+
+    def action(self, action: int) -> np.ndarray:
+        return self.table[int(action)]
+
+
+class NegativeRewardTermination(gym.Wrapper):
+    """Training-only early stop: truncate after ``patience`` consecutive steps with reward < 0.
+
+    The first ``grace`` steps of an episode never count (CarRacing's camera zooms in first). It
+    truncates rather than terminates: the car is not in a terminal state, so targets still
+    bootstrap. Sets ``info["early_stop"] = True`` when it fires. Never use it at evaluation.
+    """
+
+    def __init__(self, env: gym.Env, patience: int, grace: int = 0):
+        if not (isinstance(patience, int) and patience >= 1):
+            raise ValueError(f"early_stop_patience={patience!r} must be an integer >= 1")
+        super().__init__(env)
+        self.patience = patience
+        self.grace = grace
+        self._t = 0
+        self._bad = 0
+
+    def reset(self, **kwargs):
+        self._t = 0
+        self._bad = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._t += 1
+        self._bad = self._bad + 1 if (reward < 0 and self._t > self.grace) else 0
+        if self._bad >= self.patience and not (terminated or truncated):
+            truncated = True
+            info = dict(info)
+            info["early_stop"] = True
+        return obs, reward, terminated, truncated, info
+
+
+class FixedSeedReset(gym.Wrapper):
+    """Every reset uses one seed: the same CarRacing track each episode (the brief's easy case)."""
+
+    def __init__(self, env: gym.Env, seed: int):
+        super().__init__(env)
+        self.fixed_seed = int(seed)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        return self.env.reset(seed=self.fixed_seed, options=options)
