@@ -104,3 +104,75 @@ def save(fig_or_ax, path: str | Path, dpi: int = 120) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     return path
+
+
+def network_diagram(
+    net, obs_shape: Sequence[int], title: str = "", ax: plt.Axes | None = None
+) -> plt.Axes:
+    """A block diagram of a Q-net: one box per layer with its output shape, left to right.
+
+    Conv and linear layers are boxes (height grows with the layer's width); ReLU and Flatten are
+    folded into the arrows. A dueling head is drawn as two branches (V and A) that join in eq. 7.
+    """
+    from .networks import DuelingHead, layer_table
+
+    rows = layer_table(net, obs_shape)
+    dueling = any(isinstance(m, DuelingHead) for m in net.modules())
+    if ax is None:
+        _, ax = plt.subplots(figsize=(10, 3.2))
+    ax.set_axis_off()
+
+    def box(x, y, w, h, text, color):
+        ax.add_patch(plt.Rectangle((x, y - h / 2), w, h, facecolor=color, edgecolor="k", lw=0.8))
+        ax.text(x + w / 2, y, text, ha="center", va="center", fontsize=7)
+
+    def arrow(x0, y0, x1, y1):
+        ax.annotate("", (x1, y1), (x0, y0), arrowprops={"arrowstyle": "->", "lw": 0.8})
+
+    x = 0.0
+    box(x, 0, 1.0, 1.6, "input\n" + "x".join(map(str, obs_shape)), "#dddddd")
+    x += 1.0
+    trunk = [r for r in rows if r["type"] in ("Conv2d",)]
+    head = [r for r in rows if r["type"] == "Linear"]
+    for r in trunk:
+        arrow(x, 0, x + 0.3, 0)
+        x += 0.3
+        c, h, w = r["output"][1:]
+        box(x, 0, 1.1, 1.2, f"conv {c}\n{h}x{w}\n{r['params']:,} p", "#9ecae1")
+        x += 1.1
+    if dueling:
+        v_rows = [r for r in head if ".value." in r["layer"]]
+        a_rows = [r for r in head if ".advantage." in r["layer"]]
+        x_split = x
+        for y, branch, name, color in (
+            (0.9, v_rows, "V", "#a1d99b"),
+            (-0.9, a_rows, "A", "#fdae6b"),
+        ):
+            xb = x_split
+            for i, r in enumerate(branch):
+                arrow(xb, 0 if i == 0 else y, xb + 0.3, y)
+                xb += 0.3
+                label = (
+                    f"{name}: fc {r['output'][1]}"
+                    if i == len(branch) - 1
+                    else f"fc {r['output'][1]}"
+                )
+                box(xb, y, 1.0, 0.6, f"{label}\n{r['params']:,} p", color)
+                xb += 1.0
+        x = xb
+        arrow(x, 0.9, x + 0.4, 0.1)
+        arrow(x, -0.9, x + 0.4, -0.1)
+        x += 0.4
+        box(x, 0, 1.3, 0.8, "Q = V + A\n- mean_a A  (eq. 7)", "#fcbba1")
+        x += 1.3
+    else:
+        for r in head:
+            arrow(x, 0, x + 0.3, 0)
+            x += 0.3
+            box(x, 0, 1.0, 0.9, f"fc {r['output'][1]}\n{r['params']:,} p", "#a1d99b")
+            x += 1.0
+    total = sum(r["params"] for r in rows)
+    ax.set_xlim(-0.2, x + 0.2)
+    ax.set_ylim(-1.5, 1.5)
+    ax.set_title(f"{title}  ({total:,} parameters)".strip(), fontsize=9)
+    return ax
