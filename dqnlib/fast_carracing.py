@@ -20,19 +20,36 @@ the inputs to pygame are computed:
   evaluated on the whole array at once; the surviving polygons are drawn with the
   same ``gfxdraw.aapolygon`` + ``gfxdraw.filled_polygon`` calls, in the same order,
   with the same float coordinates and the same colour objects;
+* draw calls that provably change no visible pixel are left out: polygons lying
+  entirely outside the window (the stock margin is ~380 px, so about half of the
+  culled-in polygons are off screen), and polygons lying entirely in the canvas rows
+  that the opaque indicator panel paints over after the flip;
+* when the playfield square contains the whole window (always, except during the
+  first-second zoom-in and near the playfield edge), its aapolygon touches no pixel
+  and its filled_polygon sets every pixel to one value, so it is replaced by a
+  ``Surface.fill`` with exactly that value (found by letting gfxdraw draw it once on
+  a scratch surface of the same format);
+* the 1000x800 canvas and the flipped surface are reused across frames instead of
+  being allocated each frame; the vertical flip is a numpy copy between them (rows
+  that end up under the indicator panel are skipped);
 * the score font is loaded once per env and the rendered score text is cached by
   its string (it changes only every few frames).
 
-Everything else (car drawing, indicators, flip, ``smoothscale``, the
-``surfarray`` conversion, physics, rewards) is the stock code. The observations
-are byte-identical to stock ``CarRacing`` (see ``tests/test_fast_carracing.py``).
+Everything else (car drawing, indicators, ``smoothscale``, the ``surfarray``
+conversion, physics, rewards) is the stock code. The observations are byte-identical
+to stock ``CarRacing`` (see ``tests/test_fast_carracing.py``); so are the
+``render_mode="rgb_array"`` frames. ``"human"`` mode runs the stock ``_render`` (with
+the vectorised road drawing).
 
 Because this relies on the internals of the installed Gymnasium, a guard compares
 a sha256 of the source of the stock methods this module reimplements or depends
-on with the hash it was written against, and checks at runtime that the numpy
-rotation matches pygame's bit for bit. If either check fails,
-:func:`make_car_racing_env` warns and returns the stock env instead (and a directly
-constructed :class:`FastCarRacing` warns and renders with the stock code).
+on with the hash it was written against and checks at runtime that the numpy
+rotation matches pygame's bit for bit (it also measures, by drawing it, how many
+bottom rows the indicator panel covers). If a check fails, :func:`make_car_racing_env`
+warns and returns the stock env instead (and a directly constructed
+:class:`FastCarRacing` warns and renders with the stock code). The tests compare
+against the stock env directly, so a pygame upgrade that changed rasterisation
+would show up there.
 
 Only the module imports gymnasium, numpy, pygame (via gymnasium) and the stdlib.
 
@@ -68,12 +85,20 @@ __all__ = [
     "GUARDED_METHODS",
 ]
 
-#: Stock ``CarRacing`` methods whose source this module reimplements or relies on
-#: (``reset``/``_create_track`` build ``road_poly``, which is cached per episode).
-GUARDED_METHODS = ("_render", "_render_road", "_draw_colored_polygon", "reset", "_create_track")
+#: Stock ``CarRacing`` methods whose source this module reimplements or relies on:
+#: ``reset``/``_create_track`` build ``road_poly`` (cached per episode) and
+#: ``_render_indicators`` paints the opaque bottom panel that hides canvas rows.
+GUARDED_METHODS = (
+    "_render",
+    "_render_road",
+    "_draw_colored_polygon",
+    "_render_indicators",
+    "reset",
+    "_create_track",
+)
 
 #: sha256 of the guarded stock sources this module was written against.
-EXPECTED_STOCK_SOURCE_SHA256 = "5d5a2898d785ef7e54065cd721060cacfec3cda0052c30497ff048311421acf0"
+EXPECTED_STOCK_SOURCE_SHA256 = "257d76959cf0cbd8ba1172ab0c238983e1bec2bc88943fc31e0e4576e9930f6a"
 
 #: Gymnasium version the hash was taken from (informational, used in messages).
 WRITTEN_AGAINST_GYMNASIUM = "1.4.0"
@@ -145,7 +170,30 @@ def _rotation_matches_pygame(n: int = 512) -> bool:
     return True
 
 
+def _panel_hidden_rows() -> int:
+    """Number of bottom window rows that the indicator panel overwrites completely.
+
+    Stock ``_render_indicators`` starts by painting an opaque black rectangle over the
+    bottom ``5 * H / 40`` rows of the (flipped) window; whatever the road/car drawing put
+    there is invisible. This draws that exact call on a white scratch surface and counts
+    the bottom rows that came out entirely black.
+    """
+    w, h_px = _WINDOW_W, _WINDOW_H
+    h = h_px / 40.0
+    scratch = pygame.Surface((w, h_px))
+    scratch.fill((255, 255, 255))
+    polygon = [(w, h_px), (w, h_px - 5 * h), (0, h_px - 5 * h), (0, h_px)]
+    pygame.draw.polygon(scratch, color=(0, 0, 0), points=polygon)
+    black = scratch.map_rgb((0, 0, 0))
+    rows = pygame.surfarray.pixels2d(scratch)
+    full = (rows == black).all(axis=0)[::-1]  # per row, bottom row first
+    del rows
+    n = int(np.argmin(full)) if not full.all() else h_px
+    return max(0, min(n, h_px))
+
+
 _STATUS: tuple[bool, str] | None = None
+_HIDDEN_ROWS = 0  # canvas rows [0, _HIDDEN_ROWS) end up under the indicator panel
 
 
 def fast_path_status(*, refresh: bool = False) -> tuple[bool, str]:
@@ -175,9 +223,16 @@ def fast_path_status(*, refresh: bool = False) -> tuple[bool, str]:
     if not _rotation_matches_pygame():
         _STATUS = (False, "numpy rotation does not match pygame.math.Vector2.rotate_rad bitwise")
         return _STATUS
+    global _HIDDEN_ROWS
+    _HIDDEN_ROWS = _panel_hidden_rows()
     _STATUS = (True, "ok")
     return _STATUS
 
+
+_SKIP_MARGIN = 4.0
+_SKIP_X_LO = -_SKIP_MARGIN
+_SKIP_X_HI = _WINDOW_W + _SKIP_MARGIN
+_SKIP_Y_HI = _WINDOW_H + _SKIP_MARGIN
 
 _COVER_MARGIN = 8.0  # pixels; integer truncation in gfxdraw moves vertices by < 1 px
 _COVER_CORNERS = (
@@ -310,11 +365,25 @@ class FastCarRacing(CarRacing):
         ty = translation[1]
         px = (c * X - s * Y) * zoom + tx
         py = (s * X + c * Y) * zoom + ty
+        # Stock culling rule: drawn iff any vertex lies in the window grown by MAX_SHAPE_DIM.
         inside = (_X_LO <= px) & (px <= _X_HI) & (_Y_LO <= py) & (py <= _Y_HI)
         visible = inside.any(axis=1)
         visible[0] = False  # the playfield background (clip=False) is handled below
         idx = np.flatnonzero(visible)
-        polys = np.stack((px[idx], py[idx]), axis=-1).tolist()
+        # Of those, leave out draw calls that provably change no visible pixel: polygons
+        # entirely outside the window, or entirely in the canvas rows that end up under
+        # the opaque indicator panel after the flip (each gfxdraw call only writes pixels
+        # within ~1 px of its integer-truncated vertices; the margin is 4 px).
+        pxv = px[idx]
+        pyv = py[idx]
+        shown = ~(
+            (pxv.max(axis=1) < _SKIP_X_LO)
+            | (pxv.min(axis=1) > _SKIP_X_HI)
+            | (pyv.min(axis=1) > _SKIP_Y_HI)
+            | (pyv.max(axis=1) < _HIDDEN_ROWS - _SKIP_MARGIN)
+        )
+        idx = idx[shown]
+        polys = np.stack((pxv[shown], pyv[shown]), axis=-1).tolist()
 
         surf = self.surf
         aapolygon = gfxdraw.aapolygon
@@ -327,11 +396,12 @@ class FastCarRacing(CarRacing):
         bg_color = self.bg_color
         field = np.stack((px[0], py[0]), axis=-1).tolist()
         fill_value = self._fast_fill_value(bg_color) if _covers_window(field) else None
+        shown_rows = pygame.Rect(0, _HIDDEN_ROWS, _WINDOW_W, _WINDOW_H - _HIDDEN_ROWS)
         if fill_value is not None:
-            surf.fill(fill_value)
+            surf.fill(fill_value, shown_rows)
         else:
             if surf is self._fast_canvas:
-                surf.fill(0)  # the stock code draws onto a fresh (zeroed) Surface
+                surf.fill(0, shown_rows)  # the stock code draws onto a fresh (zeroed) Surface
             aapolygon(surf, field, bg_color)
             filled_polygon(surf, field, bg_color)
 
@@ -377,11 +447,13 @@ class FastCarRacing(CarRacing):
             self.surf, zoom, trans, angle, mode not in ["state_pixels_list", "state_pixels"]
         )
 
-        # Same as pygame.transform.flip(canvas, False, True), into a reused surface.
+        # pygame.transform.flip(canvas, False, True) into a reused surface; the rows that
+        # the indicator panel overwrites next are not copied.
         flipped = self._fast_flipped
         src = pygame.surfarray.pixels2d(canvas)
         dst = pygame.surfarray.pixels2d(flipped)
-        np.copyto(dst, src[:, ::-1])
+        n_shown = _WINDOW_H - _HIDDEN_ROWS
+        np.copyto(dst[:, :n_shown], src[:, ::-1][:, :n_shown])
         del src, dst  # unlock the surfaces
         self.surf = flipped
 
