@@ -50,6 +50,7 @@ def test_notebook_01_executes_with_tiny_budget(tmp_path):
     assert all(n <= 25 for n in ev["static"]["lengths"] + ev["randomized"]["lengths"])
     for name in (
         "carracing_observation.png",
+        "carracing_network.png",
         "carracing_epsilon.png",
         "carracing_learning_curves.png",
         "carracing_eval.png",
