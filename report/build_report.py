@@ -1,0 +1,309 @@
+"""Build the report from committed files: report/report.md (always) and report/report.pdf (when
+the optional `report` extra, markdown + weasyprint, is installed).
+
+Every number in the report is read here from results/ and bench/results/; the prose carries none.
+
+    python report/build_report.py
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from dqnlib.carracing import action_labels  # noqa: E402
+from dqnlib.config import DQNConfig, method_name  # noqa: E402
+from dqnlib.runs import read_episodes, rolling_mean  # noqa: E402
+
+REPORT = ROOT / "report"
+FIG = REPORT / "figures"
+
+
+def load(path: Path):
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def runs_in(part: str) -> list[Path]:
+    base = ROOT / "results" / part
+    return (
+        sorted(p for p in base.glob("*") if (p / "episodes.csv").is_file()) if base.is_dir() else []
+    )
+
+
+def table(header: list[str], rows: list[list[object]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def fig(name: str, caption: str) -> str:
+    if not (FIG / name).is_file():
+        return f"*(figure {name} not generated yet: run the notebooks)*"
+    return f"![{caption}](figures/{name})\n\n*{caption}*"
+
+
+def run_summary(run: Path) -> dict:
+    eps = read_episodes(run)
+    rets = np.array([e["return"] for e in eps])
+    roll = rolling_mean(rets, 20)
+    full = roll[19:] if len(rets) >= 20 else roll[-1:]
+    meta = load(run / "config.json") or {}
+    return {
+        "episodes": len(eps),
+        "frames": int(eps[-1]["frames"]) if eps else 0,
+        "steps": int(eps[-1]["steps"]) if eps else 0,
+        "wall_min": eps[-1]["wall_time"] / 60 if eps else 0.0,
+        "best20": float(full.max()) if len(full) else float("nan"),
+        "last20": float(rets[-20:].mean()) if len(rets) else float("nan"),
+        "early_stops": int(sum(e["early_stop"] for e in eps)),
+        "meta": meta,
+        "eval": load(run / "eval.json"),
+    }
+
+
+def part1() -> str:
+    runs = runs_in("carracing")
+    if not runs:
+        return "No CarRacing run is committed yet.\n"
+    s = {r.name: run_summary(r) for r in runs}
+    rows = []
+    for name, x in s.items():
+        cfg = DQNConfig.from_dict(x["meta"]["dqn"])
+        env = x["meta"]["env"]
+        mode = (
+            "continuous/" + str(env.get("action_set") or "basic5")
+            if env.get("continuous")
+            else "discrete"
+        )
+        ev = x["eval"]
+        ev_txt = f"{ev['mean']:.1f} ± {ev['std']:.1f}" if ev else "not evaluated"
+        rows.append(
+            [
+                name,
+                method_name(cfg),
+                mode,
+                x["episodes"],
+                f"{x['frames']:,}",
+                f"{x['wall_min']:.0f}",
+                f"{x['best20']:.1f}",
+                f"{x['last20']:.1f}",
+                ev_txt,
+            ]
+        )
+    out = [
+        table(
+            [
+                "run",
+                "method",
+                "control",
+                "episodes",
+                "env frames",
+                "wall min",
+                "best 20-ep mean",
+                "last 20-ep mean",
+                "10-scenario mean ± std",
+            ],
+            rows,
+        ),
+        "",
+    ]
+    for name, x in s.items():
+        ev = x["eval"]
+        if not ev:
+            continue
+        out.append(
+            f"**{name}**, per scenario (greedy policy '{ev.get('policy', 'best')}', full "
+            "1000-frame episodes, seeds disjoint from training):\n"
+        )
+        hdr = [f"S{i + 1}" for i in range(len(ev["static"]["returns"]))]
+        hdr += [f"R{i + 1}" for i in range(len(ev["randomized"]["returns"]))]
+        vals = [f"{v:.0f}" for v in ev["static"]["returns"] + ev["randomized"]["returns"]]
+        out.append(table(hdr, [vals]))
+        out.append(
+            f"\nStatic colours: mean {ev['static']['mean']:.1f}; random colours: mean "
+            f"{ev['randomized']['mean']:.1f}.\n"
+        )
+        big = load(ROOT / "results" / "carracing" / name / "eval_50.json")
+        if big:
+            out.append(
+                f"Larger check, {len(big['returns'])} tracks: mean {big['mean']:.1f} ± "
+                f"{big['std']:.1f}.\n"
+            )
+    return "\n".join(out)
+
+
+def hyperparameters(part: str) -> str:
+    runs = runs_in(part)
+    if not runs:
+        return ""
+    metas = {r.name: (load(r / "config.json") or {}) for r in runs}
+    keys = list(DQNConfig().to_dict())
+    keys.remove("extra")
+    rows = [[k] + [json.dumps(m["dqn"].get(k)) for m in metas.values()] for k in keys]
+    env_keys = sorted({k for m in metas.values() for k in m.get("env", {})})
+    rows += [
+        [f"env: {k}"] + [json.dumps(m["env"].get(k)) for m in metas.values()] for k in env_keys
+    ]
+    return table(["hyperparameter", *metas], rows)
+
+
+def part2() -> str:
+    runs = runs_in("robotnav")
+    if not runs:
+        return "No robot-navigation run is committed yet.\n"
+    rows = []
+    for r in runs:
+        x = run_summary(r)
+        ev = x["eval"] or {}
+        held = ev.get("held_out") or ev
+        rates = held.get("rates") if isinstance(held, dict) else None
+        env = x["meta"].get("env", {})
+        cells = [
+            r.name,
+            env.get("scenario"),
+            env.get("mode"),
+            x["episodes"],
+            f"{x['steps']:,}",
+            f"{x['wall_min']:.1f}",
+            f"{x['last20']:.1f}",
+        ]
+        if rates:
+            cells += [f"{100 * rates.get(k, 0):.0f} %" for k in ("success", "collision", "timeout")]
+            cells += [held.get("n", len(held.get("outcomes", [])))]
+        else:
+            cells += ["-", "-", "-", "-"]
+        rows.append(cells)
+    return table(
+        [
+            "run",
+            "scenario",
+            "observation",
+            "episodes",
+            "agent steps",
+            "wall min",
+            "last 20-ep mean",
+            "success",
+            "collision",
+            "timeout",
+            "held-out pairs",
+        ],
+        rows,
+    )
+
+
+def bench() -> str:
+    out = []
+    for f in sorted((ROOT / "bench" / "results").glob("*.json")):
+        out.append(f"- `bench/results/{f.name}`")
+    if not out:
+        return "No benchmark results are committed yet.\n"
+    tables = ROOT / "bench" / "README.md"
+    text = tables.read_text() if tables.is_file() else ""
+    body = text.split("<!-- RESULTS -->", 1)[1].strip() if "<!-- RESULTS -->" in text else ""
+    return (body + "\n\nRaw files:\n" + "\n".join(out)) if body else "\n".join(out)
+
+
+def build() -> str:
+    discrete = ", ".join(f"{i} {a}" for i, a in enumerate(action_labels(False, None)))
+    sections = [
+        "# Deep Q-learning from pixels and for a mobile robot",
+        "*Generated by `report/build_report.py` from the committed runs in `results/` and the "
+        "benchmarks in `bench/results/`. Figures are written by the notebooks.*",
+        "## 1 What was built",
+        "One library, `dqnlib`, serves both parts: a validated hyperparameter dataclass, Q-networks "
+        "(a configurable convolutional net for frame stacks and an MLP for vectors, each with an "
+        "optional dueling head), two replay buffers, the agent with the DQN and Double DQN targets, "
+        "one training loop with checkpoints and resume, and the evaluation protocols. The two "
+        "notebooks import it and never re-implement it. Methods are switched by two flags: "
+        "`double` selects the target of eq. 5 instead of eq. 4, `dueling` the head of eq. 7.",
+        "## 2 Methods and implementation",
+        "**Targets.** For a batch of transitions the target is "
+        "y = r + γ (1 − terminated) · Q(s′, a⋆; θ′), where a⋆ = argmax Q(s′, ·; θ′) for DQN (eq. 4) "
+        "and a⋆ = argmax Q(s′, ·; θ) for Double DQN (eq. 5): the online net chooses, the target net "
+        "scores, which removes the upward bias of maximising over noisy estimates (a unit test "
+        "reproduces the bias on a small MDP). Only true termination stops bootstrapping: a time "
+        "limit or the training-only early stop truncates the episode and the target still "
+        "bootstraps. The loss is Huber (or MSE, eq. 4 as written) on Q(s, a; θ) − y, gradients are "
+        "clipped by global norm, and the target net is copied every `target_update` agent steps "
+        "(or Polyak-averaged).",
+        "**Dueling head.** The features feed two streams, V(s) and A(s, ·); the head returns "
+        "V + A − mean over actions of A (eq. 7), the mean taken per sample over actions only.",
+        "**Replay.** Vectors live in a preallocated ring. For image stacks each 84x84 frame is "
+        "stored once and the stack is rebuilt at sample time, never across an episode boundary, "
+        "reproducing Gymnasium's `FrameStackObservation` exactly (tested); the memory is within "
+        "1.1 × N × 84 × 84 bytes for N transitions.",
+        "**Exploration.** ε-greedy with ε decayed linearly from `eps_start` to `eps_end` over "
+        "`eps_decay_steps` agent steps.",
+        fig("carracing_network.png", "Q-networks used for CarRacing (plain and dueling heads)."),
+        "## 3 Part I: CarRacing from pixels",
+        "### 3.1 Environment and preprocessing",
+        "Gymnasium 1.x ships the brief's CarRacing-v2 as `CarRacing-v3`. `make_carracing` exposes "
+        "the brief's flags: `continuous` (UseContinuousControl), `randomize` (UseRandomize, the "
+        "env's `domain_randomize`), `same_track` (a fixed seed), `frame_stack`, `action_repeat`. "
+        "Frames are converted to grayscale and resized to 84x84 with Gymnasium's wrappers; each "
+        "decision is repeated for `action_repeat` frames with rewards summed. In discrete mode the "
+        f"env's own actions are used ({discrete}); in continuous mode a named discrete set of "
+        "[steer, gas, brake] vectors is mapped onto the Box action space. During training only, "
+        "an episode may be truncated after a run of decisions with negative reward (recorded in "
+        "each run's config); evaluation always plays full 1000-frame episodes. The renderer is a "
+        "vectorised subclass of the stock env whose observations are byte-identical to the stock "
+        "env's (tested step by step); it falls back to the stock env if Gymnasium's code changes.",
+        fig("carracing_observation.png", "A raw frame and the preprocessed stack the agent sees."),
+        fig("carracing_epsilon.png", "The exploration schedule."),
+        "### 3.2 Results",
+        part1(),
+        fig(
+            "carracing_learning_curves.png",
+            "Return per training episode and its 20-episode rolling mean; the dashed line is the "
+            "brief's 200 bar.",
+        ),
+        fig(
+            "carracing_eval.png",
+            "Returns in the 10 evaluation scenarios (S static, R random colours).",
+        ),
+        "### 3.3 Hyperparameters",
+        hyperparameters("carracing"),
+        "## 4 Part II: robot navigation",
+        part2(),
+        fig("robotnav_scenarios.png", "The two scenarios."),
+        fig("robotnav_learning_curves.png", "Learning curves of the robot runs."),
+        fig("robotnav_trajectories.png", "Trajectories from several start/goal pairs."),
+        "### 4.1 Hyperparameters",
+        hyperparameters("robotnav"),
+        "## 5 Benchmarks",
+        bench(),
+    ]
+    return "\n\n".join(sections) + "\n"
+
+
+def main() -> int:
+    md = build()
+    (REPORT / "report.md").write_text(md)
+    print("wrote report/report.md")
+    try:
+        import markdown
+        import weasyprint
+    except ImportError:
+        print("markdown/weasyprint not installed (pip install -e '.[report]'): no PDF")
+        return 0
+    html = markdown.markdown(md, extensions=["tables"])
+    css = (
+        "@page { size: A4; margin: 1.8cm } body { font-family: sans-serif; font-size: 10pt } "
+        "table { border-collapse: collapse; font-size: 8pt } td, th { border: 1px solid #999; "
+        "padding: 2px 4px } img { max-width: 100% }"
+    )
+    doc = weasyprint.HTML(string=f"<style>{css}</style>{html}", base_url=str(REPORT))
+    pdf = doc.render()
+    pdf.write_pdf(REPORT / "report.pdf")
+    print(f"wrote report/report.pdf ({len(pdf.pages)} pages)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
