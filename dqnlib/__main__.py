@@ -69,7 +69,7 @@ def cmd_train(a: argparse.Namespace) -> int:
             print("note: --resume uses the saved config; --set/--env-set/--env are ignored")
     else:
         config = preset(a.method, **parse_sets(a.set, "--set"))
-        env_config = {"name": a.env, **parse_sets(a.env_set, "--env-set")}
+        env_config = {"name": a.env or "carracing", **parse_sets(a.env_set, "--env-set")}
     _set_threads(a.threads)
     _sigterm_as_interrupt()
     env = make_env(env_config)
@@ -152,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--run-dir", required=True, help="where the run's files go")
     t.add_argument(
         "--env",
-        default="carracing",
+        default=None,  # None, not 'carracing', so --resume can tell whether --env was given
         help="'carracing', 'robotnav' or a Gymnasium id such as CartPole-v1 (default carracing)",
     )
     t.add_argument(

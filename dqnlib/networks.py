@@ -132,7 +132,8 @@ def build_qnet(
     hidden: Sequence[int],
     dueling: bool,
 ) -> nn.Module:
-    """A ConvQNet for image-shaped observations (2+ dims), an MLPQNet for vectors.
+    """A ConvQNet for image stacks ((C, H, W) or (S, H, W, 3)), else an MLPQNet on the flattened
+    observation (a 2-D observation is treated as a vector, not as one image).
 
     >>> type(build_qnet((3,), 2, (), (8,), False)).__name__
     'MLPQNet'

@@ -25,7 +25,6 @@ import os
 import pickle
 import platform
 import tempfile
-import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -105,12 +104,27 @@ def safe_load(path: str | os.PathLike, map_location: Any = "cpu") -> Any:
     try:
         return torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as e:
+        detail = _unpickling_detail(str(e))
+        if "Unsupported operand" in detail:  # garbage bytes, not a forbidden object
+            raise CheckpointError(f"{path}: corrupt or not a torch file ({detail})") from e
         raise CheckpointError(
             f"{path}: refused to load: it holds objects other than tensors and plain data "
-            f"(weights_only=True). Detail: {str(e).splitlines()[0]}"
+            f"(weights_only=True). Detail: {detail}"
         ) from e
-    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError) as e:
-        raise CheckpointError(f"{path}: corrupt or not a torch file ({e})") from e
+    except Exception as e:  # random bytes also give IndexError, KeyError, ... from the unpickler
+        raise CheckpointError(
+            f"{path}: corrupt or not a torch file ({type(e).__name__}: {e})"
+        ) from e
+
+
+def _unpickling_detail(message: str) -> str:
+    """The informative part of torch's weights_only error (its first line is boilerplate)."""
+    for line in message.splitlines():
+        i = line.find("Unsupported ")
+        if i >= 0:
+            return line[i:].split(". Please")[0].strip()
+    lines = [ln.strip() for ln in message.splitlines() if ln.strip()]
+    return lines[0] if lines else "unpickling failed"
 
 
 def to_torch_tree(obj: Any) -> Any:

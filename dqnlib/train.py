@@ -7,6 +7,7 @@ resumes. Ctrl-C saves a checkpoint and returns the log so far.
 
 from __future__ import annotations
 
+import json
 import math
 import random
 import time
@@ -173,12 +174,14 @@ def train(
             if not ckpt_path.exists():
                 raise CheckpointError(f"{ckpt_path}: nothing to resume from (no checkpoint)")
             saved = load_json(run_dir / "config.json")
+            # Compare as JSON sees them: tuples (conv, hidden) come back from config.json as lists.
+            now = json.loads(json.dumps({"dqn": meta["dqn"], "env": meta["env"]}))
             diff = sorted(
                 k
-                for k in set(saved["dqn"]) | set(meta["dqn"])
-                if k != "extra" and saved["dqn"].get(k) != meta["dqn"].get(k)
+                for k in set(saved["dqn"]) | set(now["dqn"])
+                if k != "extra" and saved["dqn"].get(k) != now["dqn"].get(k)
             )
-            if diff or saved.get("env", {}) != meta["env"]:
+            if diff or saved.get("env", {}) != now["env"]:
                 raise ValueError(
                     f"{run_dir}: config differs from the saved run in {diff or ['env']}; "
                     "resume with the same config or start a new run directory"
@@ -244,6 +247,7 @@ def train(
     stop_reason = "budget"
     last_ckpt = step
     ep_return, ep_len, ep_losses, ep_early = 0.0, 0, [], False
+    mid_episode = False  # replay's last transition neither terminated nor truncated
     bar = tqdm(total=total_steps, initial=step, disable=not progress, unit="step", smoothing=0.05)
     obs, _ = env.reset(seed=episode_seed(c.seed, episode))
     try:
@@ -252,6 +256,7 @@ def train(
             action = agent.act(obs, epsilon)
             next_obs, reward, terminated, truncated, info = env.step(action)
             replay.add(obs, action, reward, next_obs, terminated, truncated)
+            mid_episode = not (terminated or truncated)
             obs = next_obs  # easy to miss: the next decision starts from s'
             step += 1
             frames += int(info.get("frames", 1))
@@ -312,8 +317,12 @@ def train(
             log(f"error at step {step}: the checkpoint of step {last_ckpt} is kept")
         raise
     bar.close()
-    # An interrupted episode leaves replay mid-episode: save it only at an episode boundary.
-    checkpoint(save_replay and stop_reason != "interrupted")
+    # Save replay only at an episode boundary: a resumed run starts a new episode, which a
+    # buffer holding half an episode (budget or Ctrl-C mid-episode) would refuse to chain onto.
+    with_replay = save_replay and not mid_episode and stop_reason != "interrupted"
+    if save_replay and not with_replay:
+        log("replay not saved: the run stopped mid-episode (a resume refills it)")
+    checkpoint(with_replay)
     if stop_reason != "budget":
         log(f"stopped: {stop_reason}")
     return TrainResult(episodes, stop_reason, step, frames, run_dir, agent)

@@ -1,0 +1,493 @@
+"""Tests of the runner: atomic files, checkpoint/resume, Ctrl-C, safe loading, reproducibility,
+early stops and the command line.
+
+Runs are tiny CartPole budgets (a few hundred agent steps) with a small MLP.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.wrappers import FrameStackObservation
+
+from dqnlib import __main__ as cli
+from dqnlib import runs
+from dqnlib.agent import DQNAgent, linear_epsilon
+from dqnlib.config import preset
+from dqnlib.networks import MLPQNet
+from dqnlib.runs import (
+    CheckpointError,
+    atomic_torch_save,
+    atomic_write_bytes,
+    load_into,
+    load_policy,
+    read_episodes,
+    safe_load,
+    save_model,
+)
+from dqnlib.train import episode_seed, train
+
+ENV = {"name": "CartPole-v1"}
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tests that train share a 2-core CI machine: one torch thread each."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def small(**overrides):
+    """A config that trains from step 64 on, fast enough for a few hundred steps."""
+    base = dict(
+        hidden=(16,),
+        buffer_size=2_000,
+        learning_starts=64,
+        batch_size=32,
+        train_every=4,
+        target_update=100,
+        eps_decay_steps=500,
+        eps_end=0.05,
+        lr=1e-3,
+        seed=3,
+    )
+    return preset("dqn", **{**base, **overrides})
+
+
+def run(run_dir, steps, cfg=None, env=None, logs=None, **kw):
+    return train(
+        env if env is not None else gym.make("CartPole-v1"),
+        cfg if cfg is not None else small(),
+        steps,
+        run_dir,
+        env_config=ENV,
+        progress=False,
+        log=(logs.append if logs is not None else (lambda *_: None)),
+        **kw,
+    )
+
+
+def temp_files(d: Path) -> list[str]:
+    return sorted(p.name for p in d.iterdir() if p.name.endswith(".tmp"))
+
+
+# --- atomic writes -----------------------------------------------------------------------------
+
+
+def test_atomic_write_keeps_old_file_if_replace_fails(tmp_path, monkeypatch):
+    target = tmp_path / "checkpoint.pt"
+    atomic_torch_save({"step": 1, "w": torch.ones(3)}, target)
+
+    def crash(*_args):
+        raise OSError("simulated crash before the rename")
+
+    monkeypatch.setattr(runs.os, "replace", crash)
+    with pytest.raises(OSError, match="simulated crash"):
+        atomic_torch_save({"step": 2, "w": torch.zeros(3)}, target)
+    monkeypatch.undo()
+    old = safe_load(target)
+    assert old["step"] == 1 and torch.equal(old["w"], torch.ones(3))
+    assert temp_files(tmp_path) == []
+
+
+@pytest.mark.parametrize("error", [OSError("disk full"), KeyboardInterrupt()])
+def test_atomic_write_survives_crash_mid_write(tmp_path, monkeypatch, error):
+    target = tmp_path / "model.bin"
+    old_bytes = b"old contents " * 100
+    atomic_write_bytes(target, old_bytes)
+    real_fdopen = os.fdopen
+
+    class HalfWriter:
+        """Writes half of the data to the temp file, then fails (a crash mid-write)."""
+
+        def __init__(self, fd, mode):
+            self.f = real_fdopen(fd, mode)
+
+        def write(self, data):
+            self.f.write(data[: len(data) // 2])
+            self.f.flush()
+            raise error
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+    monkeypatch.setattr(runs.os, "fdopen", HalfWriter)
+    with pytest.raises(type(error)):
+        atomic_write_bytes(target, b"new contents " * 1000)
+    monkeypatch.undo()
+    assert target.read_bytes() == old_bytes  # the old file, whole
+    assert temp_files(tmp_path) == []  # and no half-written temp file left behind
+    # The next write works and leaves nothing behind either.
+    atomic_write_bytes(target, b"fresh")
+    assert target.read_bytes() == b"fresh" and temp_files(tmp_path) == []
+
+
+# --- resume ------------------------------------------------------------------------------------
+
+N = 400
+
+
+def test_resume_continues_steps_episodes_and_epsilon(tmp_path):
+    cfg = small()
+    first = run(tmp_path, N, cfg)
+    assert first.stop_reason == "budget" and first.steps == N
+    ck = safe_load(tmp_path / "checkpoint.pt")
+    assert ck["step"] == N  # the budget-end checkpoint is at step N exactly
+    assert ck["episode"] == len(first.episodes)  # finished episodes only
+    n_first = len(first.episodes)
+    updates_first = ck["agent"]["updates"]
+    # Updates happen at steps 64, 68, ..., 400 (learning_starts 64, train_every 4): 85 of them.
+    assert updates_first == (N - 64) // 4 + 1 == 85
+
+    logs: list[str] = []
+    second = run(tmp_path, 2 * N, cfg, logs=logs, resume=True)
+    assert second.stop_reason == "budget" and second.steps == 2 * N
+    assert any(f"resumed at step {N}, episode {n_first}" in m for m in logs)
+    ck2 = safe_load(tmp_path / "checkpoint.pt")
+    assert ck2["step"] == 2 * N
+
+    rows = read_episodes(tmp_path)
+    assert [r["steps"] for r in rows] == [e["steps"] for e in second.episodes]
+    assert [int(r["episode"]) for r in rows] == list(range(len(rows)))  # no gap, no duplicate
+    steps = [int(r["steps"]) for r in rows]
+    assert all(a < b for a, b in zip(steps, steps[1:], strict=False))  # strictly increasing
+    assert len(rows) > n_first  # the resumed run added episodes
+    # Episodes are back to back, except where the resume dropped the unfinished episode:
+    # the first resumed episode starts at step N.
+    for i, r in enumerate(rows):
+        start = int(r["steps"]) - int(r["length"])
+        if i == 0:
+            assert start == 0
+        elif i == n_first:
+            assert start == N
+        else:
+            assert start == int(rows[i - 1]["steps"])
+    # epsilon continues the schedule: the logged epsilon is that of the episode's last step
+    # (agent step steps - 1), for the first and the resumed episodes alike.
+    for r in rows:
+        expected = linear_epsilon(
+            int(r["steps"]) - 1, cfg.eps_start, cfg.eps_end, cfg.eps_decay_steps
+        )
+        assert r["epsilon"] == pytest.approx(expected, abs=1e-12)
+    # Replay was not saved: the resumed run refilled 64 transitions first, so its updates are
+    # at steps 464, 468, ..., 800: 85 more.
+    assert ck2["agent"]["updates"] == updates_first + (2 * N - (N + 64)) // 4 + 1
+
+
+def test_resume_refuses_a_different_config_or_no_checkpoint(tmp_path):
+    run(tmp_path / "a", 100)
+    with pytest.raises(ValueError, match=r"config differs .*\['lr'\]"):
+        run(tmp_path / "a", 200, small(lr=5e-4), resume=True)
+    with pytest.raises(CheckpointError, match="nothing to resume"):
+        run(tmp_path / "b", 200, resume=True)
+    with pytest.raises(FileExistsError, match="resume=True"):
+        run(tmp_path / "a", 200)  # a new run into a used directory
+
+
+class InterruptAt(gym.Wrapper):
+    """Raises KeyboardInterrupt on the env step after ``k`` successful ones (a Ctrl-C)."""
+
+    def __init__(self, env, k):
+        super().__init__(env)
+        self.k = k
+        self.calls = 0
+
+    def step(self, action):
+        if self.calls == self.k:
+            raise KeyboardInterrupt
+        self.calls += 1
+        return self.env.step(action)
+
+
+def test_ctrl_c_saves_a_checkpoint_and_returns(tmp_path):
+    k = 150
+    logs: list[str] = []
+    res = run(tmp_path, 1_000, env=InterruptAt(gym.make("CartPole-v1"), k), logs=logs)
+    assert res.stop_reason == "interrupted"  # returned, no exception
+    assert res.steps == k
+    ck = safe_load(tmp_path / "checkpoint.pt")
+    assert ck["step"] == k
+    assert ck["episode"] == len(res.episodes) == len(read_episodes(tmp_path))
+    assert ck["replay_saved"] is False
+    assert (tmp_path / "model.pt").exists()
+    assert any(f"interrupted at step {k}" in m for m in logs)
+    # The run can go on from there.
+    res2 = run(tmp_path, k + 100, resume=True)
+    assert res2.stop_reason == "budget" and res2.steps == k + 100
+
+
+# --- replay saved with the checkpoint (frame stacks) -------------------------------------------
+
+
+class TinyPixels(gym.Env):
+    """6x6 uint8 frames whose value is the time step; episodes of 7 steps."""
+
+    observation_space = gym.spaces.Box(0, 255, (6, 6), np.uint8)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self._frame(), {}
+
+    def _frame(self):
+        return np.full((6, 6), 10 * self.t + int(self.np_random.integers(5)), np.uint8)
+
+    def step(self, action):
+        self.t += 1
+        return self._frame(), float(action), self.t >= 7, False, {}
+
+
+def pixels_env():
+    return FrameStackObservation(TinyPixels(), 2)
+
+
+PIXEL_CFG = dict(conv=((4, 3, 1),), hidden=(8,), learning_starts=16, batch_size=8, seed=1)
+
+
+@pytest.mark.parametrize("budget, saved", [(28, True), (30, False)])
+def test_resume_with_saved_frame_replay(tmp_path, budget, saved):
+    # 28 = 4 episodes of 7: the run ends at an episode boundary, so replay is saved and restored.
+    # 30 ends 2 steps into an episode: a frame buffer holding half an episode could not take the
+    # resumed run's new episode, so it is not saved (and the resume refills it).
+    cfg = small(**PIXEL_CFG)
+    run(tmp_path, budget, cfg, env=pixels_env(), save_replay=True)
+    ck = safe_load(tmp_path / "checkpoint.pt")
+    assert ck["replay_saved"] is saved
+    logs: list[str] = []
+    res = run(tmp_path, 60, cfg, env=pixels_env(), save_replay=True, logs=logs, resume=True)
+    assert res.steps == 60
+    restored = any("replay restored (28)" in m for m in logs)
+    assert restored is saved
+
+
+# --- safe loading ------------------------------------------------------------------------------
+
+
+class Payload:
+    """Unpickling this runs ``open(marker, "w")``: code in a checkpoint."""
+
+    def __init__(self, marker: Path):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_safe_load_refuses_code(tmp_path):
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "checkpoint.pt"
+    torch.save({"agent": {"w": torch.zeros(2)}, "x": Payload(marker)}, evil)
+    with pytest.raises(CheckpointError) as e:
+        safe_load(evil)
+    assert str(evil) in str(e.value) and "refused" in str(e.value)
+    assert not marker.exists()  # nothing ran
+
+    # Control: an unsafe load of the same file does run the payload.
+    control = torch.load(evil, weights_only=False)
+    assert marker.exists()
+    control["x"].close()
+
+
+def test_load_into_names_the_file_on_shape_mismatch(tmp_path):
+    cfg64 = small(hidden=(64,))
+    net64 = MLPQNet(4, 2, hidden=(64,))
+    path = tmp_path / "model.pt"
+    weights = {k: v.half() for k, v in net64.state_dict().items()}
+    save_model(path, (4,), 2, cfg64, {"best": weights, "final": weights})
+    assert load_policy(path, "best", device="cpu").net.head[0].out_features == 64
+
+    with pytest.raises(CheckpointError) as e:
+        load_into(MLPQNet(4, 2, hidden=(32,)), safe_load(path)["weights"]["best"], path)
+    msg = str(e.value)
+    assert str(path) in msg and "do not fit" in msg and "size mismatch" in msg
+    with pytest.raises(CheckpointError, match="no policy 'latest'"):
+        load_policy(path, "latest")
+
+
+def test_resume_with_mismatched_checkpoint_names_the_file(tmp_path):
+    run(tmp_path / "a", 100, small(hidden=(16,)))
+    run(tmp_path / "b", 100, small(hidden=(8,)))
+    shutil.copy(tmp_path / "b" / "checkpoint.pt", tmp_path / "a" / "checkpoint.pt")
+    with pytest.raises(CheckpointError) as e:
+        run(tmp_path / "a", 200, small(hidden=(16,)), resume=True)
+    assert str(tmp_path / "a" / "checkpoint.pt") in str(e.value)
+    assert "do not fit" in str(e.value)
+
+
+def _valid_torch_bytes() -> bytes:
+    buf = io.BytesIO()
+    torch.save({"w": torch.arange(100.0)}, buf)
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        pytest.param(np.random.default_rng(0).bytes(4096), id="random-bytes"),
+        pytest.param(b"\x80\x02" + np.random.default_rng(1).bytes(512), id="random-pickle"),
+        pytest.param(b"hello world", id="text"),
+        pytest.param(b"", id="empty"),
+        pytest.param(_valid_torch_bytes()[:300], id="truncated"),
+    ],
+)
+def test_corrupt_file_gives_checkpoint_error_naming_it(tmp_path, content):
+    path = tmp_path / "checkpoint.pt"
+    path.write_bytes(content)
+    with pytest.raises(CheckpointError) as e:
+        safe_load(path)
+    assert str(path) in str(e.value) and "corrupt" in str(e.value)
+    (tmp_path / "model.pt").write_bytes(content)
+    with pytest.raises(CheckpointError, match="model.pt"):
+        load_policy(tmp_path)
+
+
+def test_missing_file_gives_checkpoint_error(tmp_path):
+    with pytest.raises(CheckpointError, match="no such file"):
+        safe_load(tmp_path / "nope.pt")
+
+
+# --- reproducibility ---------------------------------------------------------------------------
+
+COMPARED = ("episode", "steps", "frames", "return", "length", "epsilon", "mean_loss")
+
+
+def _columns(run_dir: Path) -> list[tuple]:
+    with open(run_dir / "episodes.csv", newline="") as f:
+        return [tuple(r[k] for k in COMPARED) for r in csv.DictReader(f)]
+
+
+def test_same_seed_same_episodes(tmp_path):
+    a = run(tmp_path / "a", 500)
+    run(tmp_path / "b", 500)
+    assert len(a.episodes) > 5
+    assert _columns(tmp_path / "a") == _columns(tmp_path / "b")  # text identical, not just close
+    wa = safe_load(tmp_path / "a" / "checkpoint.pt")["agent"]["online"]
+    wb = safe_load(tmp_path / "b" / "checkpoint.pt")["agent"]["online"]
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    run(tmp_path / "c", 500, small(seed=4))
+    assert _columns(tmp_path / "c") != _columns(tmp_path / "a")  # the seed matters
+    assert episode_seed(3, 2) != episode_seed(4, 2)
+
+
+# --- early stops -------------------------------------------------------------------------------
+
+
+def test_stop_at_goal_and_max_episodes(tmp_path):
+    res = run(tmp_path / "goal", 5_000, stop_at=-1.0, window=3)  # any 3 episodes beat -1
+    assert res.stop_reason.startswith("goal: mean of last 3 returns")
+    assert len(res.episodes) == 3 and res.steps == res.episodes[-1]["steps"]
+    assert safe_load(tmp_path / "goal" / "checkpoint.pt")["episode"] == 3
+
+    res = run(tmp_path / "max", 5_000, max_episodes=2)
+    assert res.stop_reason == "max_episodes (2)" and len(res.episodes) == 2
+
+
+class NaNReward(gym.RewardWrapper):
+    def reward(self, reward):
+        return float("nan")
+
+
+def test_non_finite_loss_stops_with_a_clear_reason(tmp_path):
+    logs: list[str] = []
+    res = run(tmp_path, 1_000, env=NaNReward(gym.make("CartPole-v1")), logs=logs)
+    # The first update is at step 64 (learning_starts); its TD targets are NaN.
+    assert res.stop_reason == "non-finite loss (nan) at step 64"
+    assert res.steps == 64
+    assert any("non-finite loss" in m for m in logs)
+    assert not (tmp_path / "checkpoint.pt").exists()  # no checkpoint of a broken agent
+
+
+def test_non_finite_loss_from_update(tmp_path, monkeypatch):
+    monkeypatch.setattr(DQNAgent, "update", lambda self, batch: float("inf"))
+    res = run(tmp_path, 1_000, small(learning_starts=100, train_every=1))
+    assert res.stop_reason == "non-finite loss (inf) at step 100"
+
+
+# --- command line ------------------------------------------------------------------------------
+
+
+def _cli(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "dqnlib", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
+
+
+def test_cli_train_then_eval(tmp_path):
+    run_dir = tmp_path / "run"
+    sets = ["learning_starts=64", "batch_size=32", "buffer_size=1000", "hidden=[16]", "seed=1"]
+    args = ["train", "--env", "CartPole-v1", "--method", "double", "--steps", "300"]
+    for s in sets:
+        args += ["--set", s]
+    out = _cli(*args, "--run-dir", str(run_dir), "--no-progress", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["stop_reason"] == "budget" and summary["steps"] == 300
+    for name in ("config.json", "episodes.csv", "checkpoint.pt", "model.pt"):
+        assert (run_dir / name).is_file(), name
+    saved = json.loads((run_dir / "config.json").read_text())
+    assert saved["env"] == {"name": "CartPole-v1"}
+    assert saved["dqn"]["double"] is True and saved["dqn"]["hidden"] == [16]
+
+    out = _cli("eval", "--run-dir", str(run_dir), "--no-progress", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    ev = json.loads((run_dir / "eval.json").read_text())
+    assert len(ev["returns"]) == 10 and len(ev["seeds"]) == 10 and ev["policy"] == "best"
+    assert ev["mean"] == pytest.approx(np.mean(ev["returns"]))
+
+    # Resume from the CLI: the saved config is used; no note about ignored flags.
+    out = _cli("train", "--run-dir", str(run_dir), "--resume", "--steps", "350", "--no-progress",
+               cwd=tmp_path)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "note:" not in out.stdout
+    assert json.loads(out.stdout.strip().splitlines()[-1])["steps"] == 350
+
+
+@pytest.mark.parametrize("sub", [None, "train", "eval", "plot"])
+def test_cli_help(sub, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main([sub, "--help"] if sub else ["--help"])
+    assert e.value.code == 0
+    assert "usage: python -m dqnlib" in capsys.readouterr().out
+
+
+def test_cli_bad_value_names_the_field(tmp_path, capsys):
+    rc = cli.main(
+        ["train", "--env", "CartPole-v1", "--steps", "10", "--set", "gamma=2",
+         "--run-dir", str(tmp_path / "r"), "--no-progress"]
+    )  # fmt: skip
+    assert rc != 0
+    err = capsys.readouterr().err
+    assert "gamma=2" in err and "[0, 1]" in err
+    assert not (tmp_path / "r").exists()  # nothing written for a rejected config
+
+
+def test_cli_rejects_unknown_method_and_field(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["train", "--method", "rainbow", "--steps", "10", "--run-dir", str(tmp_path)])
+    assert e.value.code == 2
+    assert "rainbow" in capsys.readouterr().err
+    rc = cli.main(["train", "--steps", "10", "--set", "gama=0.9", "--run-dir", str(tmp_path)])
+    assert rc == 2 and "gama" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="key=value"):
+        cli.main(["train", "--steps", "10", "--set", "lr", "--run-dir", str(tmp_path)])
