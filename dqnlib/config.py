@@ -91,6 +91,8 @@ class DQNConfig:
             raise bad("buffer_size", f"must be >= batch_size ({self.batch_size})")
         if self.learning_starts < self.batch_size:
             raise bad("learning_starts", f"must be >= batch_size ({self.batch_size})")
+        if self.learning_starts > self.buffer_size:  # replay would never fill: no update, ever
+            raise bad("learning_starts", f"must be <= buffer_size ({self.buffer_size})")
         if self.eps_end > self.eps_start:
             raise bad("eps_end", f"must be <= eps_start ({self.eps_start})")
         if self.loss not in LOSSES:

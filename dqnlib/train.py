@@ -271,6 +271,7 @@ def train(
                     if not math.isfinite(loss):
                         stop_reason = f"non-finite loss ({loss}) at step {step}"
                         log(f"stopping: {stop_reason}; the last checkpoint is kept as it was")
+                        bar.close()
                         return TrainResult(episodes, stop_reason, step, frames, run_dir, agent)
                     ep_losses.append(loss)
             if step % c.target_update == 0:
@@ -321,7 +322,7 @@ def train(
     # buffer holding half an episode (budget or Ctrl-C mid-episode) would refuse to chain onto.
     with_replay = save_replay and not mid_episode and stop_reason != "interrupted"
     if save_replay and not with_replay:
-        log("replay not saved: the run stopped mid-episode (a resume refills it)")
+        log("replay not saved: the run stopped mid-episode or was interrupted (resume refills it)")
     checkpoint(with_replay)
     if stop_reason != "budget":
         log(f"stopped: {stop_reason}")

@@ -342,6 +342,7 @@ def test_cartpole_learns(tmp_path):
         ({"tau": 0.0}, ["tau=0.0"]),
         ({"learning_starts": 10, "batch_size": 32}, ["learning_starts=10", "batch_size (32)"]),
         ({"buffer_size": 8}, ["buffer_size=8"]),
+        ({"buffer_size": 500, "learning_starts": 1000}, ["learning_starts=1000", "(500)"]),
         ({"hidden": (64, 0)}, ["hidden=(64, 0)"]),
         ({"train_every": 1.5}, ["train_every=1.5", "integer"]),
     ],

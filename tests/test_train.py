@@ -232,6 +232,46 @@ def test_ctrl_c_saves_a_checkpoint_and_returns(tmp_path):
     assert res2.stop_reason == "budget" and res2.steps == k + 100
 
 
+class CrashAfterUncheckpointedEpisode(gym.Wrapper):
+    """Raises RuntimeError (a crash) in the first step after an episode that was logged to
+    episodes.csv but is not in the checkpoint yet."""
+
+    def __init__(self, env, run_dir: Path):
+        super().__init__(env)
+        self.run_dir = run_dir
+        self.armed = False
+
+    def reset(self, **kwargs):
+        ckpt = self.run_dir / "checkpoint.pt"
+        if ckpt.exists() and len(read_episodes(self.run_dir)) > safe_load(ckpt)["episode"]:
+            self.armed = True
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        if self.armed:
+            raise RuntimeError("simulated crash")
+        return self.env.step(action)
+
+
+def test_crash_keeps_checkpoint_and_resume_drops_unsaved_episodes(tmp_path):
+    logs: list[str] = []
+    env = CrashAfterUncheckpointedEpisode(gym.make("CartPole-v1"), tmp_path)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        run(tmp_path, 2_000, env=env, logs=logs, checkpoint_every=100)
+    ck = safe_load(tmp_path / "checkpoint.pt")
+    before = read_episodes(tmp_path)
+    assert ck["step"] >= 100 and len(before) > ck["episode"]  # the log ran ahead of the checkpoint
+    assert any(f"the checkpoint of step {ck['step']} is kept" in m for m in logs)
+
+    res = run(tmp_path, ck["step"] + 200, resume=True)
+    rows = read_episodes(tmp_path)
+    assert [int(r["episode"]) for r in rows] == list(range(len(rows)))  # no duplicate episode
+    n = ck["episode"]
+    assert [r["steps"] for r in rows[:n]] == [r["steps"] for r in before[:n]]
+    assert int(rows[n]["steps"] - rows[n]["length"]) == ck["step"]  # redone from the checkpoint
+    assert res.steps == ck["step"] + 200 and len(res.episodes) == len(rows)
+
+
 # --- replay saved with the checkpoint (frame stacks) -------------------------------------------
 
 
