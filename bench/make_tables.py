@@ -23,7 +23,8 @@ def train_table(path: Path) -> str:
     data = json.loads(path.read_text())
     recs = data["records"]
     head = recs[0]
-    runs = [r for r in recs if "system" in r]
+    runs = [r for r in recs if "system" in r and "discarded" not in r]
+    discarded = [r for r in recs if "discarded" in r]
     by: dict[tuple[str, str], list[dict]] = {}
     for r in runs:
         by.setdefault((r["system"], r["renderer"]), []).append(r)
@@ -35,7 +36,7 @@ def train_table(path: Path) -> str:
         f"torch {m['torch']}, gymnasium {m['gymnasium']}, SB3 {m['stable_baselines3']}.",
         "",
         "| system | renderer | env class | runs | agent steps/s | env frames/s | updates/s "
-        "| updates | peak RSS MiB | load avg (1 min) before run |",
+        "| updates | peak RSS MiB | env share of time | other processes' cores during runs |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     med: dict[tuple[str, str], dict[str, float]] = {}
@@ -45,12 +46,15 @@ def train_table(path: Path) -> str:
         }
         med[(system, renderer)]["peak_rss_mib"] = _med(rs, "peak_rss_mib")
         ups = sorted({r["updates"] for r in rs})
-        loads = ", ".join(f"{r['loadavg_1m_before']:.2f}" for r in rs)
+        loads = ", ".join(
+            "n/a" if r.get("other_cores") is None else f"{r['other_cores']:.2f}" for r in rs
+        )
+        env_share = _med(rs, "env_fraction")
         mm = med[(system, renderer)]
         lines.append(
             f"| {system} | {renderer} | {rs[0]['env_class']} | {len(rs)} "
             f"| {mm['steps_per_s']:.2f} | {mm['frames_per_s']:.1f} | {mm['updates_per_s']:.2f} "
-            f"| {'/'.join(map(str, ups))} | {mm['peak_rss_mib']:.0f} | {loads} |"
+            f"| {'/'.join(map(str, ups))} | {mm['peak_rss_mib']:.0f} | {env_share:.0%} | {loads} |"
         )
     lines += ["", "Medians over the runs; ratios of the medians:", ""]
     lines += ["| ratio | env frames/s | updates/s | peak RSS |", "|---|---|---|---|"]
@@ -69,6 +73,21 @@ def train_table(path: Path) -> str:
     ratio(("dqnlib", "fast"), ("sb3", "stock"), "dqnlib fast / SB3 stock (out of the box)")
     ratio(("dqnlib", "fast"), ("dqnlib", "stock"), "dqnlib fast / dqnlib stock (env side)")
     ratio(("sb3", "fast"), ("sb3", "stock"), "SB3 fast / SB3 stock (env side)")
+    disturbed = [r for r in runs if r.get("disturbed")]
+    lines += [
+        "",
+        f"Runs discarded and redone because of background load: {len(discarded)}"
+        + "".join(
+            f"\n- {r['system']}/{r['renderer']} round {r['round']}: {r['discarded']}"
+            for r in discarded
+        ),
+        "",
+        f"Runs kept although disturbed (attempts or time used up): {len(disturbed)}"
+        + "".join(
+            f"\n- {r['system']}/{r['renderer']} round {r['round']}: {r['disturbed']}"
+            for r in disturbed
+        ),
+    ]
     others = sorted({o for r in runs for o in r.get("other_training", [])})
     busy = sorted({b.split(" ", 2)[2] for r in runs for b in r.get("busy_processes_after", [])})
     lines += [

@@ -7,11 +7,11 @@ with the same settings: Nature CNN (conv 32x8/4, 64x4/2, 64x3/1 -> 512 -> 5 Q-va
 every 4 agent steps once 1_000 transitions are stored, hard target sync every 1_000 agent
 steps, epsilon linear 1.0 -> 0.05 over the whole budget, 1 env, CPU, ``--threads`` torch threads.
 
-Each measurement runs in a fresh subprocess (so peak RSS is per system), in the order
-dqnlib, SB3, dqnlib, SB3, ... for the fast renderer (dqnlib's default, ``fast=True``) and then
-for the stock Gymnasium renderer (``fast=False``), round after round. Prints one JSON object per
-measurement (agent steps/s, env frames/s, gradient updates/s, peak RSS) and one summary per
-renderer with the medians and the dqnlib / SB3 ratios.
+Each measurement runs in a fresh subprocess (so peak RSS is per system); each round runs
+dqnlib then SB3 with the fast renderer (dqnlib's default, ``fast=True``), then dqnlib then SB3
+with the stock Gymnasium renderer (``fast=False``), so each renderer sees A B A B. Prints one
+JSON object per measurement (agent steps/s, env frames/s, gradient updates/s, peak RSS) and one
+summary per renderer with the medians and the dqnlib / SB3 ratios.
 
 Equal work: dqnlib updates when ``len(replay) >= learning_starts`` and ``step % 4 == 0``; SB3
 when ``num_timesteps > learning_starts`` after each 4-step rollout. SB3 therefore gets
@@ -130,6 +130,18 @@ def _env_timer(env):
     return EnvTimer(env)
 
 
+def _cpu_snapshot() -> tuple[float, float] | None:
+    """(busy seconds of all CPUs from /proc/stat, CPU seconds of this process)."""
+    try:
+        fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + fields[4]  # idle + iowait
+    busy = (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return busy, ru.ru_utime + ru.ru_stime
+
+
 def _n_params(module) -> int:
     return int(sum(p.numel() for p in module.parameters()))
 
@@ -244,6 +256,7 @@ def child(args) -> int:
     env.step(0)
     env = _env_timer(env)
     load_before = os.getloadavg()[0]
+    cpu0 = _cpu_snapshot()
     others = _other_training()
     if args.profile:
         import cProfile
@@ -253,6 +266,7 @@ def child(args) -> int:
         prof.enable()
     run = run_dqnlib if args.child == "dqnlib" else run_sb3
     rec = run(env, args.steps, args.seed)
+    cpu1 = _cpu_snapshot()
     if args.profile:
         prof.disable()
         pstats.Stats(prof, stream=sys.stderr).sort_stats("cumulative").print_stats(40)
@@ -260,6 +274,11 @@ def child(args) -> int:
     env.close()
     sec = rec.pop("seconds")
     env_s = env.step_s + env.reset_s
+    if cpu0 and cpu1:  # (approximate: the timed region is slightly shorter than this span)
+        own_cores = (cpu1[1] - cpu0[1]) / sec
+        other_cores = max(0.0, (cpu1[0] - cpu0[0]) / sec - own_cores)
+    else:
+        own_cores = other_cores = None
     out = {
         "system": args.child,
         "renderer": args.renderer,
@@ -277,6 +296,8 @@ def child(args) -> int:
         "env_fraction": round(env_s / sec, 4),
         "non_env_s": round(sec - env_s, 3),
         **rec,
+        "own_cores": None if own_cores is None else round(own_cores, 3),
+        "other_cores": None if other_cores is None else round(other_cores, 3),
         "loadavg_1m_before": round(load_before, 2),
         "loadavg_1m_after": round(os.getloadavg()[0], 2),
         "other_training": sorted(set(others) | set(_other_training())),
@@ -284,6 +305,36 @@ def child(args) -> int:
     }
     print(json.dumps(out), flush=True)
     return 0
+
+
+def _deadline(hhmm: str | None) -> float:
+    """Epoch seconds of the next HH:MM UTC (inf for None)."""
+    if not hhmm:
+        return float("inf")
+    import datetime as dt
+
+    h, m = (int(x) for x in hhmm.split(":"))
+    now = dt.datetime.now(dt.UTC)
+    t = now.replace(hour=h, minute=m, second=0, microsecond=0)
+    return t.timestamp() if t > now else (t + dt.timedelta(days=1)).timestamp()
+
+
+def _wait_idle(deadline: float, poll_s: float = 60.0) -> float:
+    """Sleep while a ``dqnlib train`` process runs, until ``deadline``; seconds waited."""
+    t0 = time.time()
+    while _other_training() and time.time() < deadline:
+        time.sleep(min(poll_s, max(1.0, deadline - time.time())))
+    return time.time() - t0
+
+
+def _disturbed(rec: dict, max_other_cores: float | None) -> str | None:
+    """Why a run was disturbed by background load, or None."""
+    if rec.get("other_training"):
+        return "a dqnlib training process ran during the run"
+    oc = rec.get("other_cores")
+    if max_other_cores is not None and oc is not None and oc > max_other_cores:
+        return f"other processes used {oc:.2f} cores (> {max_other_cores})"
+    return None
 
 
 def _machine() -> dict:
@@ -332,6 +383,28 @@ def main(argv: list[str] | None = None) -> int:
         default=SETTINGS["learning_starts"],
         help="transitions stored before the first update (lower it only for smoke tests)",
     )
+    parser.add_argument(
+        "--wait-idle",
+        action="store_true",
+        help="before each run, wait (polling every 60 s) while a 'dqnlib train' process runs",
+    )
+    parser.add_argument(
+        "--deadline",
+        default=None,
+        help="HH:MM UTC: stop waiting and stop redoing disturbed runs after this time",
+    )
+    parser.add_argument(
+        "--max-other-cores",
+        type=float,
+        default=None,
+        help="redo a run if other processes used more cores than this during it",
+    )
+    parser.add_argument(
+        "--stop-by", default=None, help="HH:MM UTC: start no run after this time (skip the rest)"
+    )
+    parser.add_argument(
+        "--max-attempts", type=int, default=3, help="attempts per measurement (redo disturbed)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="also write all records here")
     parser.add_argument("--child", choices=SYSTEMS, help=argparse.SUPPRESS)
     parser.add_argument("--renderer", choices=RENDERERS, default="fast", help=argparse.SUPPRESS)
@@ -352,11 +425,16 @@ def main(argv: list[str] | None = None) -> int:
         records.append(rec)
         print(json.dumps(rec), flush=True)
 
+    deadline = _deadline(args.deadline)
     emit({"machine": machine, "args": vars(args) | {"out": str(args.out)}, "settings": SETTINGS})
     runs: dict[tuple[str, str], list[dict]] = {}
-    for renderer in args.renderers:
-        for r in range(args.rounds):
+    stop_by = _deadline(args.stop_by)
+    for r in range(args.rounds):
+        for renderer in args.renderers:
             for system in args.systems:
+                if time.time() >= stop_by:
+                    emit({"skipped": f"{system}/{renderer} round {r}: --stop-by {args.stop_by}"})
+                    continue
                 cmd = [
                     sys.executable,
                     str(Path(__file__).resolve()),
@@ -373,12 +451,25 @@ def main(argv: list[str] | None = None) -> int:
                     "--learning-starts",
                     str(args.learning_starts),
                 ]
-                proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-                lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-                if proc.returncode != 0 or not lines:
-                    sys.stderr.write(proc.stderr)
-                    raise SystemExit(f"child {system}/{renderer} failed (rc {proc.returncode})")
-                rec = json.loads(lines[-1]) | {"round": r}
+                for attempt in range(1, args.max_attempts + 1):
+                    waited = _wait_idle(deadline) if args.wait_idle else 0.0
+                    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+                    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+                    if proc.returncode != 0 or not lines:
+                        sys.stderr.write(proc.stderr)
+                        raise SystemExit(f"child {system}/{renderer} failed (rc {proc.returncode})")
+                    rec = json.loads(lines[-1]) | {
+                        "round": r,
+                        "attempt": attempt,
+                        "waited_s": round(waited, 1),
+                    }
+                    why = _disturbed(rec, args.max_other_cores)
+                    if why and attempt < args.max_attempts and time.time() < deadline:
+                        emit(rec | {"discarded": why})
+                        continue
+                    if why:
+                        rec["disturbed"] = why
+                    break
                 runs.setdefault((system, renderer), []).append(rec)
                 emit(rec)
 
