@@ -26,15 +26,6 @@ from dqnlib.runs import load_policy
 from dqnlib.train import train
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tests that train share a 2-core CI machine: one torch thread each."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def quiet(*_args, **_kwargs) -> None:
     pass
 

@@ -41,15 +41,6 @@ from dqnlib.train import episode_seed, train
 ENV = {"name": "CartPole-v1"}
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tests that train share a 2-core CI machine: one torch thread each."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def small(**overrides):
     """A config that trains from step 64 on, fast enough for a few hundred steps."""
     base = dict(
