@@ -161,37 +161,43 @@ def part2() -> str:
     for r in runs:
         x = run_summary(r)
         ev = x["eval"] or {}
-        held = ev.get("held_out") or ev
-        rates = held.get("rates") if isinstance(held, dict) else None
         env = x["meta"].get("env", {})
-        cells = [
-            r.name,
-            env.get("scenario"),
-            env.get("mode"),
-            x["episodes"],
-            f"{x['steps']:,}",
-            f"{x['wall_min']:.1f}",
-            f"{x['last20']:.1f}",
-        ]
-        if rates:
-            cells += [f"{100 * rates.get(k, 0):.0f} %" for k in ("success", "collision", "timeout")]
-            cells += [held.get("n", len(held.get("outcomes", [])))]
-        else:
-            cells += ["-", "-", "-", "-"]
-        rows.append(cells)
+        for which in ("best", "final"):
+            held = (ev.get(which) or {}).get("held_out")
+            default = (ev.get(which) or {}).get("default")
+            if not held:
+                continue
+            rates = [
+                f"{100 * held[k + '_rate']:.0f} %" for k in ("success", "collision", "timeout")
+            ]
+            rows.append(
+                [
+                    r.name,
+                    env.get("scenario"),
+                    env.get("mode"),
+                    which,
+                    x["episodes"],
+                    f"{x['steps']:,}",
+                    f"{x['wall_min']:.1f}",
+                    *rates,
+                    held["n"],
+                    default["outcomes"][0] if default else "-",
+                ]
+            )
     return table(
         [
             "run",
             "scenario",
             "observation",
+            "policy",
             "episodes",
             "agent steps",
             "wall min",
-            "last 20-ep mean",
             "success",
             "collision",
             "timeout",
             "held-out pairs",
+            "default start/goal",
         ],
         rows,
     )
