@@ -230,6 +230,42 @@ def run_sb3(env, steps: int, seed: int) -> dict:
     }
 
 
+PROFILE_GROUPS = (
+    # (group, substrings of the file name or of a built-in's name), first match wins
+    ("env: pygame drawing/scaling", ("pygame",)),
+    ("env: Box2D physics", ("Box2D", "box2d/car_dynamics")),
+    ("env: CarRacing Python (stock or fast renderer)", ("box2d/car_racing", "fast_carracing")),
+    ("env: wrappers (gray, resize, repeat, stack)", ("gymnasium/wrappers", "dqnlib/wrappers")),
+    ("torch: backward", ("run_backward",)),
+    ("torch: conv/linear forward", ("conv2d", "_nn.linear", "addmm")),
+    ("torch: optimizer", ("torch/optim", "sqrt", "addcdiv", "lerp", "_foreach")),
+    ("torch: other", ("torch",)),
+    ("SB3 (loop, buffers, vec env, logger)", ("stable_baselines3",)),
+    ("dqnlib (loop, agent, replay)", ("dqnlib/",)),
+    ("numpy", ("numpy",)),
+)
+
+
+def _profile_summary(stats) -> dict:
+    """Own (tottime) seconds per group of functions, and the top 15 functions."""
+    groups: dict[str, float] = {}
+    rows = []
+    for (file, line, func), (_cc, _nc, tt, _ct, _callers) in stats.stats.items():
+        name = f"{file}:{line}({func})" if file != "~" else func
+        group = next(
+            (g for g, keys in PROFILE_GROUPS if any(k in name for k in keys)), "other (python)"
+        )
+        groups[group] = groups.get(group, 0.0) + tt
+        rows.append((tt, name))
+    total = sum(groups.values())
+    rows.sort(reverse=True)
+    return {
+        "total_s": round(total, 3),
+        "groups_s": {g: round(t, 3) for g, t in sorted(groups.items(), key=lambda kv: -kv[1])},
+        "top": [[round(t, 3), n.replace(str(ROOT), ".")[-110:]] for t, n in rows[:15]],
+    }
+
+
 def child(args) -> int:
     """One measurement: build the env, train, print one JSON object."""
     import numpy as np
@@ -267,10 +303,12 @@ def child(args) -> int:
     run = run_dqnlib if args.child == "dqnlib" else run_sb3
     rec = run(env, args.steps, args.seed)
     cpu1 = _cpu_snapshot()
+    profile = None
     if args.profile:
         prof.disable()
         pstats.Stats(prof, stream=sys.stderr).sort_stats("cumulative").print_stats(40)
         pstats.Stats(prof, stream=sys.stderr).sort_stats("tottime").print_stats(25)
+        profile = _profile_summary(pstats.Stats(prof))
     env.close()
     sec = rec.pop("seconds")
     env_s = env.step_s + env.reset_s
@@ -303,6 +341,8 @@ def child(args) -> int:
         "other_training": sorted(set(others) | set(_other_training())),
         "busy_processes_after": _busy_processes(),
     }
+    if profile is not None:
+        out["profile"] = profile
     print(json.dumps(out), flush=True)
     return 0
 
