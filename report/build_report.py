@@ -215,6 +215,108 @@ def bench() -> str:
     return (body + "\n\nRaw files:\n" + "\n".join(out)) if body else "\n".join(out)
 
 
+def discussion1() -> str:
+    runs = {r.name: run_summary(r) for r in runs_in("carracing")}
+    if not runs:
+        return ""
+    out = []
+    evald = {k: v for k, v in runs.items() if v["eval"]}
+    if evald:
+        best = max(evald, key=lambda k: evald[k]["eval"]["mean"])
+        b = evald[best]
+        out.append(
+            f"Of the evaluated runs, **{best}** scores highest over the 10 scenarios "
+            f"({b['eval']['mean']:.1f}). Its best 20-episode training mean was {b['best20']:.1f} "
+            f"after {b['frames']:,} env frames, "
+            + (
+                "above the brief's bar of 200."
+                if b["best20"] > 200
+                else "below the brief's bar of 200."
+            )
+        )
+    for name, x in evald.items():
+        ev = x["eval"]
+        env = x["meta"]["env"]
+        trained = "random" if env.get("randomize") else "static"
+        out.append(
+            f"{name} (trained on {trained} colours): static-colour tracks {ev['static']['mean']:.1f}, "
+            f"random-colour tracks {ev['randomized']['mean']:.1f}."
+        )
+    out.append(
+        "Training returns overstate evaluation returns for two reasons: the training-only early "
+        "stop cuts off episodes once the car is lost (evaluation plays every one of the 1000 "
+        "frames), and the best snapshot is chosen on the noisy training mean. A policy that has "
+        "only seen the default grey road and green grass reads a recoloured track as a new "
+        "input distribution, which is why the random-colour scenarios are much harder for a "
+        "policy trained without randomization; training with `randomize=True` exposes the net "
+        "to that variation."
+    )
+    out.append(
+        "**Not yet covered by committed runs.** Each configuration was trained once (one seed), "
+        "so differences of a few tens of points between runs are within run-to-run noise. The "
+        "plain DQN, Double DQN and Dueling DQN variants and the hyperparameter study (network "
+        "depth, replay size, batch size, gamma, epsilon schedule, frame stack, action repeat) "
+        "are supported by the code and the notebook's `TRAIN` mode but have no committed run in "
+        "this version of the report; the tables above list exactly what was run."
+    )
+    return "\n\n".join(out)
+
+
+def discussion2() -> str:
+    runs = runs_in("robotnav")
+    evals = {r.name: load(r / "eval.json") for r in runs}
+    rates = {
+        k: max(
+            ((v.get(w) or {}).get("held_out") or {}).get("success_rate", 0)
+            for w in ("best", "final")
+        )
+        for k, v in evals.items()
+        if v
+    }
+    if not rates:
+        return ""
+    out = [
+        "Best held-out success rate per run (best of the two saved policies): "
+        + ", ".join(f"{k} {100 * v:.0f} %" for k, v in rates.items())
+        + "."
+    ]
+    out.append(
+        "With only the border walls, the pose alone is enough: the goal direction and the "
+        "heading determine the right turn. With obstacles, a PoseOnly agent cannot see what is "
+        "in its way, so it can only learn the layout of the one fixed obstacle set by heart; the "
+        "local map gives it the information to steer around obstacles"
+        + (
+            ", and it is the better of the two on held-out pairs."
+            if rates.get("obstacles_map", 0) > rates.get("obstacles_pose", 0)
+            else "; on held-out pairs it did not do better here."
+        )
+        + " Many random start poses cannot avoid a collision at all, "
+        "because every default action moves forward and the tightest turn has a fixed radius."
+    )
+    out.append(
+        "Changes that should help: a reward for progress towards the goal (the change in "
+        "distance) instead of the raw distance, a slow or turn-in-place action paired with a "
+        "small time penalty so that spinning does not pay, the goal distance in the "
+        "observation, a curriculum from near to far goals, and more training steps and seeds."
+    )
+    return "\n\n".join(out)
+
+
+ENV_CHANGES = (
+    "**Environment changes.** CarRacing's own code is unchanged: everything is a wrapper or a "
+    "subclass. (1) Observations: grayscale and 84x84 resize (Gymnasium wrappers), frame stacking "
+    "(`FrameStackObservation`). (2) Action repeat: each decision is held for `action_repeat` "
+    "frames, rewards summed. (3) Continuous mode: a named discrete set of [steer, gas, brake] "
+    "vectors (`ACTION_SETS`). (4) Training only: truncation after `early_stop_patience` decisions "
+    "in a row with negative reward (after a grace period covering the zoom-in); never at "
+    "evaluation. (5) The renderer subclass `FastCarRacing` draws the same pixels faster (byte "
+    "equality is tested; it falls back to the stock env if Gymnasium's source differs). The "
+    "robot env is our own; every run uses its default rewards, actions and time limit, with "
+    "start and goal sampled at random during training (`random_start_goal=True`), as each run's "
+    "config.json records."
+)
+
+
 def build() -> str:
     discrete = ", ".join(f"{i} {a}" for i, a in enumerate(action_labels(False, None)))
     sections = [
@@ -273,14 +375,23 @@ def build() -> str:
             "carracing_eval.png",
             "Returns in the 10 evaluation scenarios (S static, R random colours).",
         ),
-        "### 3.3 Hyperparameters",
+        "### 3.3 Discussion",
+        discussion1(),
+        ENV_CHANGES,
+        "### 3.4 Hyperparameters",
         hyperparameters("carracing"),
         "## 4 Part II: robot navigation",
         part2(),
         fig("robotnav_scenarios.png", "The two scenarios."),
         fig("robotnav_learning_curves.png", "Learning curves of the robot runs."),
         fig("robotnav_trajectories.png", "Trajectories from several start/goal pairs."),
-        "### 4.1 Hyperparameters",
+        fig(
+            "robotnav_rates.png",
+            "Success, collision and timeout rates on held-out start/goal pairs.",
+        ),
+        "### 4.1 Discussion",
+        discussion2(),
+        "### 4.2 Hyperparameters",
         hyperparameters("robotnav"),
         "## 5 Benchmarks",
         bench(),
