@@ -88,6 +88,36 @@ def train_table(path: Path) -> str:
             for r in disturbed
         ),
     ]
+
+    def fr(system: str, renderer: str) -> float | None:
+        return med.get((system, renderer), {}).get("frames_per_s")
+
+    goals = ["", "Goals (env frames/s, ratio of medians):", ""]
+    df, sf, ds, ss = (
+        fr("dqnlib", "fast"),
+        fr("sb3", "fast"),
+        fr("dqnlib", "stock"),
+        fr("sb3", "stock"),
+    )
+    if df and ss:
+        v = df / ss
+        goals.append(
+            f"- (a) dqnlib default renderer vs SB3 on Gymnasium's stock CarRacing: {v:.2f}x "
+            f"-> {'met' if v >= 2 else 'missed'} (goal >= 2x)"
+        )
+    if df and sf:
+        v = df / sf
+        goals.append(
+            f"- (a') dqnlib vs SB3, both on the fast renderer (learner side only): {v:.2f}x "
+            f"-> {'met' if v >= 2 else 'missed'} (goal >= 2x)"
+        )
+    if ds and ss:
+        v = ds / ss
+        goals.append(
+            f"- (b) dqnlib vs SB3, both on the stock renderer: {v:.3f}x "
+            f"-> {'met' if v >= 1 else 'missed'} (goal >= 1, i.e. not slower)"
+        )
+    lines += goals
     others = sorted({o for r in runs for o in r.get("other_training", [])})
     busy = sorted({b.split(" ", 2)[2] for r in runs for b in r.get("busy_processes_after", [])})
     lines += [

@@ -68,7 +68,7 @@ def _peak_rss_mib() -> float:
 
 
 def _other_training() -> list[str]:
-    """Command lines of dqnlib training processes running now (background load)."""
+    """Command lines of dqnlib training processes running now (not paused): background load."""
     try:
         out = subprocess.run(
             ["pgrep", "-af", "dqnlib train"], capture_output=True, text=True, check=False
@@ -76,7 +76,18 @@ def _other_training() -> list[str]:
     except FileNotFoundError:
         return []
     me = str(os.getpid())
-    return [ln[:200] for ln in out.splitlines() if ln and not ln.startswith(me + " ")]
+    running = []
+    for ln in out.splitlines():
+        pid = ln.split(" ", 1)[0]
+        if not ln or pid == me:
+            continue
+        try:  # a paused (SIGSTOP) process is not running: state T/t in /proc/PID/stat
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue  # gone
+        if state not in ("T", "t"):
+            running.append(ln[:200])
+    return running
 
 
 def _busy_processes(min_cpu: float = 10.0) -> list[str]:
@@ -362,6 +373,8 @@ def _deadline(hhmm: str | None) -> float:
 def _wait_idle(deadline: float, poll_s: float = 60.0) -> float:
     """Sleep while a ``dqnlib train`` process runs, until ``deadline``; seconds waited."""
     t0 = time.time()
+    if _other_training():  # another session may pause its training once we start: re-check
+        time.sleep(5.0)
     while _other_training() and time.time() < deadline:
         time.sleep(min(poll_s, max(1.0, deadline - time.time())))
     return time.time() - t0
