@@ -3,7 +3,8 @@
 Every number it prints is read from (or is a ratio of numbers in) those files:
 
     python bench/make_tables.py bench/results/train_throughput_t2.json \
-        bench/results/train_throughput_t1.json bench/results/replay_memory.json
+        bench/results/train_throughput_t1.json bench/results/replay_memory.json \
+        bench/results/profile_t1_400steps.json
 """
 
 from __future__ import annotations
@@ -160,13 +161,55 @@ def replay_table(path: Path) -> str:
     return "\n".join(lines)
 
 
+def profile_table(path: Path) -> str:
+    data = json.loads(path.read_text())
+    recs = data["records"]
+    cols = [f"{r['system']} {r['renderer']}" for r in recs]
+    groups: list[str] = []
+    for r in recs:
+        groups += [g for g in r["profile"]["groups_s"] if g not in groups]
+    lines = [
+        f"**{path.name}**: cProfile own time (s) per group; {recs[0]['steps']} agent steps, "
+        f"{recs[0]['updates']} updates, {recs[0]['threads']} thread; `{data['command']}`",
+        "",
+        "| group | " + " | ".join(cols) + " |",
+        "|---|" + "---|" * len(cols),
+    ]
+    for g in groups:
+        cells = [f"{r['profile']['groups_s'].get(g, 0.0):.2f}" for r in recs]
+        lines.append(f"| {g} | " + " | ".join(cells) + " |")
+
+    def part(prefix: str) -> list[str]:
+        return [
+            f"{sum(v for k, v in r['profile']['groups_s'].items() if k.startswith(prefix)):.2f}"
+            for r in recs
+        ]
+
+    lines.append("| **all env** | " + " | ".join(part("env:")) + " |")
+    lines.append("| **all torch** | " + " | ".join(part("torch:")) + " |")
+    lines.append(
+        "| **profiled total** | "
+        + " | ".join(f"{r['profile']['total_s']:.2f}" for r in recs)
+        + " |"
+    )
+    lines.append(
+        "| wall clock of the run | " + " | ".join(f"{r['seconds']:.2f}" for r in recs) + " |"
+    )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("files", type=Path, nargs="+", help="JSON files written with --out")
     args = parser.parse_args(argv)
     for f in args.files:
         bench = json.loads(f.read_text()).get("bench")
-        print(train_table(f) if bench == "train_throughput" else replay_table(f))
+        if bench == "train_throughput":
+            print(train_table(f))
+        elif bench == "train_throughput_profile":
+            print(profile_table(f))
+        else:
+            print(replay_table(f))
         print()
     return 0
 

@@ -177,7 +177,31 @@ def run_dqnlib(env, steps: int, seed: int) -> dict:
     }
 
 
-def run_sb3(env, steps: int, seed: int) -> dict:
+def _same_tracks(env, seed: int):
+    """Reset k (k = 0, 1, ...) with dqnlib's training seed of episode k, whatever SB3 passes.
+
+    dqnlib resets episode e with ``episode_seed(seed, e)``; SB3 seeds only its first reset.
+    With this wrapper SB3 drives the same sequence of CarRacing tracks as dqnlib.
+    """
+    import gymnasium as gym
+
+    from dqnlib.train import episode_seed
+
+    class SameTracks(gym.Wrapper):
+        def __init__(self, env, seed: int):
+            super().__init__(env)
+            self.base_seed = seed
+            self.k = 0
+
+        def reset(self, *, seed=None, options=None):
+            out = self.env.reset(seed=episode_seed(self.base_seed, self.k), options=options)
+            self.k += 1
+            return out
+
+    return SameTracks(env, seed)
+
+
+def run_sb3(env, steps: int, seed: int, same_tracks: bool = False) -> dict:
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -194,6 +218,8 @@ def run_sb3(env, steps: int, seed: int) -> dict:
             return True
 
     s = SETTINGS
+    if same_tracks:
+        env = _same_tracks(env, seed)
     t0 = time.perf_counter()
     model = DQN(
         "CnnPolicy",
@@ -311,8 +337,10 @@ def child(args) -> int:
 
         prof = cProfile.Profile()
         prof.enable()
-    run = run_dqnlib if args.child == "dqnlib" else run_sb3
-    rec = run(env, args.steps, args.seed)
+    if args.child == "dqnlib":
+        rec = run_dqnlib(env, args.steps, args.seed)
+    else:
+        rec = run_sb3(env, args.steps, args.seed, same_tracks=args.same_tracks)
     cpu1 = _cpu_snapshot()
     profile = None
     if args.profile:
@@ -334,6 +362,7 @@ def child(args) -> int:
         "env_class": type(base).__name__,
         "fast_path": is_fast,
         "threads": torch.get_num_threads(),
+        "same_tracks": bool(args.same_tracks) or args.child == "dqnlib",
         "seconds": round(sec, 3),
         "steps_per_s": round(rec["steps"] / sec, 2),
         "frames_per_s": round(rec["frames"] / sec, 2),
@@ -437,6 +466,11 @@ def main(argv: list[str] | None = None) -> int:
         help="transitions stored before the first update (lower it only for smoke tests)",
     )
     parser.add_argument(
+        "--same-tracks",
+        action="store_true",
+        help="SB3 resets episode k with dqnlib's seed of episode k (same track sequence)",
+    )
+    parser.add_argument(
         "--wait-idle",
         action="store_true",
         help="before each run, wait (polling every 60 s) while a 'dqnlib train' process runs",
@@ -503,7 +537,7 @@ def main(argv: list[str] | None = None) -> int:
                     str(args.seed),
                     "--learning-starts",
                     str(args.learning_starts),
-                ]
+                ] + (["--same-tracks"] if args.same_tracks else [])
                 for attempt in range(1, args.max_attempts + 1):
                     waited = _wait_idle(deadline) if args.wait_idle else 0.0
                     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
