@@ -20,9 +20,10 @@ def _med(rs: list[dict], key: str) -> float:
     return statistics.median(r[key] for r in rs)
 
 
-def train_table(path: Path) -> str:
-    data = json.loads(path.read_text())
-    recs = data["records"]
+def train_table(path: Path | list[Path]) -> str:
+    paths = path if isinstance(path, list) else [path]
+    recs = [r for p in paths for r in json.loads(p.read_text())["records"]]
+    path = Path(" + ".join(p.name for p in paths))
     head = recs[0]
     runs = [r for r in recs if "system" in r and "discarded" not in r]
     discarded = [r for r in recs if "discarded" in r]
@@ -32,13 +33,14 @@ def train_table(path: Path) -> str:
     m = head["machine"]
     a = head["args"]
     lines = [
-        f"**{path.name}**: {a['steps']} agent steps per run, {a['rounds']} rounds, "
+        f"**{path.name}**: {a['steps']} agent steps per run, "
+        f"{a['rounds'] if len(paths) == 1 else 'pooled'} rounds, "
         f"{runs[0]['threads']} torch thread(s), {m['cpu_model']} ({m['nproc']} cores), "
         f"torch {m['torch']}, gymnasium {m['gymnasium']}, SB3 {m['stable_baselines3']}.",
         "",
         "| system | renderer | env class | runs | agent steps/s | env frames/s | updates/s "
         "| updates | peak RSS MiB | env share of time | other processes' cores during runs |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     med: dict[tuple[str, str], dict[str, float]] = {}
     for (system, renderer), rs in sorted(by.items(), key=lambda kv: (kv[0][1], kv[0][0])):
@@ -126,7 +128,8 @@ def train_table(path: Path) -> str:
         f"`dqnlib train` processes seen during the runs: {len(others)}"
         + ("".join(f"\n- `{o}`" for o in others) if others else "."),
         "",
-        "Other processes with >= 10 % average CPU seen after the runs: "
+        "Other processes with >= 10 % CPU averaged over their lifetime (paused ones included), "
+        "seen after the runs: "
         + (f"{len(busy)}" + "".join(f"\n- `{b}`" for b in busy) if busy else "none."),
     ]
     return "\n".join(lines)
@@ -201,7 +204,18 @@ def profile_table(path: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("files", type=Path, nargs="+", help="JSON files written with --out")
+    parser.add_argument(
+        "--pool", action="store_true", help="also one table of all train_throughput files' runs"
+    )
     args = parser.parse_args(argv)
+    if args.pool:
+        train = [
+            f for f in args.files if json.loads(f.read_text()).get("bench") == "train_throughput"
+        ]
+        print("Pooled over " + ", ".join(f.name for f in train) + ":\n")
+        print(train_table(train))
+        print()
+        return 0
     for f in args.files:
         bench = json.loads(f.read_text()).get("bench")
         if bench == "train_throughput":
