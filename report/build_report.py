@@ -81,6 +81,8 @@ def part1() -> str:
             if env.get("continuous")
             else "discrete"
         )
+        if env.get("randomize"):
+            mode += ", random colours"
         ev = x["eval"]
         ev_txt = f"{ev['mean']:.1f} ± {ev['std']:.1f}" if ev else "not evaluated"
         rows.append(
@@ -250,6 +252,11 @@ def discussion1() -> str:
         "input distribution, which is why the random-colour scenarios are much harder for a "
         "policy trained without randomization; training with `randomize=True` exposes the net "
         "to that variation."
+    )
+    out.append(
+        "Wall times are measured with the process's clock and include any time it was paused "
+        "(runs that shared the machine with benchmarks were suspended while those measured), so "
+        "env frames are the fair measure of each run's budget."
     )
     out.append(
         "**Not yet covered by committed runs.** Each configuration was trained once (one seed), "
