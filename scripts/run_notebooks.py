@@ -1,5 +1,5 @@
 """The main job: execute every notebook top to bottom in its default mode (committed runs, no
-training), save them with their outputs, and so refresh report/figures/.
+training), save them with their outputs, refresh report/figures/ and rebuild the report.
 
     python scripts/run_notebooks.py            # all notebooks
     python scripts/run_notebooks.py 01         # those whose name contains '01'
@@ -29,7 +29,10 @@ def main(argv: list[str]) -> int:
         print(f"executed {book.relative_to(ROOT)} in {time.perf_counter() - t:.0f} s")
     figs = sorted((ROOT / "report" / "figures").glob("*"))
     print(f"report/figures: {len(figs)} files")
-    return 0
+    sys.path.insert(0, str(ROOT / "report"))
+    import build_report  # the report reads the same runs and figures
+
+    return build_report.main()
 
 
 if __name__ == "__main__":
