@@ -213,8 +213,13 @@ def bench() -> str:
         return "No benchmark results are committed yet.\n"
     tables = ROOT / "bench" / "README.md"
     text = tables.read_text() if tables.is_file() else ""
-    body = text.split("<!-- RESULTS -->", 1)[1].strip() if "<!-- RESULTS -->" in text else ""
-    return (body + "\n\nRaw files:\n" + "\n".join(out)) if body else "\n".join(out)
+    # Only the goals table of bench/README.md (tables made by bench/make_tables.py); the rest
+    # (settings, conditions, per-run tables, profile) stays there.
+    body = text.split("## Goals", 1)[1].split("\n## ", 1)[0].strip() if "## Goals" in text else ""
+    head = (
+        "Measured side by side in one run each; full tables and settings in `bench/README.md`.\n\n"
+    )
+    return head + (body + "\n\nRaw files:\n" if body else "") + "\n".join(out)
 
 
 def discussion1() -> str:
