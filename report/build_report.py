@@ -135,7 +135,8 @@ def part1() -> str:
         if big:
             out.append(
                 f"Larger check, {len(big['returns'])} tracks: mean {big['mean']:.1f} ± "
-                f"{big['std']:.1f}.\n"
+                f"{big['std']:.1f} (static colours {big['static']['mean']:.1f}, random colours "
+                f"{big['randomized']['mean']:.1f}).\n"
             )
     return "\n".join(out)
 
