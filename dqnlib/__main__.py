@@ -20,11 +20,25 @@ from typing import Any
 
 from .config import PRESETS, DQNConfig, preset
 
+PYTHON_WORDS = {"True": True, "False": False, "None": None}
+"""Python's spellings, taken as JSON's true/false/null: the string "False" would be truthy."""
 
-def _value(text: str) -> Any:
+VALUES_HELP = "values are JSON (3e-4, true, false, null, [256, 256]) or a bare word (loss=mse)"
+
+
+def _value(text: str, what: str, key: str) -> Any:
+    """A --set/--env-set value: JSON, True/False/None, or a bare word. Text that starts like a
+    number, list, object or quoted string but is not valid JSON is an error, not a string."""
+    if text in PYTHON_WORDS:
+        return PYTHON_WORDS[text]
     try:
         return json.loads(text)
-    except json.JSONDecodeError:
+    except json.JSONDecodeError as e:
+        if not text or text[0] in '[{"+-.0123456789':
+            raise ValueError(
+                f"{what} {key}={text}: not valid JSON ({e.msg} at character {e.pos}); "
+                + VALUES_HELP
+            ) from None
         return text  # a bare string, e.g. loss=mse
 
 
@@ -35,8 +49,58 @@ def parse_sets(items: list[str] | None, what: str) -> dict[str, Any]:
         if "=" not in item:
             raise SystemExit(f"error: {what} {item!r} must look like key=value")
         k, v = item.split("=", 1)
-        out[k.strip()] = _value(v.strip())
+        out[k.strip()] = _value(v.strip(), what, k.strip())
     return out
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{n} is not allowed: must be an integer >= 1")
+    return n
+
+
+def load_run_config(run_dir: Path) -> dict[str, Any]:
+    """A run's config.json, checked to hold the 'dqn' and 'env' blocks the CLI reads."""
+    from .runs import load_json
+
+    path = run_dir / "config.json"
+    saved = load_json(path)
+    if not isinstance(saved, dict):
+        raise ValueError(f"{path}: not a run's config.json (a JSON object with 'dqn' and 'env')")
+    for key in ("dqn", "env"):
+        if not isinstance(saved.get(key), dict):
+            raise ValueError(
+                f"{path}: no {key!r} block (a JSON object): not a run's config.json, which "
+                "holds 'dqn' (the DQNConfig) and 'env' (e.g. {\"name\": \"CartPole-v1\"})"
+            )
+    return saved
+
+
+def check_spaces(env: Any, env_config: dict[str, Any]) -> None:
+    """The CLI's Q-nets take array observations and discrete actions: say so before training."""
+    import gymnasium as gym
+
+    settings = ", ".join(f"{k}={v!r}" for k, v in env_config.items() if k != "name")
+    which = f"env {env_config.get('name')!r}" + (f" with {settings}" if settings else "")
+    if not isinstance(env.observation_space, gym.spaces.Box):
+        hint = (
+            " (use mode=PoseOnly or mode=PoseAndLocalMapInline)"
+            if env_config.get("name") == "robotnav"
+            else ""
+        )
+        raise ValueError(
+            f"{which} has {type(env.observation_space).__name__} observations; the CLI's "
+            f"Q-nets take arrays (a Box space){hint}"
+        )
+    if not isinstance(env.action_space, gym.spaces.Discrete):
+        raise ValueError(
+            f"{which} has {type(env.action_space).__name__} actions; DQN needs Discrete ones"
+        )
 
 
 def _set_threads(n: int) -> None:
@@ -57,13 +121,15 @@ def _sigterm_as_interrupt() -> None:
 
 def cmd_train(a: argparse.Namespace) -> int:
     from .envs import make_env
-    from .runs import load_json
     from .train import train
 
     run_dir = Path(a.run_dir)
     if a.resume:
-        saved = load_json(run_dir / "config.json")
-        config = DQNConfig.from_dict(saved["dqn"])
+        saved = load_run_config(run_dir)
+        try:
+            config = DQNConfig.from_dict(saved["dqn"])
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{run_dir / 'config.json'}: {e}") from e
         env_config = saved["env"]
         if a.set or a.env_set or a.env:
             print("note: --resume uses the saved config; --set/--env-set/--env are ignored")
@@ -73,6 +139,7 @@ def cmd_train(a: argparse.Namespace) -> int:
     _set_threads(a.threads)
     _sigterm_as_interrupt()
     env = make_env(env_config)
+    check_spaces(env, env_config)
     res = train(
         env,
         config,
@@ -108,26 +175,32 @@ def cmd_train(a: argparse.Namespace) -> int:
 def cmd_eval(a: argparse.Namespace) -> int:
     from .envs import make_env
     from .evaluate import eval_seeds, evaluate
-    from .runs import load_json, load_policy, save_json
+    from .runs import load_policy, save_json
 
     run_dir = Path(a.run_dir)
-    saved = load_json(run_dir / "config.json")
+    saved = load_run_config(run_dir)
     env_config = saved["env"]
     _set_threads(a.threads)
-    policy = load_policy(run_dir, a.which)
-    if env_config.get("name") == "carracing":
+    env = make_env(env_config)  # checks the env name and settings; its spaces check model.pt
+    check_spaces(env, env_config)
+    space = (tuple(env.observation_space.shape), int(env.action_space.n))
+    env.close()
+    policy = load_policy(run_dir, a.which, obs_shape=space[0], n_actions=space[1])
+    carracing = env_config.get("name") == "carracing"
+    default = 5 if carracing else 10  # CarRacing: 5 tracks per kind, the brief's 10 scenarios
+    n = default if a.episodes is None else a.episodes
+    if carracing:
         from .carracing import evaluate_carracing
 
-        n = a.episodes or 5
         cfg = {k: v for k, v in env_config.items() if k != "name"}
         res = evaluate_carracing(policy, cfg, n_per_kind=n, progress=not a.no_progress)
     else:
-        n = a.episodes or 10
         res = evaluate(
             policy, lambda: make_env(env_config), eval_seeds(n), progress=not a.no_progress
         )
     res["policy"] = a.which
-    out = run_dir / (a.out or ("eval.json" if (a.episodes or 5) == 5 else f"eval_{n}.json"))
+    # Only the default count may write eval.json: another count gets its own file.
+    out = run_dir / (a.out or ("eval.json" if n == default else f"eval_{n}.json"))
     save_json(out, res)
     print(
         json.dumps({"eval": str(out), "mean": round(res["mean"], 2), "std": round(res["std"], 2)})
@@ -158,7 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--method", default="double_dueling", choices=list(PRESETS), help="the DQN variant"
     )
-    t.add_argument("--steps", type=int, required=True, help="budget in agent steps (total)")
+    t.add_argument(
+        "--steps", type=positive_int, required=True, help="budget in agent steps (total)"
+    )
     t.add_argument(
         "--set",
         action="append",
@@ -170,11 +245,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
     t.add_argument("--stop-at", type=float, help="stop once the 20-episode mean exceeds this")
-    t.add_argument("--max-episodes", type=int, help="stop after this many episodes")
-    t.add_argument("--checkpoint-every", type=int, default=10_000, help="agent steps (10000)")
+    t.add_argument("--max-episodes", type=positive_int, help="stop after this many episodes")
+    t.add_argument(
+        "--checkpoint-every", type=positive_int, default=10_000, help="agent steps (10000)"
+    )
     t.add_argument("--save-replay", action="store_true", help="save replay with checkpoints")
     t.add_argument("--eval", action="store_true", help="evaluate the best policy afterwards")
-    t.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    t.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_train, out=None)
 
@@ -183,11 +260,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--which", default="best", choices=["best", "final"], help="which policy")
     e.add_argument(
         "--episodes",
-        type=int,
-        help="CarRacing: tracks per kind (default 5: the 10 scenarios); other envs: episodes (10)",
+        type=positive_int,
+        help="CarRacing: tracks per kind (default 5: the 10 scenarios); other envs: episodes "
+        "(10); another count writes eval_N.json, not eval.json",
     )
     e.add_argument("--out", help="file name inside the run dir (default eval.json / eval_N.json)")
-    e.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    e.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_eval)
 
@@ -204,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError, TypeError) as e:
+    except (ValueError, TypeError, OSError) as e:  # OSError: FileNotFoundError, a full disk
         print(f"error: {e}", file=sys.stderr)
         return 2
 

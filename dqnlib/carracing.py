@@ -133,9 +133,45 @@ def make_carracing(
     """
     from .fast_carracing import make_car_racing_env
 
-    for name, v, lo in (("frame_stack", frame_stack, 1), ("action_repeat", action_repeat, 1)):
-        if not (isinstance(v, int) and not isinstance(v, bool) and v >= lo):
+    flags = {
+        "continuous": continuous,
+        "randomize": randomize,
+        "grayscale": grayscale,
+        "crop_bar": crop_bar,
+        "fast": fast,
+    }
+    for name, v in flags.items():  # the string "False" would be truthy
+        if not isinstance(v, bool | np.bool_):
+            raise ValueError(f"{name}={v!r} is not allowed: must be a boolean (true or false)")
+    counts = (
+        ("frame_stack", frame_stack, 1),
+        ("action_repeat", action_repeat, 1),
+        ("early_stop_grace", early_stop_grace, 0),
+        ("max_episode_steps", max_episode_steps, 1),
+    )
+    if early_stop_patience is not None:
+        counts += (("early_stop_patience", early_stop_patience, 1),)
+    for name, v, lo in counts:
+        if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= lo):
             raise ValueError(f"{name}={v!r} is not allowed: must be an integer >= {lo}")
+    if same_track is not None and not (
+        isinstance(same_track, int | np.integer)
+        and not isinstance(same_track, bool)
+        and same_track >= 0
+    ):
+        raise ValueError(f"same_track={same_track!r} must be an integer seed >= 0 or None")
+    if not (
+        isinstance(lap_complete_percent, int | float)
+        and not isinstance(lap_complete_percent, bool)
+        and 0 < lap_complete_percent <= 1
+    ):
+        raise ValueError(
+            f"lap_complete_percent={lap_complete_percent!r} is not allowed: a number in (0, 1]"
+        )
+    if action_set is not None and not isinstance(action_set, str):
+        raise ValueError(f"action_set={action_set!r} must be a name in {list(ACTION_SETS)}")
+    if render_mode is not None and not isinstance(render_mode, str):
+        raise ValueError(f"render_mode={render_mode!r} must be None or a string")
     if not continuous and action_set is not None:
         raise ValueError(
             f"action_set={action_set!r} needs continuous=True (the discrete env has its own 5)"
@@ -144,7 +180,9 @@ def make_carracing(
         action_set = action_set or "basic5"
         if action_set not in ACTION_SETS:
             raise ValueError(f"unknown action_set {action_set!r}; valid: {list(ACTION_SETS)}")
-    if resize is not None and not (isinstance(resize, int) and 8 <= resize <= 96):
+    if resize is not None and not (
+        isinstance(resize, int) and not isinstance(resize, bool) and 8 <= resize <= 96
+    ):
         raise ValueError(f"resize={resize!r} is not allowed: an integer in [8, 96] or None")
     if same_track is not None and not isinstance(same_track, int | np.integer):
         raise ValueError(f"same_track={same_track!r} must be an integer seed or None")

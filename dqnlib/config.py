@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,7 +36,8 @@ class DQNConfig:
     buffer_size: int = 100_000
     """Replay capacity in transitions, >= batch_size."""
     learning_starts: int = 1_000
-    """Transitions in replay before the first update, >= batch_size."""
+    """Transitions in replay before the first update, in [batch_size, buffer_size]. A frame
+    buffer that already evicts (very short episodes) counts as warmed up too."""
     train_every: int = 4
     """Agent steps between gradient updates, >= 1."""
     gradient_steps: int = 1
@@ -43,7 +45,11 @@ class DQNConfig:
     target_update: int = 1_000
     """Agent steps between target-network syncs, >= 1."""
     tau: float = 1.0
-    """Sync weight: 1.0 hard copy; < 1 Polyak: theta' <- tau*theta + (1-tau)*theta'."""
+    """Sync weight, in (0, 1]: 1.0 hard copy; < 1 Polyak: theta' <- tau*theta + (1-tau)*theta'.
+    The sync (hard or Polyak) runs once every ``target_update`` agent steps, not every step
+    (as in Stable-Baselines3 and CleanRL): after n steps the target has moved a fraction
+    1 - (1 - tau)**(n // target_update) of the way. For per-step Polyak averaging (e.g.
+    ``tau=0.005``) set ``target_update=1``."""
     eps_start: float = 1.0
     """Initial epsilon of epsilon-greedy exploration, in [0, 1]."""
     eps_end: float = 0.05
@@ -55,7 +61,8 @@ class DQNConfig:
     grad_clip: float | None = 10.0
     """Max global gradient norm, or None for no clipping."""
     seed: int = 0
-    """Seed of torch, the agent's exploration RNG, replay sampling and training episodes."""
+    """Seed of torch, the agent's exploration RNG, replay sampling and training episodes, an
+    integer in [0, 2**32)."""
     double: bool = False
     """Double DQN target (eq. 5) instead of DQN's max (eq. 4)."""
     dueling: bool = False
@@ -71,22 +78,57 @@ class DQNConfig:
         def bad(name: str, why: str) -> ValueError:
             return ValueError(f"{name}={getattr(self, name)!r} is out of range: {why}")
 
-        for name in ("gamma", "eps_start", "eps_end"):
+        def is_int(v: Any) -> bool:  # True/False are ints to Python, not to a config
+            return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+        def is_real(v: Any) -> bool:
+            return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+        for name in ("double", "dueling"):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
+            if not isinstance(v, bool):
+                raise ValueError(f"{name}={v!r} is not allowed: must be a boolean (true or false)")
+        for name in ("gamma", "lr", "tau", "eps_start", "eps_end"):
+            v = getattr(self, name)
+            if not is_real(v):
+                raise ValueError(f"{name}={v!r} is not allowed: must be a finite number")
+            object.__setattr__(self, name, float(v))
+        if self.grad_clip is not None:
+            if not is_real(self.grad_clip):
+                raise ValueError(
+                    f"grad_clip={self.grad_clip!r} is not allowed: must be a number > 0 or None"
+                )
+            object.__setattr__(self, "grad_clip", float(self.grad_clip))
+        for name in (
+            "batch_size",
+            "buffer_size",
+            "learning_starts",
+            "train_every",
+            "gradient_steps",
+            "target_update",
+            "eps_decay_steps",
+            "seed",
+        ):
+            v = getattr(self, name)
+            if not is_int(v):
+                raise ValueError(f"{name}={v!r} is not allowed: must be an integer")
+            object.__setattr__(self, name, int(v))
+
+        for name in ("gamma", "eps_start", "eps_end"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
                 raise bad(name, "must be in [0, 1]")
-        if not (isinstance(self.lr, int | float) and math.isfinite(self.lr) and self.lr > 0):
+        if not self.lr > 0:
             raise bad("lr", "must be a finite number > 0")
         if not (0.0 < self.tau <= 1.0):
             raise bad("tau", "must be in (0, 1]")
         for name in ("batch_size", "train_every", "gradient_steps", "target_update"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+            if getattr(self, name) < 1:
                 raise bad(name, "must be an integer >= 1")
         for name in ("learning_starts", "eps_decay_steps"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+            if getattr(self, name) < 0:
                 raise bad(name, "must be an integer >= 0")
+        if not 0 <= self.seed < 2**32:
+            raise bad("seed", "must be an integer in [0, 2**32)")
         if self.buffer_size < self.batch_size:
             raise bad("buffer_size", f"must be >= batch_size ({self.batch_size})")
         if self.learning_starts < self.batch_size:
@@ -95,14 +137,30 @@ class DQNConfig:
             raise bad("learning_starts", f"must be <= buffer_size ({self.buffer_size})")
         if self.eps_end > self.eps_start:
             raise bad("eps_end", f"must be <= eps_start ({self.eps_start})")
-        if self.loss not in LOSSES:
+        if not isinstance(self.loss, str) or self.loss not in LOSSES:
             raise ValueError(f"loss={self.loss!r} is not allowed: choose one of {list(LOSSES)}")
         if self.grad_clip is not None and not self.grad_clip > 0:
             raise bad("grad_clip", "must be > 0 or None")
+        if not isinstance(self.extra, dict):
+            raise ValueError(f"extra={self.extra!r} is not allowed: must be a dict")
         # JSON gives lists back: normalise to tuples so a loaded config equals the saved one.
+        layers_ok = isinstance(self.conv, list | tuple) and all(
+            isinstance(layer, list | tuple) and len(layer) == 3 and all(map(is_int, layer))
+            for layer in self.conv
+        )
+        if not layers_ok:
+            raise ValueError(
+                f"conv={self.conv!r} is not allowed: a list of [out_channels, kernel, stride] "
+                "integer triples"
+            )
         conv = tuple(tuple(int(x) for x in layer) for layer in self.conv)
-        if any(len(layer) != 3 or min(layer) < 1 for layer in conv):
+        if any(min(layer) < 1 for layer in conv):
             raise bad("conv", "each layer must be (out_channels, kernel, stride), all >= 1")
+        if not (isinstance(self.hidden, list | tuple) and all(map(is_int, self.hidden))):
+            raise ValueError(
+                f"hidden={self.hidden!r} is not allowed: a list of integer layer sizes, "
+                "e.g. [256, 256]"
+            )
         hidden = tuple(int(h) for h in self.hidden)
         if any(h < 1 for h in hidden):
             raise bad("hidden", "layer sizes must be >= 1")

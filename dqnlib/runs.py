@@ -64,9 +64,15 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; a run's files are meant to be shared
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError):  # e.g. a full disk: say which file, and that the old one stays
+            raise OSError(
+                e.errno,
+                f"could not write {path} ({e.strerror or e}); "
+                f"the previous {path.name}, if any, is intact",
+            ) from e
         raise
 
 
@@ -86,10 +92,14 @@ def save_json(path: str | os.PathLike, obj: Any) -> None:
 
 
 def load_json(path: str | os.PathLike) -> Any:
+    """The parsed file; ``ValueError`` naming the file if it is not valid JSON."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist")
-    return json.loads(path.read_text())
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from e
 
 
 def safe_load(path: str | os.PathLike, map_location: Any = "cpu") -> Any:
@@ -118,12 +128,17 @@ def safe_load(path: str | os.PathLike, map_location: Any = "cpu") -> Any:
 
 
 def _unpickling_detail(message: str) -> str:
-    """The informative part of torch's weights_only error (its first line is boilerplate)."""
+    """The informative part of torch's weights_only error: what was refused. Torch's own advice
+    (re-run with ``weights_only=False``, i.e. run the file's code) is never passed on."""
     for line in message.splitlines():
-        i = line.find("Unsupported ")
+        i = line.lower().find("unsupported ")
         if i >= 0:
             return line[i:].split(". Please")[0].strip()
-    lines = [ln.strip() for ln in message.splitlines() if ln.strip()]
+    lines = [
+        ln.strip()
+        for ln in message.splitlines()
+        if ln.strip() and "weights_only" not in ln and "Weights only" not in ln
+    ]
     return lines[0] if lines else "unpickling failed"
 
 
@@ -282,15 +297,85 @@ class GreedyPolicy:
     __call__ = act
 
 
+MAX_PARAMS = 50_000_000
+"""The largest Q-net a model.pt may describe (the Nature-DQN trunk on 84x84 frames has ~1.7M):
+a few-KB file whose config says ``hidden=[1000000000]`` must not allocate gigabytes."""
+
+MODEL_KEYS = ("obs_shape", "n_actions", "config", "weights")
+
+
+def net_shapes(
+    obs_shape: tuple[int, ...], n_actions: int, config: DQNConfig, where: str | os.PathLike
+) -> dict[str, tuple[int, ...]]:
+    """The parameter shapes of the Q-net ``config`` describes, built on torch's meta device (no
+    memory is allocated).
+
+    Raises:
+        CheckpointError: naming ``where``, if the config gives no net for ``obs_shape`` or one of
+            more than ``MAX_PARAMS`` parameters.
+    """
+    try:
+        with torch.device("meta"):
+            net = build_qnet(obs_shape, n_actions, config.conv, config.hidden, config.dueling)
+    except (RuntimeError, ValueError) as e:
+        raise CheckpointError(
+            f"{where}: its config gives no network for observations of shape {obs_shape} ({e})"
+        ) from e
+    n = sum(p.numel() for p in net.parameters())
+    if n > MAX_PARAMS:
+        raise CheckpointError(
+            f"{where}: its config (conv={list(config.conv)}, hidden={list(config.hidden)}) "
+            f"describes a network of {n:,} parameters; more than {MAX_PARAMS:,} is refused"
+        )
+    return {k: tuple(v.shape) for k, v in net.state_dict().items()}
+
+
+def _model_spec(blob: Any, path: Path) -> tuple[tuple[int, ...], int, DQNConfig]:
+    """obs_shape, n_actions and config of a loaded model.pt, each checked."""
+    if not isinstance(blob, dict) or any(k not in blob for k in MODEL_KEYS):
+        have = sorted(blob) if isinstance(blob, dict) else type(blob).__name__
+        raise CheckpointError(f"{path}: not a model file: it needs {list(MODEL_KEYS)}, has {have}")
+    shape, n_actions = blob["obs_shape"], blob["n_actions"]
+    if not (
+        isinstance(shape, list | tuple)
+        and 1 <= len(shape) <= 4
+        and all(isinstance(d, int) and not isinstance(d, bool) and d >= 1 for d in shape)
+    ):
+        raise CheckpointError(f"{path}: obs_shape={shape!r} is not a shape")
+    if not (isinstance(n_actions, int) and not isinstance(n_actions, bool) and n_actions >= 1):
+        raise CheckpointError(f"{path}: n_actions={n_actions!r} is not an action count")
+    try:
+        cfg = DQNConfig.from_dict(json.loads(blob["config"]))
+    except (TypeError, ValueError) as e:  # JSONDecodeError is a ValueError
+        raise CheckpointError(f"{path}: its config is not a valid DQNConfig ({e})") from e
+    if not isinstance(blob["weights"], dict):
+        raise CheckpointError(f"{path}: weights must be a dict of policies by name")
+    return tuple(shape), n_actions, cfg
+
+
 def load_policy(
-    path: str | os.PathLike, which: str = "best", device: torch.device | str | None = None
+    path: str | os.PathLike,
+    which: str = "best",
+    device: torch.device | str | None = None,
+    *,
+    obs_shape: tuple[int, ...] | None = None,
+    n_actions: int | None = None,
 ) -> GreedyPolicy:
     """Rebuild a policy from ``model.pt`` (or a run directory holding one).
+
+    Everything is checked before the net is built: the file's structure, its config, the size of
+    the net it describes (at most ``MAX_PARAMS``), and the weights' shapes.
 
     Args:
         path: a ``model.pt`` file or its run directory.
         which: 'best' (highest rolling mean during training) or 'final'.
         device: where to run it; default CUDA when present.
+        obs_shape, n_actions: those of the env the policy is for (e.g.
+            ``env.observation_space.shape``, ``env.action_space.n``); given, a model made for
+            another env is refused with a clear error instead of failing inside the net.
+
+    Raises:
+        CheckpointError: naming the file, for any of the above.
     """
     from .agent import default_device
 
@@ -298,11 +383,34 @@ def load_policy(
     if path.is_dir():
         path = path / "model.pt"
     blob = safe_load(path)
+    shape, n, cfg = _model_spec(blob, path)
     if which not in blob["weights"]:
         raise CheckpointError(f"{path}: no policy {which!r}; it holds {sorted(blob['weights'])}")
-    cfg = DQNConfig.from_dict(json.loads(blob["config"]))
+    if obs_shape is not None and tuple(obs_shape) != shape:
+        raise CheckpointError(
+            f"{path}: a policy for observations of shape {shape}; this env's are "
+            f"{tuple(obs_shape)}: wrong env or env settings"
+        )
+    if n_actions is not None and int(n_actions) != n:
+        raise CheckpointError(
+            f"{path}: a policy for {n} actions; this env has {int(n_actions)}: wrong env or "
+            "env settings"
+        )
+    expected = net_shapes(shape, n, cfg, path)
+    weights = blob["weights"][which]
+    got = (
+        {k: tuple(v.shape) for k, v in weights.items() if isinstance(v, torch.Tensor)}
+        if isinstance(weights, dict)
+        else {}
+    )
+    if got != expected or len(got) != len(weights):
+        wrong = sorted(k for k in set(got) | set(expected) if got.get(k) != expected.get(k))
+        raise CheckpointError(
+            f"{path}: weights {which!r} do not fit the network its config describes "
+            f"(mismatched: {wrong[:4]})"
+        )
     dev = torch.device(device) if device is not None else default_device()
-    net = build_qnet(tuple(blob["obs_shape"]), blob["n_actions"], cfg.conv, cfg.hidden, cfg.dueling)
-    state = {k: v.float() for k, v in blob["weights"][which].items()}
+    net = build_qnet(shape, n, cfg.conv, cfg.hidden, cfg.dueling)
+    state = {k: v.float() for k, v in weights.items()}
     load_into(net, state, path)
-    return GreedyPolicy(net.to(dev), blob["n_actions"], dev)
+    return GreedyPolicy(net.to(dev), n, dev)

@@ -1,0 +1,365 @@
+"""Hostile-user cases (issue 10): run directories, the command line and config files.
+
+Each test names its case number in the issue. Runs are tiny CartPole budgets; files that would
+run code (pickles, ``module:EnvId`` env names) write a marker file if they ever do.
+"""
+
+from __future__ import annotations
+
+import errno
+import inspect
+import json
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from dqnlib import __main__ as cli
+from dqnlib import config as config_module
+from dqnlib import runs
+from dqnlib.carracing import make_carracing
+from dqnlib.config import DQNConfig, preset
+from dqnlib.envs import make_env
+from dqnlib.networks import build_qnet
+from dqnlib.runs import CheckpointError, load_policy, safe_load, save_json, save_model
+
+SMALL = dict(
+    hidden=(16,),
+    buffer_size=2_000,
+    learning_starts=64,
+    batch_size=32,
+    target_update=100,
+    eps_decay_steps=500,
+    lr=1e-3,
+    seed=3,
+)
+CLI_SETS = ["hidden=[16]", "buffer_size=2000", "learning_starts=64", "batch_size=32", "seed=3"]
+
+
+def small(**overrides) -> DQNConfig:
+    return preset("dqn", **{**SMALL, **overrides})
+
+
+def fake_run(run_dir: Path, obs_shape=(4,), n_actions=2, cfg=None, env=None) -> Path:
+    """A run dir as training leaves it (config.json + model.pt), without training."""
+    cfg = cfg or small()
+    net = build_qnet(obs_shape, n_actions, cfg.conv, cfg.hidden, cfg.dueling)
+    w = runs.half_state(net)
+    save_model(run_dir / "model.pt", obs_shape, n_actions, cfg, {"best": w, "final": w})
+    save_json(
+        run_dir / "config.json",
+        {"dqn": cfg.to_dict(), "env": env or {"name": "CartPole-v1"}, "total_steps": 100},
+    )
+    return run_dir
+
+
+def cli_err(capsys, *args) -> tuple[int, str]:
+    """Run the CLI in-process: (return code, stderr)."""
+    rc = cli.main([str(a) for a in args])
+    return rc, capsys.readouterr().err
+
+
+def one_line_error(err: str) -> str:
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+# --- 6. env names from a file never import code -------------------------------------------------
+
+
+def test_6_module_env_name_in_config_json_does_not_import(tmp_path, monkeypatch, capsys):
+    marker = tmp_path / "imported"
+    mod = "faults_case6_payload"
+    (tmp_path / f"{mod}.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))  # as `python -m` puts the working directory first
+    monkeypatch.chdir(tmp_path)
+    run_dir = fake_run(tmp_path / "run", env={"name": f"{mod}:CartPole-v1"})
+
+    rc, err = cli_err(capsys, "eval", "--run-dir", run_dir, "--no-progress")
+    assert rc == 2 and "module:EnvId" in one_line_error(err)
+    assert not marker.exists()
+    rc, err = cli_err(capsys, "train", "--run-dir", run_dir, "--resume", "--steps", 10)
+    assert rc == 2 and "module:EnvId" in one_line_error(err)
+    assert not marker.exists()
+    with pytest.raises(ValueError, match="not allowed"):
+        make_env({"name": f"{mod}:CartPole-v1"})
+    with pytest.raises(ValueError, match="unknown env"):
+        make_env({"name": "NoSuchEnv-v0"})
+    assert not marker.exists() and mod not in sys.modules
+    assert make_env({"name": "CartPole-v1"}).spec.id == "CartPole-v1"  # plain ids still work
+
+
+# --- 7. model.pt checked against the env and for size, before any net is built ------------------
+
+
+def test_7_model_for_another_env_is_refused_clearly(tmp_path, capsys):
+    run_dir = fake_run(tmp_path, obs_shape=(8,), n_actions=4)  # a LunarLander-sized model
+    rc, err = cli_err(capsys, "eval", "--run-dir", run_dir, "--no-progress")
+    line = one_line_error(err)
+    assert rc == 2 and "model.pt" in line and "(8,)" in line and "(4,)" in line
+    assert "mat1" not in line
+    fake_run(tmp_path, obs_shape=(4,), n_actions=3)
+    rc, err = cli_err(capsys, "eval", "--run-dir", run_dir, "--no-progress")
+    assert rc == 2 and "3 actions" in one_line_error(err)
+    with pytest.raises(CheckpointError, match="shape"):
+        load_policy(run_dir, obs_shape=(5,), n_actions=3)
+
+
+def test_7_small_model_file_describing_a_huge_net_allocates_nothing(tmp_path, monkeypatch):
+    path = tmp_path / "model.pt"
+    tiny = runs.half_state(build_qnet((4,), 2, (), (4,), False))
+    save_model(path, (4,), 2, small(hidden=(1_000_000_000,)), {"best": tiny, "final": tiny})
+    assert path.stat().st_size < 10_000
+    real_build = runs.build_qnet
+
+    def build_only_on_meta(*args, **kwargs):  # a real build would allocate ~16 GB
+        assert torch.get_default_device().type == "meta", "built a real net for a huge config"
+        return real_build(*args, **kwargs)
+
+    monkeypatch.setattr(runs, "build_qnet", build_only_on_meta)
+    with pytest.raises(CheckpointError) as e:
+        load_policy(path)
+    assert str(path) in str(e.value) and "parameters" in str(e.value)
+    # Weights that do not match the net the config describes are refused before building too.
+    save_model(path, (4,), 2, small(hidden=(32,)), {"best": tiny, "final": tiny})
+    with pytest.raises(CheckpointError, match="do not fit"):
+        load_policy(path)
+
+
+# --- 8. types: booleans are booleans, integers integers -----------------------------------------
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("double", "False"),
+        ("dueling", 1),
+        ("seed", -1),
+        ("seed", 1.5),
+        ("seed", 2**40),
+        ("buffer_size", 1500.5),
+        ("batch_size", True),
+        ("gamma", True),
+        ("tau", "0.5x"),
+        ("lr", "1e-3"),
+        ("grad_clip", "10"),
+        ("hidden", [1.5]),
+        ("hidden", "[256,"),
+        ("conv", [[32, 8, 4.5]]),
+        ("loss", ["mse"]),
+    ],
+)
+def test_8_dqnconfig_rejects_wrong_types(field, value):
+    with pytest.raises(ValueError) as e:
+        DQNConfig(**{field: value})
+    assert f"{field}=" in str(e.value)
+
+
+def test_8_dqnconfig_normalises_json_numbers():
+    cfg = DQNConfig(gamma=1, lr=1, hidden=[8], conv=[[4, 3, 1]])
+    assert isinstance(cfg.gamma, float) and cfg.hidden == (8,) and cfg.conv == ((4, 3, 1),)
+    assert DQNConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"continuous": "False"},
+        {"randomize": 1},
+        {"grayscale": "yes"},
+        {"crop_bar": None},
+        {"fast": 0},
+        {"frame_stack": 2.0},
+        {"action_repeat": True},
+        {"early_stop_patience": True},
+        {"early_stop_patience": 2.5},
+        {"early_stop_grace": -1},
+        {"same_track": True},
+        {"same_track": -1},
+        {"same_track": "7"},
+        {"resize": True},
+        {"max_episode_steps": 10.5},
+        {"lap_complete_percent": "0.9"},
+        {"action_set": ["basic5"]},
+    ],
+)
+def test_8_make_carracing_rejects_wrong_types(kwargs):
+    (name,) = kwargs
+    with pytest.raises(ValueError, match=f"{name}="):
+        make_carracing(**kwargs)
+
+
+def test_8_cli_values_keep_their_types(tmp_path, capsys):
+    assert cli.parse_sets(["double=False", "dueling=True", "grad_clip=None"], "--set") == {
+        "double": False,
+        "dueling": True,
+        "grad_clip": None,
+    }
+    assert cli.parse_sets(["continuous=False", "action_set=basic5"], "--env-set") == {
+        "continuous": False,
+        "action_set": "basic5",
+    }
+    for bad in ("seed=1.5", "seed=-1", "buffer_size=1500.5", "gamma=true", 'double="False"'):
+        rc, err = cli_err(
+            capsys, "train", "--env", "CartPole-v1", "--steps", 10, "--set", bad,
+            "--run-dir", tmp_path / "r", "--no-progress",
+        )  # fmt: skip
+        assert rc == 2 and bad.split("=")[0] + "=" in one_line_error(err)
+    assert not (tmp_path / "r").exists()
+
+
+# --- 9. one-line errors, not tracebacks ---------------------------------------------------------
+
+
+def test_9_config_json_without_env_block(tmp_path, capsys):
+    run_dir = fake_run(tmp_path)
+    save_json(run_dir / "config.json", {"dqn": small().to_dict()})
+    for args in (("eval",), ("train", "--resume", "--steps", 10)):
+        rc, err = cli_err(capsys, *args, "--run-dir", run_dir, "--no-progress")
+        line = one_line_error(err)
+        assert rc == 2 and "config.json" in line and "'env'" in line
+
+
+def test_9_threads_must_be_positive(tmp_path, capsys):
+    for cmd in (["train", "--steps", "10"], ["eval"]):
+        with pytest.raises(SystemExit) as e:
+            cli.main([*cmd, "--run-dir", str(tmp_path), "--threads", "0"])
+        assert e.value.code == 2
+        assert "--threads: 0 is not allowed" in capsys.readouterr().err
+
+
+def test_9_full_disk_at_a_checkpoint_names_the_file(tmp_path, monkeypatch, capsys):
+    real_replace = runs.os.replace
+    writes = []
+
+    def disk_full_at_second_checkpoint(src, dst):
+        if Path(dst).name == "checkpoint.pt":
+            writes.append(dst)
+            if len(writes) == 2:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(runs.os, "replace", disk_full_at_second_checkpoint)
+    run_dir = tmp_path / "run"
+    args = ["train", "--env", "CartPole-v1", "--method", "dqn", "--steps", 600]
+    args += [x for s in CLI_SETS for x in ("--set", s)]
+    rc, err = cli_err(
+        capsys, *args, "--run-dir", run_dir, "--checkpoint-every", 100, "--no-progress"
+    )
+    line = one_line_error(err)
+    assert rc == 2 and str(run_dir / "checkpoint.pt") in line
+    assert "No space left" in line and "intact" in line
+    assert safe_load(run_dir / "checkpoint.pt")["step"] >= 100  # the first one, whole
+    assert not [p for p in run_dir.iterdir() if p.name.endswith(".tmp")]
+
+
+# --- 10. clear messages -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "item, words",
+    [
+        ("hidden=[256,", ["hidden=[256,", "not valid JSON"]),
+        ("tau=0.5x", ["tau=0.5x", "not valid JSON"]),
+        ("lr=-", ["lr=-", "not valid JSON"]),
+    ],
+)
+def test_10_malformed_set_values(tmp_path, capsys, item, words):
+    rc, err = cli_err(
+        capsys, "train", "--env", "CartPole-v1", "--steps", 10, "--set", item,
+        "--run-dir", tmp_path / "r", "--no-progress",
+    )  # fmt: skip
+    line = one_line_error(err)
+    assert rc == 2 and all(w in line for w in words)
+
+
+def test_10_invalid_config_json_names_the_file(tmp_path, capsys):
+    run_dir = fake_run(tmp_path)
+    (run_dir / "config.json").write_text('{"dqn": {}, "env": ')
+    rc, err = cli_err(capsys, "eval", "--run-dir", run_dir, "--no-progress")
+    line = one_line_error(err)
+    assert rc == 2 and str(run_dir / "config.json") in line and "not valid JSON" in line
+    (run_dir / "config.json").write_text("[1, 2]")
+    rc, err = cli_err(capsys, "train", "--resume", "--run-dir", run_dir, "--steps", 10)
+    assert rc == 2 and str(run_dir / "config.json") in one_line_error(err)
+
+
+def test_10_dict_observations_are_refused_with_the_reason(tmp_path, capsys):
+    rc, err = cli_err(
+        capsys, "train", "--env", "robotnav", "--env-set", "mode=PoseAndLocalMap2D",
+        "--steps", 10, "--run-dir", tmp_path / "r", "--no-progress",
+    )  # fmt: skip
+    line = one_line_error(err)
+    assert rc == 2 and "Dict observations" in line and "PoseAndLocalMapInline" in line
+
+
+class SystemPayload:
+    def __init__(self, marker: Path):
+        self.cmd = f"touch {marker}"
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (self.cmd,))
+
+
+def test_10_code_in_model_pt_is_refused_without_suggesting_weights_only_false(tmp_path, capsys):
+    marker = tmp_path / "pwned"
+    run_dir = fake_run(tmp_path)
+    torch.save({"weights": {}, "x": SystemPayload(marker)}, run_dir / "model.pt")
+    rc, err = cli_err(capsys, "eval", "--run-dir", run_dir, "--no-progress")
+    line = one_line_error(err)
+    assert rc == 2 and "refused" in line and "model.pt" in line and "system" in line
+    assert "weights_only=False" not in line and "`False`" not in line
+    assert not marker.exists()
+
+
+# --- 11. eval --episodes ------------------------------------------------------------------------
+
+
+def test_11_eval_episodes_validated_and_non_default_counts_get_their_own_file(tmp_path, capsys):
+    run_dir = fake_run(tmp_path)
+    for n in ("-3", "0", "2.5"):
+        with pytest.raises(SystemExit) as e:
+            cli.main(["eval", "--run-dir", str(run_dir), "--episodes", n])
+        assert e.value.code == 2 and "--episodes" in capsys.readouterr().err
+    assert not list(run_dir.glob("eval*.json"))
+
+    assert cli.main(["eval", "--run-dir", str(run_dir), "--no-progress"]) == 0
+    default = json.loads((run_dir / "eval.json").read_text())
+    assert len(default["returns"]) == 10
+    assert cli.main(["eval", "--run-dir", str(run_dir), "--episodes", "5", "--no-progress"]) == 0
+    assert len(json.loads((run_dir / "eval_5.json").read_text())["returns"]) == 5
+    assert json.loads((run_dir / "eval.json").read_text()) == default  # not overwritten
+    assert cli.main(["eval", "--run-dir", str(run_dir), "--episodes", "10", "--no-progress"]) == 0
+    assert not (run_dir / "eval_10.json").exists()  # the default count is the default file
+    capsys.readouterr()
+
+
+# --- 14. tau < 1: Polyak every target_update steps (documented) --------------------------------
+
+
+def test_14_polyak_interval_is_documented_and_is_what_runs(tmp_path, monkeypatch):
+    source = inspect.getsource(config_module.DQNConfig)
+    assert "once every ``target_update`` agent steps" in source
+    assert "set ``target_update=1``" in source
+    from dqnlib.agent import DQNAgent
+    from dqnlib.train import train
+
+    calls = []
+    real = DQNAgent.sync_target
+    monkeypatch.setattr(DQNAgent, "sync_target", lambda self: (calls.append(1), real(self)))
+    import gymnasium as gym
+
+    train(
+        gym.make("CartPole-v1"),
+        small(tau=0.5, target_update=25),
+        200,
+        None,
+        progress=False,
+        log=lambda *_: None,
+    )
+    assert len(calls) == 200 // 25  # once per target_update steps, as documented
