@@ -1,10 +1,12 @@
-"""Environment stepping speed: stock CarRacing-v3 vs FastCarRacing (and RobotNav-v0).
+"""Environment stepping speed: stock CarRacing-v3 vs FastCarRacing, each with and without
+render skipping (only the frames the agent sees are rendered), and RobotNav-v0.
 
-Stock and fast CarRacing are measured alternately (A B A B ...) in one process, on the
-same fixed action sequence, so that background load affects both alike. Prints one JSON
-object per measurement and a final summary JSON with the median fast/stock ratio.
+Each variant is the full ``make_carracing`` stack (action repeat, grayscale, resize, frame
+stack). They are measured alternately (A B C D A B C D ...) in one process, on the same fixed
+action sequence, so that background load affects all alike. Prints one JSON object per
+measurement and a final summary JSON with the median env frames/s and ratios to stock.
 
-    python bench/env_speed.py --steps 500 --rounds 3
+    python bench/env_speed.py --steps 300 --rounds 3 --repeat 4
 """
 
 from __future__ import annotations
@@ -19,12 +21,10 @@ from pathlib import Path
 import numpy as np
 
 try:
-    from dqnlib.fast_carracing import FastCarRacing, fast_path_status
+    from dqnlib.fast_carracing import fast_path_status
 except ImportError:  # run from a checkout without the package installed
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from dqnlib.fast_carracing import FastCarRacing, fast_path_status
-
-from gymnasium.envs.box2d.car_racing import CarRacing
+    from dqnlib.fast_carracing import fast_path_status
 
 
 def _actions(n: int, seed: int, continuous: bool) -> list:
@@ -75,10 +75,48 @@ def _bench_robotnav(steps: int, seed: int) -> dict:
         return {"env": "RobotNav-v0", "skipped": f"{type(exc).__name__}: {exc}"}
 
 
+VARIANTS = {
+    "stock": {"fast": False, "render_skip": False},
+    "stock+skip": {"fast": False, "render_skip": True},
+    "fast": {"fast": True, "render_skip": False},
+    "fast+skip": {"fast": True, "render_skip": True},
+}
+
+
+def cpu_model() -> str:
+    """The CPU's model name (results are compared only within one run on one CPU)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def _time_frames(env, actions, seed: int) -> tuple[float, int, int]:
+    """Seconds and env frames for len(actions) decisions (resets included)."""
+    env.reset(seed=seed)
+    frames = resets = 0
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, info = env.step(a)
+        frames += int(info.get("frames", 1))
+        if terminated or truncated:
+            env.reset(seed=seed + resets + 1)
+            resets += 1
+    return time.perf_counter() - t0, frames, resets
+
+
 def main(argv: list[str] | None = None) -> int:
+    from dqnlib.carracing import make_carracing
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=500, help="steps per measurement")
-    parser.add_argument("--rounds", type=int, default=3, help="A/B rounds (stock, fast)")
+    parser.add_argument("--steps", type=int, default=300, help="decisions per measurement")
+    parser.add_argument("--rounds", type=int, default=3, help="A/B/C/D rounds")
+    parser.add_argument("--repeat", type=int, default=4, help="action repeat K")
     parser.add_argument("--seed", type=int, default=0, help="track and action seed")
     parser.add_argument(
         "--continuous", action="store_true", help="continuous actions (default: discrete)"
@@ -90,42 +128,50 @@ def main(argv: list[str] | None = None) -> int:
     if not ok:
         print(json.dumps({"warning": f"fast path disabled: {reason}"}), flush=True)
 
-    kwargs = {"continuous": args.continuous}
-    envs = {"stock": CarRacing(**kwargs), "fast": FastCarRacing(**kwargs)}
-    actions = _actions(args.steps, args.seed, args.continuous)
-    # Warm-up (font loading, first allocations) outside the timed region.
-    for env in envs.values():
-        _time_env(env, actions[:20], args.seed)
+    common = {"continuous": args.continuous, "action_repeat": args.repeat}
+    envs = {name: make_carracing(**common, **kw) for name, kw in VARIANTS.items()}
+    n_actions = envs["stock"].action_space.n
+    rng = np.random.default_rng(args.seed)
+    actions = [int(a) for a in rng.choice(n_actions, size=args.steps)]
+    if not args.continuous:  # mostly gas, so the car moves along/off the track like an agent
+        actions = [int(a) for a in rng.choice(5, size=args.steps, p=[0.15, 0.2, 0.2, 0.35, 0.1])]
+    for env in envs.values():  # warm-up (fonts, first allocations) outside the timed region
+        _time_frames(env, actions[:20], args.seed)
 
-    rates: dict[str, list[float]] = {"stock": [], "fast": []}
+    rates: dict[str, list[float]] = {name: [] for name in envs}
     for r in range(args.rounds):
         for name, env in envs.items():
-            seconds, resets = _time_env(env, actions, args.seed)
-            rate = args.steps / seconds
-            rates[name].append(rate)
+            seconds, frames, resets = _time_frames(env, actions, args.seed)
+            rates[name].append(frames / seconds)
             record = {
                 "env": f"CarRacing-v3/{name}",
                 "round": r,
-                "steps": args.steps,
+                "decisions": args.steps,
+                "frames": frames,
                 "seconds": round(seconds, 4),
-                "steps_per_s": round(rate, 1),
+                "frames_per_s": round(frames / seconds, 1),
                 "resets": resets,
             }
             print(json.dumps(record), flush=True)
     for env in envs.values():
         env.close()
 
-    ratios = [f / s for f, s in zip(rates["fast"], rates["stock"], strict=True)]
     if not args.no_robotnav:
         print(json.dumps(_bench_robotnav(args.steps, args.seed)), flush=True)
+    med = {name: statistics.median(v) for name, v in rates.items()}
+    ratio = {
+        name: round(statistics.median([a / b for a, b in zip(v, rates["stock"], strict=True)]), 3)
+        for name, v in rates.items()
+    }
     summary = {
-        "summary": "CarRacing-v3 fast vs stock",
+        "summary": f"CarRacing-v3 env frames/s at action repeat {args.repeat} (full wrapper stack)",
+        "cpu": cpu_model(),
         "continuous": args.continuous,
         "rounds": args.rounds,
-        "steps": args.steps,
-        "stock_median_steps_per_s": round(statistics.median(rates["stock"]), 1),
-        "fast_median_steps_per_s": round(statistics.median(rates["fast"]), 1),
-        "median_ratio": round(statistics.median(ratios), 3),
+        "decisions": args.steps,
+        "median_frames_per_s": {k: round(v, 1) for k, v in med.items()},
+        "median_ratio_to_stock": ratio,
+        "goal_fast_skip_vs_stock": 8.0,
         "fast_path_enabled": ok,
     }
     print(json.dumps(summary), flush=True)

@@ -58,6 +58,7 @@ DEFAULTS: dict[str, Any] = {
     "early_stop_patience": None,
     "early_stop_grace": 12,
     "fast": True,
+    "render_skip": True,
     "lap_complete_percent": 0.95,
     "max_episode_steps": 1000,
 }
@@ -93,6 +94,7 @@ def make_carracing(
     early_stop_patience: int | None = None,
     early_stop_grace: int = 12,
     fast: bool = True,
+    render_skip: bool = True,
     lap_complete_percent: float = 0.95,
     max_episode_steps: int = 1000,
     render_mode: str | None = None,
@@ -120,6 +122,9 @@ def make_carracing(
         early_stop_grace: decisions at the start of an episode that never count towards it.
         fast: use the pixel-identical vectorized renderer (falls back to stock with a warning if
             the installed Gymnasium's CarRacing is not the one it was written against).
+        render_skip: render only the frames the agent sees (the last of each action repeat,
+            or the frame where the episode ends): byte-identical observations, fewer renders.
+            Off automatically when ``render_mode`` is set, so videos get every frame.
         lap_complete_percent: CarRacing's own setting.
         max_episode_steps: the time limit in env frames (CarRacing-v3's 1000).
         render_mode: None, or 'rgb_array' for videos.
@@ -139,6 +144,7 @@ def make_carracing(
         "grayscale": grayscale,
         "crop_bar": crop_bar,
         "fast": fast,
+        "render_skip": render_skip,
     }
     for name, v in flags.items():  # the string "False" would be truthy
         if not isinstance(v, bool | np.bool_):
@@ -201,6 +207,10 @@ def make_carracing(
         env = FixedSeedReset(env, int(same_track))
     if continuous:
         env = DiscreteActionSet(env, ACTION_SETS[action_set])
+    # The repeat sits inside the observation wrappers: they are pure functions of one frame, so
+    # applying them to the last frame of each repeat only is the same, and the env can then skip
+    # rendering the hidden frames.
+    env = ActionRepeat(env, action_repeat, skip_render=render_skip)
     if crop_bar:
         h = 96 - BAR_ROWS
         env = gym.wrappers.TransformObservation(
@@ -212,7 +222,6 @@ def make_carracing(
         env = gym.wrappers.GrayscaleObservation(env)
     if resize is not None and resize != env.observation_space.shape[0]:
         env = gym.wrappers.ResizeObservation(env, (resize, resize))
-    env = ActionRepeat(env, action_repeat)
     if early_stop_patience is not None:
         env = NegativeRewardTermination(env, early_stop_patience, early_stop_grace)
     return gym.wrappers.FrameStackObservation(env, frame_stack)

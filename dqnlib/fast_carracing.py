@@ -78,6 +78,8 @@ gfxdraw = _cr.gfxdraw
 
 __all__ = [
     "FastCarRacing",
+    "DeferredCarRacing",
+    "DeferredRender",
     "make_car_racing_env",
     "fast_path_status",
     "stock_source_sha256",
@@ -271,7 +273,84 @@ def _covers_window(quad: list) -> bool:
     return True
 
 
-class FastCarRacing(CarRacing):
+#: sha256 of the stock ``CarRacing.step`` source that :class:`DeferredRender` was checked
+#: against: ``step`` renders ``state_pixels`` after the physics and before it subtracts the
+#: 0.1 frame cost from ``reward``; nothing else it does afterwards is drawn.
+EXPECTED_STEP_SOURCE_SHA256 = "de283b9e2051b893b12077bb8150c0957bc8727b0cb517db17e003aa40f75613"
+
+
+def deferred_render_status() -> tuple[bool, str]:
+    """Whether deferring the observation render is exact for the installed ``CarRacing.step``."""
+    try:
+        src = inspect.getsource(CarRacing.step)
+    except (OSError, TypeError) as exc:
+        return False, f"cannot read the source of CarRacing.step ({exc})"
+    digest = hashlib.sha256(src.encode()).hexdigest()
+    if digest != EXPECTED_STEP_SOURCE_SHA256:
+        return False, (
+            f"the installed CarRacing.step (sha256 {digest}) is not the one deferred rendering "
+            f"was checked against (gymnasium {WRITTEN_AGAINST_GYMNASIUM})"
+        )
+    return True, "ok"
+
+
+class DeferredRender:
+    """Render the ``state_pixels`` observation only when somebody will look at it.
+
+    CarRacing's ``step`` renders the observation on every physics frame, but with action repeat
+    K the agent sees only the last frame of the K. Rendering has no effect on the physics,
+    rewards or termination, so the K-1 hidden renders can be skipped. While ``defer_render``
+    is True, ``step`` leaves ``state`` as ``None`` and notes the one input of the frame that
+    ``step`` changes after rendering (``reward``, printed in the score box: ``step`` subtracts
+    the 0.1 frame cost after it renders). :meth:`render_deferred` then draws that frame exactly
+    as ``step`` would have (same car pose, tiles, particles, time and score).
+
+    Only the env's observation is deferred: ``render_mode="human"`` and ``"rgb_array"`` go
+    through ``render()`` as before (and :class:`dqnlib.wrappers.ActionRepeat` does not defer
+    when a render mode is set, so videos keep every frame).
+    """
+
+    defer_render = False
+    _deferred_reward: float | None = None
+
+    @property
+    def supports_deferred_render(self) -> bool:
+        """True when deferral is exact here (stock ``step`` unchanged) and no render mode is set."""
+        return self.render_mode is None and _DEFERRED_OK[0]
+
+    def _defer(self, mode: str) -> bool:
+        if self.defer_render and mode == "state_pixels":
+            self._deferred_reward = self.reward
+            return True
+        self._deferred_reward = None
+        return False
+
+    def _render(self, mode: str):
+        if self._defer(mode):
+            return None
+        return super()._render(mode)
+
+    def render_deferred(self) -> np.ndarray:
+        """The observation of the last ``step`` (rendered now if it was deferred)."""
+        if self._deferred_reward is None:
+            return self.state
+        reward, self.reward = self.reward, self._deferred_reward
+        defer, self.defer_render = self.defer_render, False
+        try:
+            self.state = self._render("state_pixels")
+        finally:
+            self.reward, self.defer_render = reward, defer
+        return self.state
+
+
+_DEFERRED_OK = deferred_render_status()
+
+
+class DeferredCarRacing(DeferredRender, CarRacing):
+    """Stock ``CarRacing`` (stock renderer) with :class:`DeferredRender`."""
+
+
+class FastCarRacing(DeferredRender, CarRacing):
     """``CarRacing`` with a vectorised, cached renderer; observations are byte-identical.
 
     Same constructor arguments as :class:`gymnasium.envs.box2d.car_racing.CarRacing`
@@ -417,8 +496,10 @@ class FastCarRacing(CarRacing):
             filled_polygon(surf, poly, color)
 
     def _render(self, mode: str):
+        if self._defer(mode):
+            return None
         if not self._fast_enabled or mode not in ("state_pixels", "rgb_array"):
-            return super()._render(mode)
+            return CarRacing._render(self, mode)
         # --- below mirrors stock CarRacing._render for the non-"human" modes ---
         pygame.font.init()
         if self.clock is None:
@@ -507,7 +588,7 @@ def make_car_racing_env(
             ``PassiveEnvChecker``, which do not change observations; they are not
             added here.)
     """
-    cls: type[CarRacing] = CarRacing
+    cls: type[CarRacing] = DeferredCarRacing
     if fast:
         ok, reason = fast_path_status()
         if ok:

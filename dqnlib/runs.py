@@ -414,3 +414,293 @@ def load_policy(
     state = {k: v.float() for k, v in weights.items()}
     load_into(net, state, path)
     return GreedyPolicy(net.to(dev), n, dev)
+
+
+TRAIN_SEED_STRIDE = 100_000
+"""Training episode e of seed s resets with seed s * TRAIN_SEED_STRIDE + e (evaluation seeds start
+at 10**9, so the two never meet)."""
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of training episode ``episode``: reproducible and resumable."""
+    return seed * TRAIN_SEED_STRIDE + episode
+
+
+def rng_states() -> dict[str, Any]:
+    """Python's and torch's global RNG states (CUDA's too, where present)."""
+    import random
+
+    states = {"python": random.getstate(), "torch": torch.get_rng_state()}
+    if torch.cuda.is_available():
+        states["cuda"] = torch.cuda.get_rng_state_all()
+    return states
+
+
+def set_rng_states(states: dict[str, Any]) -> None:
+    import random
+
+    v, internal, gauss = states["python"]
+    random.setstate((v, tuple(internal), gauss))
+    torch.set_rng_state(states["torch"])
+    if "cuda" in states and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(states["cuda"])
+
+
+class TrainingRun:
+    """The bookkeeping of one training run, so that ``train()`` reads as the algorithm.
+
+    It owns the counters (agent steps, env frames, episodes), the episode being played, the
+    rolling mean and the best weights, and the run directory: config.json, the episode log,
+    checkpoints (taken at episode ends every ``checkpoint_every`` steps) and resume.
+
+    Args:
+        agent, replay: the learner and its buffer (restored on resume).
+        config: the hyperparameters (``config.seed`` seeds the episodes).
+        total_steps: the budget in agent steps.
+        run_dir: where the files go, or None for nothing on disk.
+        resume: continue the run in ``run_dir`` from its checkpoint.
+        env_config, obs_shape, n_actions: saved in config.json.
+        window, stop_at, max_episodes, checkpoint_every, save_replay: see ``train``.
+        log: where messages go.
+    """
+
+    def __init__(
+        self,
+        agent,
+        replay,
+        config: DQNConfig,
+        total_steps: int,
+        run_dir: str | os.PathLike | None,
+        *,
+        resume: bool,
+        env_config: dict[str, Any] | None,
+        obs_shape: tuple[int, ...],
+        n_actions: int,
+        window: int,
+        stop_at: float | None,
+        max_episodes: int | None,
+        checkpoint_every: int,
+        save_replay: bool,
+        log,
+    ):
+        import time
+
+        self.agent, self.replay, self.config = agent, replay, config
+        self.total_steps = total_steps
+        self.run_dir = Path(run_dir) if run_dir is not None else None
+        self.window, self.stop_at, self.max_episodes = window, stop_at, max_episodes
+        self.checkpoint_every, self.save_replay, self.log = checkpoint_every, save_replay, log
+        self.obs_shape, self.n_actions = tuple(obs_shape), int(n_actions)
+        self.step = self.frames = self.episode = 0
+        self.wall_offset = 0.0
+        self.best_mean, self.best_weights = -np.inf, None
+        self.episodes: list[dict[str, float]] = []
+        self.stop_reason = "budget"
+        self.mid_episode = False  # replay's last transition neither terminated nor truncated
+        self._new_episode()
+        if self.run_dir is not None:
+            self._open(resume, env_config)
+        self.last_ckpt = self.step
+        self._t0 = time.perf_counter()
+
+    # ------------------------------------------------------------------ the run directory
+    @property
+    def ckpt_path(self) -> Path | None:
+        return self.run_dir / "checkpoint.pt" if self.run_dir is not None else None
+
+    def _open(self, resume: bool, env_config: dict[str, Any] | None) -> None:
+        c, run_dir = self.config, self.run_dir
+        run_dir.mkdir(parents=True, exist_ok=True)
+        meta = {
+            "dqn": c.to_dict(),
+            "env": env_config or {},
+            "obs_shape": list(self.obs_shape),
+            "n_actions": self.n_actions,
+            "seed": c.seed,
+            "total_steps": self.total_steps,
+            "versions": versions(),
+        }
+        if resume:
+            saved = self._resume(meta)
+            meta["total_steps"] = max(self.total_steps, saved.get("total_steps", 0))
+        elif self.ckpt_path.exists() or (run_dir / "episodes.csv").exists():
+            raise FileExistsError(
+                f"{run_dir} already holds a run; pass resume=True to continue it or pick a new dir"
+            )
+        save_json(run_dir / "config.json", meta)
+
+    def _resume(self, meta: dict[str, Any]) -> dict[str, Any]:
+        run_dir, ckpt_path, agent = self.run_dir, self.ckpt_path, self.agent
+        if not ckpt_path.exists():
+            raise CheckpointError(f"{ckpt_path}: nothing to resume from (no checkpoint)")
+        saved = load_json(run_dir / "config.json")
+        # Compare as JSON sees them: tuples (conv, hidden) come back from config.json as lists.
+        now = json.loads(json.dumps({"dqn": meta["dqn"], "env": meta["env"]}))
+        diff = sorted(
+            k
+            for k in set(saved["dqn"]) | set(now["dqn"])
+            if k != "extra" and saved["dqn"].get(k) != now["dqn"].get(k)
+        )
+        if diff or saved.get("env", {}) != now["env"]:
+            raise ValueError(
+                f"{run_dir}: config differs from the saved run in {diff or ['env']}; "
+                "resume with the same config or start a new run directory"
+            )
+        ck = safe_load(ckpt_path, map_location=agent.device)
+        try:
+            agent.load_state_dict(ck["agent"])
+        except RuntimeError as e:
+            load_into(agent.online, ck["agent"]["online"], ckpt_path)  # clear error
+            raise CheckpointError(f"{ckpt_path}: {e}") from e
+        self.step, self.frames, self.episode = ck["step"], ck["frames"], ck["episode"]
+        self.wall_offset = ck["wall_time"]
+        self.best_mean = ck["best_mean"]
+        self.best_weights = ck.get("best_weights")
+        set_rng_states(ck["rng"])
+        truncate_episodes(run_dir / "episodes.csv", self.episode)
+        self.episodes = read_episodes(run_dir) if self.episode else []
+        replay_path = run_dir / "replay.pt"
+        where = f"resumed at step {self.step}, episode {self.episode}"
+        if ck.get("replay_saved") and replay_path.exists():
+            self.replay.load_state_dict(from_torch_tree(safe_load(replay_path)))
+            self.log(f"{where}; replay restored ({len(self.replay)})")
+        else:
+            self.log(
+                f"{where}; replay was not saved: refilling "
+                f"{self.config.learning_starts} transitions before updates continue"
+            )
+        return saved
+
+    def wall_time(self) -> float:
+        import time
+
+        return self.wall_offset + time.perf_counter() - self._t0
+
+    def checkpoint(self, with_replay: bool) -> None:
+        """checkpoint.pt (everything to resume), replay.pt if asked, and model.pt."""
+        if self.ckpt_path is None:
+            return
+        agent = self.agent
+        if with_replay:
+            atomic_torch_save(to_torch_tree(self.replay.state_dict()), self.run_dir / "replay.pt")
+        atomic_torch_save(
+            {
+                "agent": agent.state_dict(),
+                "step": self.step,
+                "frames": self.frames,
+                "episode": self.episode,
+                "wall_time": self.wall_time(),
+                "best_mean": self.best_mean,
+                "best_weights": self.best_weights,
+                "rng": rng_states(),
+                "replay_saved": with_replay,
+            },
+            self.ckpt_path,
+        )
+        final = half_state(agent.online)
+        save_model(
+            self.run_dir / "model.pt",
+            self.obs_shape,
+            agent.n_actions,
+            self.config,
+            {"final": final, "best": self.best_weights or final},
+        )
+
+    # ------------------------------------------------------------------ the loop's calls
+    def _new_episode(self) -> None:
+        self.ep_return, self.ep_len, self.ep_losses, self.ep_early = 0.0, 0, [], False
+
+    def start(self, env) -> Any:
+        """Reset ``env`` for the run's next episode (its seed follows from the episode count)."""
+        obs, _ = env.reset(seed=episode_seed(self.config.seed, self.episode))
+        return obs
+
+    def should_update(self, replay_len: int) -> bool:
+        """Update at this step? (``train_every`` steps apart, once ``learning_starts`` are in.)
+
+        Called before the step's transition is stored (the env is still stepping it), with the
+        step counter not yet advanced: the update of step t sees the t - 1 transitions before it.
+        """
+        c = self.config
+        return replay_len >= c.learning_starts and (self.step + 1) % c.train_every == 0
+
+    def log_loss(self, loss: float) -> bool:
+        """Record an update's loss; False (and ``stop_reason`` set) if it is not finite."""
+        if not np.isfinite(loss):
+            self.stop_reason = f"non-finite loss ({loss}) at step {self.step + 1}"
+            self.log(f"stopping: {self.stop_reason}; the last checkpoint is kept as it was")
+            return False
+        self.ep_losses.append(loss)
+        return True
+
+    def record_step(self, reward: float, terminated: bool, truncated: bool, info: dict) -> None:
+        """Count one agent step of the current episode."""
+        self.mid_episode = not (terminated or truncated)
+        self.step += 1
+        self.frames += int(info.get("frames", 1))
+        self.ep_return += float(reward)
+        self.ep_len += 1
+        self.ep_early = self.ep_early or bool(info.get("early_stop", False))
+
+    def end_episode(self, epsilon: float) -> dict[str, Any] | None:
+        """Log the finished episode, update the rolling mean and best weights, checkpoint when
+        due. Returns the logged row, or None when a stop condition (goal, max episodes) fired."""
+        row = {
+            "episode": self.episode,
+            "steps": self.step,
+            "frames": self.frames,
+            "return": self.ep_return,
+            "length": self.ep_len,
+            "epsilon": epsilon,
+            "wall_time": round(self.wall_time(), 3),
+            "mean_loss": float(np.mean(self.ep_losses)) if self.ep_losses else float("nan"),
+            "early_stop": int(self.ep_early),
+        }
+        self.episodes.append(row)
+        self.episode += 1
+        if self.run_dir is not None:
+            append_episodes(self.run_dir / "episodes.csv", [row])
+        recent = [e["return"] for e in self.episodes[-self.window :]]
+        self.mean = float(np.mean(recent))
+        full = len(recent) == self.window
+        if full and self.mean > self.best_mean:
+            self.best_mean, self.best_weights = self.mean, half_state(self.agent.online)
+        if self.step - self.last_ckpt >= self.checkpoint_every:
+            self.checkpoint(self.save_replay)
+            self.last_ckpt = self.step
+        self._new_episode()
+        if self.stop_at is not None and full and self.mean > self.stop_at:
+            self.stop_reason = f"goal: mean of last {self.window} returns {self.mean:.1f} > "
+            self.stop_reason += f"{self.stop_at}"
+            return None
+        if self.max_episodes is not None and self.episode >= self.max_episodes:
+            self.stop_reason = f"max_episodes ({self.max_episodes})"
+            return None
+        return row
+
+    def interrupted(self) -> None:
+        self.stop_reason = "interrupted"
+        self.log(
+            f"interrupted at step {self.step}: saving a checkpoint (the unfinished episode is "
+            "dropped)"
+        )
+
+    def failed(self) -> None:
+        if self.ckpt_path is not None and self.last_ckpt > 0:
+            self.log(f"error at step {self.step}: the checkpoint of step {self.last_ckpt} is kept")
+
+    def finish(self) -> None:
+        """The closing checkpoint. Replay is saved only at an episode boundary: a resumed run
+        starts a new episode, which a buffer holding half an episode (budget or Ctrl-C
+        mid-episode) would refuse to chain onto."""
+        with_replay = (
+            self.save_replay and not self.mid_episode and self.stop_reason != "interrupted"
+        )
+        if self.save_replay and not with_replay:
+            self.log(
+                "replay not saved: the run stopped mid-episode or was interrupted (resume "
+                "refills it)"
+            )
+        self.checkpoint(with_replay)
+        if self.stop_reason != "budget":
+            self.log(f"stopped: {self.stop_reason}")

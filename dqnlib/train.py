@@ -7,10 +7,7 @@ resumes. Ctrl-C saves a checkpoint and returns the log so far.
 
 from __future__ import annotations
 
-import json
-import math
 import random
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,31 +20,8 @@ from tqdm.auto import tqdm
 from .agent import DQNAgent
 from .config import DQNConfig
 from .replay import FrameReplayBuffer, ReplayBuffer
-from .runs import (
-    CheckpointError,
-    append_episodes,
-    atomic_torch_save,
-    from_torch_tree,
-    half_state,
-    load_into,
-    load_json,
-    read_episodes,
-    safe_load,
-    save_json,
-    save_model,
-    to_torch_tree,
-    truncate_episodes,
-    versions,
-)
-
-TRAIN_SEED_STRIDE = 100_000
-"""Training episode e of seed s resets with seed s * TRAIN_SEED_STRIDE + e (evaluation seeds start
-at 10**9, so the two never meet)."""
-
-
-def episode_seed(seed: int, episode: int) -> int:
-    """The reset seed of training episode ``episode``: reproducible and resumable."""
-    return seed * TRAIN_SEED_STRIDE + episode
+from .runs import TRAIN_SEED_STRIDE, TrainingRun, episode_seed  # noqa: F401  (re-exported)
+from .worker import make_stepper
 
 
 @dataclass
@@ -90,21 +64,6 @@ def make_replay(env: gym.Env, config: DQNConfig, device: torch.device):
     )
 
 
-def _rng_states() -> dict[str, Any]:
-    states = {"python": random.getstate(), "torch": torch.get_rng_state()}
-    if torch.cuda.is_available():
-        states["cuda"] = torch.cuda.get_rng_state_all()
-    return states
-
-
-def _set_rng_states(states: dict[str, Any]) -> None:
-    v, internal, gauss = states["python"]
-    random.setstate((v, tuple(internal), gauss))
-    torch.set_rng_state(states["torch"])
-    if "cuda" in states and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(states["cuda"])
-
-
 def train(
     env: gym.Env,
     config: DQNConfig,
@@ -120,6 +79,7 @@ def train(
     save_replay: bool = False,
     progress: bool = True,
     device: torch.device | str | None = None,
+    overlap: bool | None = None,
     log=print,
 ) -> TrainResult:
     """Train a DQN-family agent on ``env`` for ``total_steps`` agent steps.
@@ -140,6 +100,9 @@ def train(
         save_replay: also save the replay buffer with each checkpoint (can be GBs).
         progress: show a tqdm bar with the rolling mean.
         device: torch device; default CUDA when present.
+        overlap: step the env in a worker process while the update runs (``step_async`` ->
+            update -> ``step_wait``). None: on for image observations (where a step costs more
+            than the pipe), off for vectors. The results are the same either way.
         log: where messages go (e.g. ``print`` or ``logging.info``).
     """
     if not isinstance(env.action_space, gym.spaces.Discrete):
@@ -147,183 +110,51 @@ def train(
     if not (isinstance(total_steps, int) and total_steps >= 1):
         raise ValueError(f"total_steps={total_steps!r} must be an integer >= 1")
     c = config
-    run_dir = Path(run_dir) if run_dir is not None else None
     obs_shape = tuple(env.observation_space.shape)
     agent = DQNAgent(obs_shape, int(env.action_space.n), c, device=device)
     replay = make_replay(env, c, agent.device)
     random.seed(c.seed)
-
-    step = frames = episode = 0
-    wall_offset = 0.0
-    best_mean, best_weights = -math.inf, None
-    episodes: list[dict[str, float]] = []
-    ckpt_path = run_dir / "checkpoint.pt" if run_dir else None
-
-    if run_dir is not None:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        meta = {
-            "dqn": c.to_dict(),
-            "env": env_config or {},
-            "obs_shape": list(obs_shape),
-            "n_actions": int(env.action_space.n),
-            "seed": c.seed,
-            "total_steps": total_steps,
-            "versions": versions(),
-        }
-        if resume:
-            if not ckpt_path.exists():
-                raise CheckpointError(f"{ckpt_path}: nothing to resume from (no checkpoint)")
-            saved = load_json(run_dir / "config.json")
-            # Compare as JSON sees them: tuples (conv, hidden) come back from config.json as lists.
-            now = json.loads(json.dumps({"dqn": meta["dqn"], "env": meta["env"]}))
-            diff = sorted(
-                k
-                for k in set(saved["dqn"]) | set(now["dqn"])
-                if k != "extra" and saved["dqn"].get(k) != now["dqn"].get(k)
-            )
-            if diff or saved.get("env", {}) != now["env"]:
-                raise ValueError(
-                    f"{run_dir}: config differs from the saved run in {diff or ['env']}; "
-                    "resume with the same config or start a new run directory"
-                )
-            ck = safe_load(ckpt_path, map_location=agent.device)
-            try:
-                agent.load_state_dict(ck["agent"])
-            except RuntimeError as e:
-                load_into(agent.online, ck["agent"]["online"], ckpt_path)  # clear error
-                raise CheckpointError(f"{ckpt_path}: {e}") from e
-            step, frames, episode = ck["step"], ck["frames"], ck["episode"]
-            wall_offset = ck["wall_time"]
-            best_mean = ck["best_mean"]
-            best_weights = ck.get("best_weights")
-            _set_rng_states(ck["rng"])
-            truncate_episodes(run_dir / "episodes.csv", episode)
-            episodes = read_episodes(run_dir) if episode else []
-            replay_path = run_dir / "replay.pt"
-            if ck.get("replay_saved") and replay_path.exists():
-                replay.load_state_dict(from_torch_tree(safe_load(replay_path)))
-                log(f"resumed at step {step}, episode {episode}; replay restored ({len(replay)})")
-            else:
-                log(
-                    f"resumed at step {step}, episode {episode}; replay was not saved: refilling "
-                    f"{c.learning_starts} transitions before updates continue"
-                )
-            meta["total_steps"] = max(total_steps, saved.get("total_steps", 0))
-        elif (run_dir / "checkpoint.pt").exists() or (run_dir / "episodes.csv").exists():
-            raise FileExistsError(
-                f"{run_dir} already holds a run; pass resume=True to continue it or pick a new dir"
-            )
-        save_json(run_dir / "config.json", meta)
-
-    def checkpoint(with_replay: bool) -> None:
-        if ckpt_path is None:
-            return
-        if with_replay:
-            atomic_torch_save(to_torch_tree(replay.state_dict()), run_dir / "replay.pt")
-        atomic_torch_save(
-            {
-                "agent": agent.state_dict(),
-                "step": step,
-                "frames": frames,
-                "episode": episode,
-                "wall_time": wall_offset + time.perf_counter() - t0,
-                "best_mean": best_mean,
-                "best_weights": best_weights,
-                "rng": _rng_states(),
-                "replay_saved": with_replay,
-            },
-            ckpt_path,
-        )
-        final = half_state(agent.online)
-        save_model(
-            run_dir / "model.pt",
-            obs_shape,
-            agent.n_actions,
-            c,
-            {"final": final, "best": best_weights or final},
-        )
-
-    t0 = time.perf_counter()
-    stop_reason = "budget"
-    last_ckpt = step
-    ep_return, ep_len, ep_losses, ep_early = 0.0, 0, [], False
-    mid_episode = False  # replay's last transition neither terminated nor truncated
-    bar = tqdm(total=total_steps, initial=step, disable=not progress, unit="step", smoothing=0.05)
-    obs, _ = env.reset(seed=episode_seed(c.seed, episode))
+    run = TrainingRun(
+        agent, replay, c, total_steps, run_dir, resume=resume, env_config=env_config,
+        obs_shape=obs_shape, n_actions=int(env.action_space.n), window=window, stop_at=stop_at,
+        max_episodes=max_episodes, checkpoint_every=checkpoint_every, save_replay=save_replay,
+        log=log,
+    )  # fmt: skip
+    if overlap is None:  # worth a process only where a step costs more than the pipe
+        overlap = len(obs_shape) >= 2 and env.observation_space.dtype == np.uint8
+    bar = tqdm(total=total_steps, initial=run.step, disable=not progress, unit="step",
+               smoothing=0.05)  # fmt: skip
+    env = make_stepper(env, overlap)
     try:
-        while step < total_steps:
-            epsilon = agent.epsilon(step)
+        obs = run.start(env)
+        while run.step < total_steps:
+            epsilon = agent.epsilon(run.step)
             action = agent.act(obs, epsilon)
-            next_obs, reward, terminated, truncated, info = env.step(action)
+            env.step_async(action)  # the env works on the other core...
+            if run.should_update(len(replay)):
+                for _ in range(c.gradient_steps):  # ...while we learn
+                    if not run.log_loss(agent.update(replay.sample(c.batch_size))):
+                        return TrainResult(run.episodes, run.stop_reason, run.step, run.frames,
+                                           run.run_dir, agent)  # fmt: skip
+            next_obs, reward, terminated, truncated, info = env.step_wait()
             replay.add(obs, action, reward, next_obs, terminated, truncated)
-            mid_episode = not (terminated or truncated)
             obs = next_obs  # easy to miss: the next decision starts from s'
-            step += 1
-            frames += int(info.get("frames", 1))
-            ep_return += float(reward)
-            ep_len += 1
-            ep_early = ep_early or bool(info.get("early_stop", False))
+            run.record_step(reward, terminated, truncated, info)
             bar.update(1)
-
-            if len(replay) >= c.learning_starts and step % c.train_every == 0:
-                for _ in range(c.gradient_steps):
-                    loss = agent.update(replay.sample(c.batch_size))
-                    if not math.isfinite(loss):
-                        stop_reason = f"non-finite loss ({loss}) at step {step}"
-                        log(f"stopping: {stop_reason}; the last checkpoint is kept as it was")
-                        bar.close()
-                        return TrainResult(episodes, stop_reason, step, frames, run_dir, agent)
-                    ep_losses.append(loss)
-            if step % c.target_update == 0:
+            if run.step % c.target_update == 0:
                 agent.sync_target()
-
             if terminated or truncated:
-                row = {
-                    "episode": episode,
-                    "steps": step,
-                    "frames": frames,
-                    "return": ep_return,
-                    "length": ep_len,
-                    "epsilon": epsilon,
-                    "wall_time": round(wall_offset + time.perf_counter() - t0, 3),
-                    "mean_loss": float(np.mean(ep_losses)) if ep_losses else float("nan"),
-                    "early_stop": int(ep_early),
-                }
-                episodes.append(row)
-                episode += 1
-                if run_dir is not None:
-                    append_episodes(run_dir / "episodes.csv", [row])
-                recent = [e["return"] for e in episodes[-window:]]
-                mean = float(np.mean(recent))
-                if len(recent) == window and mean > best_mean:
-                    best_mean, best_weights = mean, half_state(agent.online)
-                bar.set_postfix(ep=episode, mean20=f"{mean:.1f}", eps=f"{epsilon:.3f}")
-                if step - last_ckpt >= checkpoint_every:
-                    checkpoint(save_replay)
-                    last_ckpt = step
-                if stop_at is not None and len(recent) == window and mean > stop_at:
-                    stop_reason = f"goal: mean of last {window} returns {mean:.1f} > {stop_at}"
+                if run.end_episode(epsilon) is None:
                     break
-                if max_episodes is not None and episode >= max_episodes:
-                    stop_reason = f"max_episodes ({max_episodes})"
-                    break
-                ep_return, ep_len, ep_losses, ep_early = 0.0, 0, [], False
-                obs, _ = env.reset(seed=episode_seed(c.seed, episode))
+                bar.set_postfix(ep=run.episode, mean20=f"{run.mean:.1f}", eps=f"{epsilon:.3f}")
+                obs = run.start(env)
     except KeyboardInterrupt:
-        stop_reason = "interrupted"
-        log(f"interrupted at step {step}: saving a checkpoint (the unfinished episode is dropped)")
+        run.interrupted()
     except BaseException:
-        bar.close()
-        if ckpt_path is not None and last_ckpt > 0:
-            log(f"error at step {step}: the checkpoint of step {last_ckpt} is kept")
+        run.failed()
         raise
-    bar.close()
-    # Save replay only at an episode boundary: a resumed run starts a new episode, which a
-    # buffer holding half an episode (budget or Ctrl-C mid-episode) would refuse to chain onto.
-    with_replay = save_replay and not mid_episode and stop_reason != "interrupted"
-    if save_replay and not with_replay:
-        log("replay not saved: the run stopped mid-episode or was interrupted (resume refills it)")
-    checkpoint(with_replay)
-    if stop_reason != "budget":
-        log(f"stopped: {stop_reason}")
-    return TrainResult(episodes, stop_reason, step, frames, run_dir, agent)
+    finally:
+        bar.close()
+        env.close()
+    run.finish()
+    return TrainResult(run.episodes, run.stop_reason, run.step, run.frames, run.run_dir, agent)

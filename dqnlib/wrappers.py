@@ -26,23 +26,51 @@ class ActionRepeat(gym.Wrapper):
 
     Like Gymnasium 1.3's ``RepeatAction`` (which our ``gymnasium>=1.1`` floor may lack), and it
     also reports the env frames actually executed as ``info["frames"]``, so logs count frames.
+
+    With ``skip_render=True`` and an env that can defer its observation render
+    (:class:`dqnlib.fast_carracing.DeferredRender`: CarRacing renders every physics frame), only
+    the frame the agent sees is rendered: the last of the repeat, or the one where the episode
+    ended inside it. The observation is byte-identical; the hidden renders are skipped. It falls
+    back to rendering every frame when a render mode is set (videos) or when a wrapper between
+    this one and the env rewrites observations (put observation wrappers outside the repeat).
     """
 
-    def __init__(self, env: gym.Env, repeats: int):
+    def __init__(self, env: gym.Env, repeats: int, skip_render: bool = False):
         if not (isinstance(repeats, int | np.integer) and repeats >= 1):
             raise ValueError(f"action_repeat={repeats!r} is not allowed: must be an integer >= 1")
         super().__init__(env)
         self.repeats = int(repeats)
+        self._deferrable = None
+        if skip_render and getattr(env.unwrapped, "supports_deferred_render", False):
+            inner = env
+            while isinstance(inner, gym.Wrapper) and not isinstance(inner, gym.ObservationWrapper):
+                inner = inner.env
+            if not isinstance(inner, gym.Wrapper):  # reached the env: nothing rewrites obs
+                self._deferrable = env.unwrapped
+
+    @property
+    def skips_render(self) -> bool:
+        """Whether hidden frames are actually skipped (see the class docstring)."""
+        return self._deferrable is not None
 
     def step(self, action):
         total = 0.0
         frames = 0
-        for _ in range(self.repeats):
-            obs, reward, terminated, truncated, info = self.env.step(action)
-            total += float(reward)
-            frames += 1
-            if terminated or truncated:
-                break
+        base = self._deferrable
+        if base is not None:
+            base.defer_render = True
+        try:
+            for _ in range(self.repeats):
+                obs, reward, terminated, truncated, info = self.env.step(action)
+                total += float(reward)
+                frames += 1
+                if terminated or truncated:
+                    break
+        finally:
+            if base is not None:
+                base.defer_render = False
+        if base is not None:
+            obs = base.render_deferred()  # the one frame the agent sees
         info = dict(info)
         info["frames"] = frames
         return obs, total, terminated, truncated, info

@@ -162,7 +162,8 @@ def test_make_env_options():
     raw = fcr.make_car_racing_env(max_episode_steps=None)
     assert type(raw) is fcr.FastCarRacing and raw.continuous
     stock = fcr.make_car_racing_env(fast=False, max_episode_steps=None)
-    assert type(stock) is CarRacing
+    assert type(stock) is fcr.DeferredCarRacing  # the stock renderer, able to defer a render
+    assert stock._render.__func__ is fcr.DeferredRender._render
 
 
 @pytest.fixture
@@ -179,7 +180,7 @@ def test_guard_falls_back_to_stock(wrong_expected_hash):
     assert not ok and "differs" in reason
     with pytest.warns(UserWarning, match="falls back to the stock CarRacing"):
         env = fcr.make_car_racing_env(continuous=False)
-    assert type(env.unwrapped) is CarRacing
+    assert type(env.unwrapped) is fcr.DeferredCarRacing
     assert isinstance(env, TimeLimit)
     env.close()
     # A directly constructed FastCarRacing warns and renders with the stock code.

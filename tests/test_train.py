@@ -143,8 +143,10 @@ def test_resume_continues_steps_episodes_and_epsilon(tmp_path):
     assert ck["episode"] == len(first.episodes)  # finished episodes only
     n_first = len(first.episodes)
     updates_first = ck["agent"]["updates"]
-    # Updates happen at steps 64, 68, ..., 400 (learning_starts 64, train_every 4): 85 of them.
-    assert updates_first == (N - 64) // 4 + 1 == 85
+    # The update of step t runs while the env steps it, so it sees the t - 1 transitions
+    # before it: updates at steps 68, 72, ..., 400 (at step 64 only 63 of the 64
+    # learning_starts are stored; train_every 4): 84 of them.
+    assert updates_first == (N - 68) // 4 + 1 == 84
 
     logs: list[str] = []
     second = run(tmp_path, 2 * N, cfg, logs=logs, resume=True)
@@ -177,8 +179,8 @@ def test_resume_continues_steps_episodes_and_epsilon(tmp_path):
         )
         assert r["epsilon"] == pytest.approx(expected, abs=1e-12)
     # Replay was not saved: the resumed run refilled 64 transitions first, so its updates are
-    # at steps 464, 468, ..., 800: 85 more.
-    assert ck2["agent"]["updates"] == updates_first + (2 * N - (N + 64)) // 4 + 1
+    # at steps 468, 472, ..., 800: 84 more.
+    assert ck2["agent"]["updates"] == updates_first + (2 * N - (N + 68)) // 4 + 1 == 168
 
 
 def test_resume_refuses_a_different_config_or_no_checkpoint(tmp_path):
@@ -438,9 +440,11 @@ class NaNReward(gym.RewardWrapper):
 def test_non_finite_loss_stops_with_a_clear_reason(tmp_path):
     logs: list[str] = []
     res = run(tmp_path, 1_000, env=NaNReward(gym.make("CartPole-v1")), logs=logs)
-    # The first update is at step 64 (learning_starts); its TD targets are NaN.
-    assert res.stop_reason == "non-finite loss (nan) at step 64"
-    assert res.steps == 64
+    # The first update is at step 68: the update of step t sees the t - 1 transitions stored
+    # before it, 64 (learning_starts) are there from step 65, and train_every is 4. Its TD
+    # targets are NaN; step 68 itself is not completed.
+    assert res.stop_reason == "non-finite loss (nan) at step 68"
+    assert res.steps == 67
     assert any("non-finite loss" in m for m in logs)
     assert not (tmp_path / "checkpoint.pt").exists()  # no checkpoint of a broken agent
 
@@ -448,7 +452,7 @@ def test_non_finite_loss_stops_with_a_clear_reason(tmp_path):
 def test_non_finite_loss_from_update(tmp_path, monkeypatch):
     monkeypatch.setattr(DQNAgent, "update", lambda self, batch: float("inf"))
     res = run(tmp_path, 1_000, small(learning_starts=100, train_every=1))
-    assert res.stop_reason == "non-finite loss (inf) at step 100"
+    assert res.stop_reason == "non-finite loss (inf) at step 101"  # 100 stored before it
 
 
 # --- command line ------------------------------------------------------------------------------
