@@ -1,439 +1,1397 @@
-"""Build the report from committed files: report/report.md (always) and report/report.pdf (when
-the optional `report` extra, markdown + weasyprint, is installed).
+"""Build the report: numbers from results/ (and bench/results/) -> report/data.json -> typst -> PDF.
 
-Every number in the report is read here from results/ and bench/results/; the prose carries none.
+    python report/build_report.py              # report/data.json, figures, report/report.pdf, README table
+    python report/build_report.py --committed  # the same from the runs git tracks only
 
-    python report/build_report.py
+`report/report.typ` is a fixed template; everything it prints that depends on a run comes from
+`data.json`, written here. Sentences that compare two numbers are generated from them (the
+generator picks "higher"/"lower"/"cannot be told apart" from a bootstrap interval of the
+difference), so the text cannot contradict the tables. Runs are discovered by walking
+`results/<part>/` for folders holding `config.json` and `episodes.csv` (a campaign's runs live one
+level deeper, `results/carracing/<campaign>/<run>/`); data that does not exist yet is reported as
+missing in one line. The fonts are the ones compiled into the `typst` wheel (no system fonts).
 """
 
 from __future__ import annotations
 
+import ast
 import json
+import math
 import sys
+import zlib
+from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from dqnlib.carracing import action_labels  # noqa: E402
-from dqnlib.config import DQNConfig, method_name  # noqa: E402
-from dqnlib.runs import read_episodes, rolling_mean  # noqa: E402
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 
 REPORT = ROOT / "report"
 FIG = REPORT / "figures"
+RESULTS = ROOT / "results"
+N_BOOT = 4000
+WINDOW = 20  # the brief's 20-episode rolling mean
+GOAL = 200.0  # the brief's bar
+METHOD_NAMES = {
+    "dqn": "DQN",
+    "double": "Double DQN",
+    "dueling": "Dueling DQN",
+    "double_dueling": "Double Dueling DQN",
+}
+
+
+# ----------------------------------------------------------------------------- small helpers
+def esc(text: object) -> str:
+    """Text -> typst markup that prints it literally."""
+    out = str(text)
+    for ch in "\\#*_@<>$`[]~":
+        out = out.replace(ch, "\\" + ch)
+    return out
+
+
+def code(text: object) -> str:
+    return "`" + str(text).replace("`", "'") + "`"
+
+
+def fmt(x: float | None, digits: int = 0) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return f"{x:,.{digits}f}".replace("-", "−")
+
+
+def ci_txt(est: tuple[float, float, float], digits: int = 0) -> str:
+    m, lo, hi = est
+    return f"{fmt(m, digits)} [{fmt(lo, digits)}, {fmt(hi, digits)}]"
+
+
+def pct(x: float) -> str:
+    return f"{100 * x:.0f} %"
 
 
 def load(path: Path):
-    return json.loads(path.read_text()) if path.is_file() else None
+    try:
+        return json.loads(path.read_text()) if path.is_file() else None
+    except json.JSONDecodeError:
+        return None
 
 
-def runs_in(part: str) -> list[Path]:
-    base = ROOT / "results" / part
+def read_episodes(run: Path) -> list[dict]:
+    from dqnlib.runs import read_episodes as _read
+
+    try:
+        return _read(run)
+    except (FileNotFoundError, ValueError, KeyError):
+        return []
+
+
+def rolling(values, window: int = WINDOW) -> np.ndarray:
+    from dqnlib.runs import rolling_mean
+
+    return rolling_mean(values, window)
+
+
+def rng_for(label: str) -> np.random.Generator:
+    """A bootstrap RNG seeded by the label: adding a run never changes another run's interval."""
+    return np.random.default_rng(zlib.crc32(label.encode()))
+
+
+# ----------------------------------------------------------------------------- statistics
+def boot_means(groups: list[list[float]], label: str, n_boot: int = N_BOOT) -> np.ndarray:
+    """Bootstrap distribution of the mean over seeds of each seed's mean over episodes.
+
+    Two levels: seeds are resampled (when there are several), then episodes within each seed.
+
+    >>> d = boot_means([[1.0, 1.0, 1.0]], "x", n_boot=50)
+    >>> float(d.min()), float(d.max())
+    (1.0, 1.0)
+    """
+    groups = [np.asarray(g, dtype=float) for g in groups if len(g)]
+    rng = rng_for(label)
+    k = len(groups)
+    means = np.stack(
+        [g[rng.integers(len(g), size=(n_boot, len(g)))].mean(axis=1) for g in groups], axis=1
+    )  # (n_boot, k): a resample of every seed's episodes per draw
+    if k == 1:
+        return means[:, 0]
+    picks = rng.integers(k, size=(n_boot, k))  # resampled seeds
+    return means[np.arange(n_boot)[:, None], picks].mean(axis=1)
+
+
+def estimate(groups: list[list[float]], label: str) -> tuple[float, float, float]:
+    """(mean over seeds of the per-seed means, 95 % bootstrap CI low, high)."""
+    groups = [g for g in groups if len(g)]
+    if not groups:
+        return (float("nan"),) * 3
+    m = float(np.mean([np.mean(g) for g in groups]))
+    d = boot_means(groups, label)
+    return (m, float(np.percentile(d, 2.5)), float(np.percentile(d, 97.5)))
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float, float]:
+    """Rate k/n with its Wilson 95 % interval.
+
+    >>> [round(x, 3) for x in wilson(42, 100)]
+    [0.42, 0.328, 0.518]
+    """
+    if n == 0:
+        return (float("nan"),) * 3
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (p, max(0.0, mid - half), min(1.0, mid + half))
+
+
+def n_txt(groups: list[list[float]]) -> str:
+    sizes = sorted({len(g) for g in groups if len(g)})
+    k = sum(1 for g in groups if len(g))
+    per = "/".join(map(str, sizes))
+    return f"n = {k} seed{'s' if k != 1 else ''} × {per} tracks"
+
+
+def compare(
+    a: str, ga: list[list[float]], b: str, gb: list[list[float]], what: str, unit: str = ""
+) -> str:
+    """One sentence comparing two sets of returns, its verb chosen by the difference's 95 % CI.
+
+    >>> s = compare("A", [[10, 11, 12]], "B", [[0, 1, 2]], "on test tracks")
+    >>> "higher" in s and "CI" in s
+    True
+    >>> "cannot be told apart" in compare("A", [[0, 10]], "B", [[1, 9]], "here")
+    True
+    """
+    ma, mb = np.mean([np.mean(g) for g in ga]), np.mean([np.mean(g) for g in gb])
+    d = boot_means(ga, a + "|" + what) - boot_means(gb, b + "|" + what)
+    lo, hi = np.percentile(d, [2.5, 97.5])
+    diff = f"difference {fmt(ma - mb)}{unit}, 95 % CI [{fmt(lo)}, {fmt(hi)}]"
+    sizes = f"{n_txt(ga)} vs {n_txt(gb)}"
+    if lo > 0 or hi < 0:
+        verb = "higher" if lo > 0 else "lower"
+        return f"{a} scores {verb} than {b} {what}: {fmt(ma)} vs {fmt(mb)} ({diff}; {sizes})."
     return (
-        sorted(p for p in base.glob("*") if (p / "episodes.csv").is_file()) if base.is_dir() else []
+        f"{a} and {b} cannot be told apart {what}: {fmt(ma)} vs {fmt(mb)} ({diff}, which "
+        f"includes 0; {sizes})."
     )
 
 
-def table(header: list[str], rows: list[list[object]]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(out)
+def compare_rates(a: str, oa: list[str], b: str, ob: list[str], what: str) -> str:
+    """Success rates of two runs (outcome lists), compared by a bootstrap CI of the difference."""
+    xa = np.array([o == "success" for o in oa], dtype=float)
+    xb = np.array([o == "success" for o in ob], dtype=float)
+    d = boot_means([xa], a + "|" + what) - boot_means([xb], b + "|" + what)
+    lo, hi = np.percentile(d, [2.5, 97.5])
+    diff = f"difference {100 * (xa.mean() - xb.mean()):+.0f} points, 95 % CI [{100 * lo:+.0f}, {100 * hi:+.0f}]"
+    sizes = f"n = {len(xa)} and {len(xb)} start/goal pairs"
+    if lo > 0 or hi < 0:
+        verb = "more" if lo > 0 else "fewer"
+        return f"{a} reaches {verb} goals than {b} {what}: {pct(xa.mean())} vs {pct(xb.mean())} ({diff}; {sizes})."
+    return (
+        f"{a} and {b} cannot be told apart {what}: {pct(xa.mean())} vs {pct(xb.mean())} "
+        f"({diff}, which includes 0; {sizes})."
+    )
 
 
-def fig(name: str, caption: str) -> str:
-    if not (FIG / name).is_file():
-        return f"*(figure {name} not generated yet: run the notebooks)*"
-    return f"![{caption}](figures/{name})\n\n*{caption}*"
+# ----------------------------------------------------------------------------- runs on disk
+@dataclass
+class Run:
+    path: Path
+    part: str
+    meta: dict
+    episodes: list[dict]
+    evals: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.path.relative_to(RESULTS / self.part).as_posix()
+
+    @property
+    def campaign(self) -> str:
+        parent = self.path.parent.relative_to(RESULTS / self.part).as_posix()
+        return "" if parent == "." else parent
+
+    @property
+    def dqn(self) -> dict:
+        return self.meta.get("dqn", {})
+
+    @property
+    def env(self) -> dict:
+        return self.meta.get("env", {})
+
+    @property
+    def method(self) -> str:
+        flags = (bool(self.dqn.get("double")), bool(self.dqn.get("dueling")))
+        return {
+            (False, False): "dqn",
+            (True, False): "double",
+            (False, True): "dueling",
+            (True, True): "double_dueling",
+        }[flags]
+
+    @property
+    def steps(self) -> int:
+        return int(self.episodes[-1]["steps"]) if self.episodes else 0
+
+    @property
+    def frames(self) -> int:
+        return int(self.episodes[-1]["frames"]) if self.episodes else 0
+
+    @property
+    def budget(self) -> int:
+        return int(self.meta.get("total_steps") or 0)
+
+    @property
+    def completed(self) -> bool:
+        """A ``completed`` field (config.json or eval.json) wins; else steps logged >= budget.
+
+        The last episode ends at most one episode short of the budget, so a run within one
+        episode length of it counts as complete."""
+        for src in (self.meta, *self.evals.values()):
+            if isinstance(src, dict) and "completed" in src:
+                return bool(src["completed"])
+        longest = max((int(e["length"]) for e in self.episodes), default=0)
+        return self.budget > 0 and self.steps + longest >= self.budget
+
+    @property
+    def seed(self):
+        return self.meta.get("seed", self.dqn.get("seed"))
+
+    @property
+    def returns(self) -> np.ndarray:
+        return np.array([e["return"] for e in self.episodes], dtype=float)
+
+    def best20(self) -> float:
+        r = self.returns
+        return float(rolling(r)[WINDOW - 1 :].max()) if len(r) >= WINDOW else float("nan")
+
+    def last20(self) -> float:
+        r = self.returns
+        return float(r[-WINDOW:].mean()) if len(r) else float("nan")
+
+    def wall_s(self) -> float:
+        return float(self.episodes[-1]["wall_time"]) if self.episodes else 0.0
 
 
-def run_summary(run: Path) -> dict:
-    eps = read_episodes(run)
-    rets = np.array([e["return"] for e in eps])
-    roll = rolling_mean(rets, 20)
-    full = roll[19:] if len(rets) >= 20 else roll[-1:]
-    meta = load(run / "config.json") or {}
-    return {
-        "episodes": len(eps),
-        "frames": int(eps[-1]["frames"]) if eps else 0,
-        "steps": int(eps[-1]["steps"]) if eps else 0,
-        "wall_min": eps[-1]["wall_time"] / 60 if eps else 0.0,
-        "best20": float(full.max()) if len(full) else float("nan"),
-        "last20": float(rets[-20:].mean()) if len(rets) else float("nan"),
-        "early_stops": int(sum(e["early_stop"] for e in eps)),
-        "meta": meta,
-        "eval": load(run / "eval.json"),
+COMMITTED_ONLY = False  # --committed: only runs whose config.json git tracks
+
+
+def tracked(paths: list[Path]) -> set[Path]:
+    import subprocess
+
+    out = subprocess.run(
+        ["git", "ls-files", "-z", "--", *map(str, paths)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    return {(ROOT / p).resolve() for p in out.split("\0") if p}
+
+
+def discover(part: str) -> list[Run]:
+    """Every run directory under results/<part>/ (any depth), sorted by its relative path."""
+    base = RESULTS / part
+    runs = []
+    if not base.is_dir():
+        return runs
+    configs = sorted(base.rglob("config.json"))
+    if COMMITTED_ONLY:
+        keep = tracked(configs)
+        configs = [c for c in configs if c.resolve() in keep]
+    for cfg in configs:
+        d = cfg.parent
+        if not (d / "episodes.csv").is_file():
+            continue
+        meta = load(cfg) or {}
+        evals = {p.name: e for p in sorted(d.glob("eval*.json")) if (e := load(p)) is not None}
+        runs.append(Run(d, part, meta, read_episodes(d), evals))
+    return runs
+
+
+def budget_txt(run: Run) -> str:
+    if run.completed:
+        return f"{run.steps:,} (complete)"
+    share = run.steps / run.budget if run.budget else 0
+    return f"{run.steps:,} of {run.budget:,}: stopped at {share:.0%}"
+
+
+# ----------------------------------------------------------------------------- Part I
+def control_of(run: Run) -> str:
+    env = run.env
+    if env.get("continuous"):
+        return f"continuous ({env.get('action_set') or 'basic5'})"
+    return "discrete"
+
+
+def colours_of(run: Run) -> str:
+    return "random colours" if run.env.get("randomize") else "standard colours"
+
+
+def cell_of(run: Run) -> str:
+    """The (method, control, training colours) a run belongs to; seeds of a cell are pooled."""
+    label = f"{METHOD_NAMES[run.method]}, {control_of(run)}, {colours_of(run)}"
+    return f"{label} [{run.campaign}]" if run.campaign else label
+
+
+def carracing_evals(run: Run) -> dict[tuple[str, str], dict]:
+    """(protocol, policy) -> eval dict; protocol 'brief' (5 + 5 tracks) or 'large' (more)."""
+    out: dict[tuple[str, str], dict] = {}
+    for _, ev in sorted(run.evals.items()):
+        if not ("static" in ev and "randomized" in ev):
+            continue
+        n_s, n_r = len(ev["static"]["returns"]), len(ev["randomized"]["returns"])
+        proto = "brief" if (n_s, n_r) == (5, 5) else "large"
+        out.setdefault((proto, ev.get("policy", "best")), ev)
+    return out
+
+
+def eval_groups(runs: list[Run], proto: str, policy: str, kind: str = "all") -> list[list[float]]:
+    groups = []
+    for r in runs:
+        ev = carracing_evals(r).get((proto, policy))
+        if ev:
+            if kind == "all":
+                groups.append(ev["static"]["returns"] + ev["randomized"]["returns"])
+            else:
+                groups.append(ev[kind]["returns"])
+    return groups
+
+
+def group_cells(runs: list[Run]) -> dict[str, list[Run]]:
+    cells: dict[str, list[Run]] = {}
+    for r in runs:
+        cells.setdefault(cell_of(r), []).append(r)
+    return cells
+
+
+def is_study(run: Run) -> bool:
+    return any(w in run.campaign.lower() for w in ("study", "sweep", "hparam", "ablation"))
+
+
+def part1_data() -> dict:
+    from dqnlib.carracing import ACTION_SETS, DEFAULTS, DISCRETE_ACTIONS
+
+    runs = [r for r in discover("carracing") if not is_study(r)]
+    study = [r for r in discover("carracing") if is_study(r)]
+    cells = group_cells(runs)
+    d: dict = {"n_runs": len(runs), "n_cells": len(cells)}
+
+    # action sets used
+    used = sorted({r.env.get("action_set") or "basic5" for r in runs if r.env.get("continuous")})
+    inside = {
+        "nothing": (0, 0, 0),
+        "left": (-0.6, 0, 0),
+        "right": (0.6, 0, 0),
+        "gas": (0, 0.2, 0),
+        "brake": (0, 0, 0.8),
+    }
+    rows = [
+        ["discrete (env's own)", str(i), n, *map(str, inside[n])]
+        for i, n in enumerate(DISCRETE_ACTIONS)
+    ]
+    for name in used:
+        rows += [
+            [f"continuous, {name}", str(i), "", *(f"{v:g}" for v in vec)]
+            for i, vec in enumerate(ACTION_SETS[name])
+        ]
+    d["actions"] = {
+        "header": ["mode / set", "index", "name", "steer", "gas", "brake"],
+        "rows": rows,
     }
 
-
-def part1() -> str:
-    runs = runs_in("carracing")
-    if not runs:
-        return "No CarRacing run is committed yet.\n"
-    s = {r.name: run_summary(r) for r in runs}
+    # runs table
     rows = []
-    for name, x in s.items():
-        cfg = DQNConfig.from_dict(x["meta"]["dqn"])
-        env = x["meta"]["env"]
-        mode = (
-            "continuous/" + str(env.get("action_set") or "basic5")
-            if env.get("continuous")
-            else "discrete"
-        )
-        if env.get("randomize"):
-            mode += ", random colours"
-        ev = x["eval"]
-        ev_txt = f"{ev['mean']:.1f} ± {ev['std']:.1f}" if ev else "not evaluated"
-        rows.append(
-            [
-                name,
-                method_name(cfg),
-                mode,
-                x["episodes"],
-                f"{x['frames']:,}",
-                f"{x['wall_min']:.0f}",
-                f"{x['best20']:.1f}",
-                f"{x['last20']:.1f}",
-                ev_txt,
-            ]
-        )
-    out = [
-        table(
-            [
-                "run",
-                "method",
-                "control",
-                "episodes",
-                "env frames",
-                "wall min",
-                "best 20-ep mean",
-                "last 20-ep mean",
-                "10-scenario mean ± std",
-            ],
-            rows,
-        ),
-        "",
-    ]
-    for name, x in s.items():
-        ev = x["eval"]
-        if not ev:
-            continue
-        out.append(
-            f"**{name}**, per scenario (greedy policy '{ev.get('policy', 'best')}', full "
-            "1000-frame episodes, seeds disjoint from training):\n"
-        )
-        hdr = [f"S{i + 1}" for i in range(len(ev["static"]["returns"]))]
-        hdr += [f"R{i + 1}" for i in range(len(ev["randomized"]["returns"]))]
-        vals = [f"{v:.0f}" for v in ev["static"]["returns"] + ev["randomized"]["returns"]]
-        out.append(table(hdr, [vals]))
-        out.append(
-            f"\nStatic colours: mean {ev['static']['mean']:.1f}; random colours: mean "
-            f"{ev['randomized']['mean']:.1f}.\n"
-        )
-        big = load(ROOT / "results" / "carracing" / name / "eval_50.json")
-        if big:
-            out.append(
-                f"Larger check, {len(big['returns'])} tracks: mean {big['mean']:.1f} ± "
-                f"{big['std']:.1f} (static colours {big['static']['mean']:.1f}, random colours "
-                f"{big['randomized']['mean']:.1f}).\n"
-            )
-    return "\n".join(out)
-
-
-def hyperparameters(part: str) -> str:
-    runs = runs_in(part)
-    if not runs:
-        return ""
-    metas = {r.name: (load(r / "config.json") or {}) for r in runs}
-    keys = list(DQNConfig().to_dict())
-    keys.remove("extra")
-    rows = [[k] + [json.dumps(m["dqn"].get(k)) for m in metas.values()] for k in keys]
-    env_keys = sorted({k for m in metas.values() for k in m.get("env", {})})
-    rows += [
-        [f"env: {k}"] + [json.dumps(m["env"].get(k)) for m in metas.values()] for k in env_keys
-    ]
-    return table(["hyperparameter", *metas], rows)
-
-
-def part2() -> str:
-    runs = runs_in("robotnav")
-    if not runs:
-        return "No robot-navigation run is committed yet.\n"
-    rows = []
-    for r in runs:
-        x = run_summary(r)
-        ev = x["eval"] or {}
-        env = x["meta"].get("env", {})
-        for which in ("best", "final"):
-            held = (ev.get(which) or {}).get("held_out")
-            default = (ev.get(which) or {}).get("default")
-            if not held:
-                continue
-            rates = [
-                f"{100 * held[k + '_rate']:.0f} %" for k in ("success", "collision", "timeout")
-            ]
+    for members in cells.values():
+        for r in members:
             rows.append(
                 [
                     r.name,
-                    env.get("scenario"),
-                    env.get("mode"),
-                    which,
-                    x["episodes"],
-                    f"{x['steps']:,}",
-                    f"{x['wall_min']:.1f}",
-                    *rates,
-                    held["n"],
-                    default["outcomes"][0] if default else "-",
+                    METHOD_NAMES[r.method],
+                    control_of(r),
+                    colours_of(r),
+                    str(r.seed),
+                    budget_txt(r),
+                    f"{r.frames:,}",
+                    str(len(r.episodes)),
+                    f"{r.wall_s() / 60:.0f}",
+                    fmt(r.best20(), 0),
+                    fmt(r.last20(), 0),
                 ]
             )
-    return table(
+    d["runs"] = {
+        "header": [
+            "run",
+            "method",
+            "control",
+            "training colours",
+            "seed",
+            "agent steps of budget",
+            "env frames",
+            "episodes",
+            "wall min",
+            f"best {WINDOW}-ep mean",
+            f"last {WINDOW}-ep mean",
+        ],
+        "rows": rows,
+    }
+    unfinished = [r.name for r in runs if not r.completed]
+    d["unfinished"] = (
+        f"{len(unfinished)} of {len(runs)} runs stopped before their step budget ("
+        + ", ".join(code(n) for n in unfinished)
+        + "): their numbers describe a shorter training than the budget in @tab:hp-car and are labelled as such."
+        if unfinished
+        else f"All {len(runs)} runs used their full step budget."
+    )
+
+    # evaluation table: per cell and policy, 10-scenario and large evaluation, static / random
+    rows = []
+    for cell, members in cells.items():
+        policies = sorted(
+            {p for r in members for (_, p) in carracing_evals(r)}, key=lambda p: p != "best"
+        )
+        for pol in policies:
+            row = [cell, pol]
+            for proto in ("brief", "large"):
+                for kind in ("static", "randomized"):
+                    g = eval_groups(members, proto, pol, kind)
+                    row.append(ci_txt(estimate(g, f"{cell}|{pol}|{proto}|{kind}")) if g else "–")
+                g = eval_groups(members, proto, pol)
+                row.append(n_txt(g).removeprefix("n = ") if g else "–")
+            done = all(r.completed for r in members)
+            row[0] = cell + ("" if done else " (stopped early)")
+            rows.append(row)
+    d["eval"] = {
+        "header": [
+            "cell",
+            "policy",
+            "10-scen. static",
+            "10-scen. random",
+            "n",
+            "large static",
+            "large random",
+            "n",
+        ],
+        "rows": rows,
+    }
+    per = []
+    for r in runs:
+        for (proto, pol), ev in sorted(carracing_evals(r).items()):
+            if proto != "brief":
+                continue
+            per.append(
+                [
+                    r.name,
+                    pol,
+                    *(fmt(v) for v in ev["static"]["returns"] + ev["randomized"]["returns"]),
+                    fmt(float(np.mean(ev["static"]["returns"] + ev["randomized"]["returns"]))),
+                ]
+            )
+    d["per_scenario"] = {
+        "header": [
+            "run",
+            "policy",
+            *(f"S{i}" for i in range(1, 6)),
+            *(f"R{i}" for i in range(1, 6)),
+            "mean",
+        ],
+        "rows": per,
+    }
+    d["eval_text"] = eval_sentences(cells)
+    d["method_text"] = method_sentences(cells)
+    d["train_vs_eval"] = train_vs_eval(runs)
+    d["randomized"] = randomized_sentences(cells)
+    d["study"] = study_data(study)
+    d["hp"] = hp_table(runs + study, image=True)
+    d["env_settings"] = env_table(runs + study, DEFAULTS)
+    d["n_evaluated"] = sum(1 for r in runs if carracing_evals(r))
+    return d
+
+
+def best_cell(cells: dict[str, list[Run]]):
+    """The cell with the highest mean on the largest test set available to all cells."""
+    proto = "large" if any(eval_groups(m, "large", "best") for m in cells.values()) else "brief"
+    scored = {c: eval_groups(m, proto, "best") for c, m in cells.items()}
+    scored = {c: g for c, g in scored.items() if g}
+    if not scored:
+        return None, proto, {}
+    best = max(scored, key=lambda c: np.mean([np.mean(g) for g in scored[c]]))
+    return best, proto, scored
+
+
+PROTO_TXT = {
+    "brief": "the brief's 10 scenarios",
+    "large": "the larger test set (standard and random colours pooled)",
+}
+
+
+def common(ma: list[Run], mb: list[Run]):
+    """The largest test set both cells were evaluated on: (protocol, groups a, groups b)."""
+    for proto in ("large", "brief"):
+        ga, gb = eval_groups(ma, proto, "best"), eval_groups(mb, proto, "best")
+        if ga and gb:
+            return proto, ga, gb
+    return None, [], []
+
+
+def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
+    best, proto, scored = best_cell(cells)
+    if best is None:
+        return ["No run has an evaluation yet."]
+    tracks = (
+        "the brief's 10 scenarios"
+        if proto == "brief"
+        else "the larger test set (standard and random colours pooled)"
+    )
+    out = []
+    est = estimate(scored[best], f"{best}|best|{proto}|all")
+    out.append(
+        f"On {tracks}, the highest mean return is that of *{esc(best)}*: {ci_txt(est)} (95 % bootstrap CI, {n_txt(scored[best])})."
+    )
+    for c, m in cells.items():
+        if c != best:
+            pr, ga, gb = common(cells[best], m)
+            if pr:
+                out.append(esc(compare(best, ga, c, gb, f"on {PROTO_TXT[pr]}")))
+    # the 10-scenario numbers are noisy: say how wide their intervals are
+    widths = []
+    for c, m in cells.items():
+        g = eval_groups(m, "brief", "best")
+        if g:
+            e = estimate(g, f"{c}|best|brief|all")
+            widths.append(e[2] - e[1])
+    if widths:
+        out.append(
+            f"The brief's 10-scenario evaluation is noisy: its 95 % intervals are {fmt(min(widths))} to {fmt(max(widths))} points wide "
+            f"(up to {max(len(m) for m in cells.values())} seed(s) per cell), "
+            "so differences of that size between two runs are not evidence; "
+            + (
+                "the 100-track evaluations (@tab:eval) narrow them."
+                if proto == "large"
+                else "a larger test set is needed to rank the methods."
+            )
+        )
+    return out
+
+
+def method_sentences(cells: dict[str, list[Run]]) -> list[str]:
+    """Methods compared within one control mode and training colours; then the two modes."""
+    out = []
+    # method comparison: cells with the same control and colours, different methods
+    by_ctx: dict[str, dict[str, list[Run]]] = {}
+    for m in cells.values():
+        ctx = f"{control_of(m[0])}, {colours_of(m[0])}"
+        by_ctx.setdefault(ctx, {})[METHOD_NAMES[m[0].method]] = m
+    multi = {ctx: ms for ctx, ms in by_ctx.items() if len(ms) > 1}
+    if not multi:
+        methods = sorted({METHOD_NAMES[m[0].method] for m in cells.values()})
+        out.append(
+            "Only "
+            + ", ".join(methods)
+            + " has committed runs, so no two methods can be compared on equal terms yet "
+            "(the four-method × two-mode campaign will add them under "
+            + code("results/carracing/<campaign>/")
+            + "; this section then fills itself)."
+        )
+    for ctx, ms in multi.items():
+        names = list(ms)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                pr, ga, gb = common(ms[a], ms[b])
+                if pr:
+                    out.append(esc(compare(a, ga, b, gb, f"in {ctx} mode, on {PROTO_TXT[pr]}")))
+    # control modes
+    by_mc: dict[str, dict[str, list[Run]]] = {}
+    for m in cells.values():
+        by_mc.setdefault(f"{METHOD_NAMES[m[0].method]}, {colours_of(m[0])}", {})[
+            control_of(m[0])
+        ] = m
+    for ctx, ms in by_mc.items():
+        names = list(ms)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                pr, ga, gb = common(ms[a], ms[b])
+                if pr:
+                    meth, colours = ctx.split(", ", 1)
+                    out.append(
+                        esc(
+                            compare(
+                                f"{meth} in {a} mode",
+                                ga,
+                                f"in {b} mode",
+                                gb,
+                                f"({colours} training) on {PROTO_TXT[pr]}",
+                            )
+                        )
+                    )
+    return out
+
+
+def train_vs_eval(runs: list[Run]) -> list[str]:
+    out = []
+    for r in runs:
+        ev = carracing_evals(r).get(("brief", "best"))
+        if not ev or not math.isfinite(r.best20()):
+            continue
+        e = estimate(
+            [ev["static"]["returns"] + ev["randomized"]["returns"]], f"{cell_of(r)}|best|brief|all"
+        )
+        b = r.best20()
+        if b > e[2]:
+            rel = "above the upper end of"
+        elif b < e[1]:
+            rel = "below the lower end of"
+        else:
+            rel = "inside"
+        out.append(
+            f"{code(r.name)}: best {WINDOW}-episode training mean {fmt(b)}, {rel} the 10-scenario interval {ci_txt(e)}"
+        )
+    if not out:
+        return []
+    return [
+        "The training mean that selects the *best* snapshot is not a test score: "
+        + "; ".join(out)
+        + "."
+    ]
+
+
+def randomized_sentences(cells: dict[str, list[Run]]) -> list[str]:
+    pairs = []
+    for c, m in cells.items():
+        if m[0].env.get("randomize"):
+            twin = next(
+                (
+                    c2
+                    for c2, m2 in cells.items()
+                    if not m2[0].env.get("randomize")
+                    and m2[0].method == m[0].method
+                    and control_of(m2[0]) == control_of(m[0])
+                ),
+                None,
+            )
+            if twin:
+                pairs.append((c, twin))
+    if not pairs:
+        return ["No run trained with random colours is committed yet."]
+    out = []
+    for rnd, std in pairs:
+        for proto, what in (("large", "the larger test set"), ("brief", "the 10 scenarios")):
+            for kind, kind_txt in (("static", "standard-colour"), ("randomized", "random-colour")):
+                ga, gb = (
+                    eval_groups(cells[rnd], proto, "best", kind),
+                    eval_groups(cells[std], proto, "best", kind),
+                )
+                if ga and gb:
+                    out.append(
+                        esc(
+                            compare(
+                                "The random-colour training",
+                                ga,
+                                "the standard-colour training",
+                                gb,
+                                f"on the {kind_txt} tracks of {what}",
+                            )
+                        )
+                    )
+    return out
+
+
+# ----------------------------------------------------------------------------- hyperparameters
+def field_docs() -> dict[str, str]:
+    """The docstring under each DQNConfig field (config.py), first sentence."""
+    src = (ROOT / "dqnlib" / "config.py").read_text()
+    tree = ast.parse(src)
+    docs: dict[str, str] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ClassDef) and node.name == "DQNConfig":
+            body = node.body
+            for a, b in zip(body, body[1:], strict=False):
+                if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name):
+                    if (
+                        isinstance(b, ast.Expr)
+                        and isinstance(b.value, ast.Constant)
+                        and isinstance(b.value.value, str)
+                    ):
+                        text = " ".join(b.value.value.split())
+                        docs[a.target.id] = text.split(". ")[0].rstrip(".") + "."
+    return docs
+
+
+def show(v) -> str:
+    if v is None:
+        return "none"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, int):
+        return f"{v:,}"
+    if isinstance(v, list | tuple):
+        if v and all(isinstance(x, list | tuple) for x in v):
+            return ", ".join("(" + ",".join(map(str, x)) + ")" for x in v)
+        return "(" + ", ".join(map(str, v)) + ")"
+    return str(v)
+
+
+def values_txt(values: list[tuple[str, object]]) -> str:
+    """'v' if all runs share it, else 'v1 (run a, run b); v2 (run c)'."""
+    by: dict[str, list[str]] = {}
+    for name, v in values:
+        by.setdefault(show(v), []).append(name)
+    if len(by) == 1:
+        return next(iter(by))
+    return "; ".join(f"{v} ({', '.join(ns)})" for v, ns in by.items())
+
+
+SKIP_DQN = {"extra", "double", "dueling", "seed"}
+
+
+def hp_table(runs: list[Run], image: bool) -> dict:
+    if not runs:
+        return {"header": [], "rows": []}
+    docs = field_docs()
+    keys = [k for k in dict.fromkeys(k for r in runs for k in r.dqn) if k not in SKIP_DQN]
+    rows = []
+    vector = [r for r in runs if len(r.meta.get("obs_shape", [0, 0])) == 1]
+    for k in keys:
+        vals = [(r.name, r.dqn.get(k)) for r in runs]
+        if k == "conv" and not image:
+            continue  # MLP runs have no conv trunk
+        rows.append([k, values_txt(vals), docs.get(k, "")])
+    rows.append(["optimizer", "Adam (torch.optim.Adam)", "updates the online net; lr above"])
+    rows.append(
         [
+            "method flags",
+            values_txt([(r.name, METHOD_NAMES[r.method]) for r in runs]),
+            "double: eq. 5 target; dueling: eq. 7 head",
+        ]
+    )
+    rows.append(["seed", values_txt([(r.name, r.seed) for r in runs]), "one training run per seed"])
+    rows.append(
+        [
+            "step budget",
+            values_txt([(r.name, r.budget) for r in runs]),
+            "agent steps (decisions) per run",
+        ]
+    )
+    rows.append(
+        [
+            "steps run",
+            values_txt([(r.name, r.steps) for r in runs]),
+            "last logged episode end; see the run tables",
+        ]
+    )
+    if vector and not image:
+        rows.append(
+            [
+                "input",
+                values_txt([(r.name, r.meta.get("obs_shape")) for r in runs]),
+                "observation vector length",
+            ]
+        )
+    return {"header": ["setting", "value (runs where they differ)", "meaning"], "rows": rows}
+
+
+ENV_DOCS = {
+    "continuous": "UseContinuousControl: the Box action env driven through an action set",
+    "action_set": "discrete set of [steer, gas, brake] vectors (continuous mode)",
+    "randomize": "UseRandomize: random colours every episode (domain_randomize)",
+    "same_track": "fixed track seed; none = a new random track every episode",
+    "frame_stack": "consecutive decisions' frames stacked as the state",
+    "action_repeat": "env frames each decision is held (rewards summed)",
+    "grayscale": "frames converted to one grey channel",
+    "resize": "frames resized to this square size (pixels)",
+    "crop_bar": "indicator bar cropped away",
+    "early_stop_patience": "training only: episode cut after this many negative-reward decisions in a row; none = off",
+    "early_stop_grace": "decisions at an episode's start never cut (the zoom-in)",
+    "fast": "byte-identical faster renderer (FastCarRacing)",
+    "max_episode_steps": "frames per episode (the env's 1000)",
+}
+
+
+def env_table(runs: list[Run], defaults: dict) -> dict:
+    keys = list(dict.fromkeys([*defaults, *(k for r in runs for k in r.env if k != "name")]))
+    rows = []
+    for k in keys:
+        vals = [(r.name, r.env.get(k, defaults.get(k))) for r in runs]
+        if k == "max_episode_steps":
+            vals = [(n, v or 1000) for n, v in vals]
+        rows.append([k, values_txt(vals), ENV_DOCS.get(k, "")])
+    return {"header": ["env setting", "value (runs where they differ)", "meaning"], "rows": rows}
+
+
+def study_data(study: list[Run]) -> dict:
+    if not study:
+        return {
+            "text": [
+                "No hyperparameter study is committed yet: each setting in @tab:hp-car was used as listed, once. "
+                "The study (one factor at a time around the best recipe) will land under "
+                + code("results/carracing/study/")
+                + " and this section then tabulates each factor's effect."
+            ],
+            "table": None,
+        }
+    flat = []
+    for r in study:
+        f = {f"dqn.{k}": show(v) for k, v in r.dqn.items() if k not in ("seed", "extra")}
+        f.update({f"env.{k}": show(v) for k, v in r.env.items()})
+        f["total_steps"] = show(r.budget)
+        flat.append(f)
+    keys = sorted({k for f in flat for k in f})
+    base = {k: Counter(f.get(k, "default") for f in flat).most_common(1)[0][0] for k in keys}
+    groups: dict[tuple[str, str], list[Run]] = {}
+    for r, f in zip(study, flat, strict=True):
+        diff = [k for k in keys if f.get(k, "default") != base[k]]
+        key = (
+            ("baseline", "")
+            if not diff
+            else (", ".join(diff), ", ".join(f.get(k, "default") for k in diff))
+        )
+        groups.setdefault(key, []).append(r)
+    proto = "large" if any(eval_groups(g, "large", "best") for g in groups.values()) else "brief"
+    rows = []
+    for (factor, value), members in sorted(groups.items()):
+        g = eval_groups(members, proto, "best")
+        rows.append(
+            [
+                factor,
+                value or "(baseline)",
+                str(len(members)),
+                ci_txt(estimate(g, f"study|{factor}|{value}")) if g else "not evaluated",
+                fmt(float(np.mean([m.best20() for m in members]))),
+            ]
+        )
+    base_g = eval_groups(groups.get(("baseline", ""), []), proto, "best")
+    text = [
+        f"{len(study)} study runs, {len(groups)} settings; baseline = the most common value of every setting."
+    ]
+    if base_g:
+        for (factor, value), members in sorted(groups.items()):
+            g = eval_groups(members, proto, "best")
+            if factor != "baseline" and g:
+                text.append(
+                    esc(
+                        compare(
+                            f"{factor} = {value}", g, "the baseline", base_g, "on the test tracks"
+                        )
+                    )
+                )
+    return {
+        "text": text,
+        "table": {
+            "header": ["factor", "value", "runs", "test mean [95 % CI]", "best 20-ep train"],
+            "rows": rows,
+        },
+    }
+
+
+# ----------------------------------------------------------------------------- Part II
+def rn_tests(ev: dict) -> dict[str, dict]:
+    """policy -> test set name -> result dict (held_out, default, and any named test set)."""
+    out = {}
+    for pol in ("best", "final"):
+        sets = ev.get(pol)
+        if isinstance(sets, dict):
+            out[pol] = {k: v for k, v in sets.items() if isinstance(v, dict) and "outcomes" in v}
+    return out
+
+
+def part2_data() -> dict:
+    runs = discover("robotnav")
+    d: dict = {"n_runs": len(runs)}
+    rows = []
+    for r in runs:
+        rows.append(
+            [
+                r.name,
+                str(r.env.get("scenario")),
+                str(r.env.get("mode")),
+                str(r.seed),
+                budget_txt(r),
+                str(len(r.episodes)),
+                f"{r.wall_s() / 60:.1f}",
+                fmt(r.best20()),
+                fmt(r.last20()),
+            ]
+        )
+    d["runs"] = {
+        "header": [
             "run",
             "scenario",
             "observation",
-            "policy",
+            "seed",
+            "agent steps of budget",
             "episodes",
-            "agent steps",
             "wall min",
-            "success",
+            f"best {WINDOW}-ep",
+            f"last {WINDOW}-ep",
+        ],
+        "rows": rows,
+    }
+    rows = []
+    for r in runs:
+        ev = r.evals.get("eval.json") or next(iter(r.evals.values()), None)
+        if not ev:
+            continue
+        for pol, sets in rn_tests(ev).items():
+            for name, t in sets.items():
+                oc = t["outcomes"]
+                n = len(oc)
+                s = wilson(oc.count("success"), n)
+                rows.append(
+                    [
+                        r.name,
+                        pol,
+                        name.replace("_", "-"),
+                        str(n),
+                        f"{pct(s[0])} [{pct(s[1])}, {pct(s[2])}]" if n > 1 else oc[0],
+                        pct(oc.count("collision") / n),
+                        pct(oc.count("timeout") / n),
+                        fmt(float(np.mean(t["lengths"]))),
+                    ]
+                )
+    d["tests"] = {
+        "header": [
+            "run",
+            "policy",
+            "test set",
+            "n",
+            "success [Wilson 95 % CI]",
             "collision",
             "timeout",
-            "held-out pairs",
-            "default start/goal",
+            "mean steps",
         ],
-        rows,
-    )
+        "rows": rows,
+    }
+    d["text"] = part2_sentences(runs)
+    d["hp"] = hp_table(runs, image=False)
+    env_rows = []
+    for r in runs:
+        extra = {k: v for k, v in r.env.items() if k not in ("name", "scenario", "mode")}
+        env_rows.append(
+            [
+                r.name,
+                str(r.env.get("scenario")),
+                str(r.env.get("mode")),
+                ", ".join(f"{k}={show(v)}" for k, v in extra.items()) or "defaults",
+            ]
+        )
+    d["env_settings"] = {
+        "header": ["run", "scenario", "observation", "other env settings"],
+        "rows": env_rows,
+    }
+    changes = load(RESULTS / "robotnav" / "env_changes.json")
+    if isinstance(changes, list) and changes:
+        d["changes"] = {
+            "header": ["change", "why", "before", "after"],
+            "rows": [
+                [str(c.get(k, "")) for k in ("change", "why", "before", "after")]
+                for c in changes
+                if isinstance(c, dict)
+            ],
+        }
+    else:
+        d["changes"] = None
+    d["env"] = robotnav_env_facts()
+    return d
 
 
-def bench() -> str:
+def part2_sentences(runs: list[Run]) -> list[str]:
+    best_of: dict[str, tuple[str, list[str]]] = {}
+    for r in runs:
+        ev = r.evals.get("eval.json") or next(iter(r.evals.values()), None)
+        held = (rn_tests(ev or {}).get("best") or {}).get("held_out")
+        if held:
+            best_of[r.name] = (f"{r.env.get('scenario')}|{r.env.get('mode')}", held["outcomes"])
+    if not best_of:
+        return ["No robot run has a held-out evaluation yet."]
     out = []
-    for f in sorted((ROOT / "bench" / "results").glob("*.json")):
-        out.append(f"- `bench/results/{f.name}`")
-    if not out:
-        return "No benchmark results are committed yet.\n"
-    tables = ROOT / "bench" / "README.md"
-    text = tables.read_text() if tables.is_file() else ""
-    # Only the goals table of bench/README.md (tables made by bench/make_tables.py); the rest
-    # (settings, conditions, per-run tables, profile) stays there.
-    body = text.split("## Goals", 1)[1].split("\n## ", 1)[0].strip() if "## Goals" in text else ""
-    head = (
-        "Measured side by side in one run each; full tables and settings in `bench/README.md`.\n\n"
-    )
-    return head + (body + "\n\nRaw files:\n" if body else "") + "\n".join(out)
-
-
-def discussion1() -> str:
-    runs = {r.name: run_summary(r) for r in runs_in("carracing")}
-    if not runs:
-        return ""
-    out = []
-    evald = {k: v for k, v in runs.items() if v["eval"]}
-    if evald:
-        best = max(evald, key=lambda k: evald[k]["eval"]["mean"])
-        b = evald[best]
+    names = list(best_of)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            sa, sb = best_of[a][0].split("|"), best_of[b][0].split("|")
+            if sa[0] == sb[0]:  # same scenario: the two observation modes
+                out.append(
+                    esc(
+                        compare_rates(
+                            f"{a} ({sa[1]})",
+                            best_of[a][1],
+                            f"{b} ({sb[1]})",
+                            best_of[b][1],
+                            f"on held-out pairs of the {sa[0]} scenario",
+                        )
+                    )
+                )
+    for a in names:
+        oc = best_of[a][1]
+        s = wilson(oc.count("success"), len(oc))
         out.append(
-            f"Of the evaluated runs, **{best}** scores highest over the 10 scenarios "
-            f"({b['eval']['mean']:.1f}). Its best 20-episode training mean was {b['best20']:.1f} "
-            f"after {b['frames']:,} env frames, "
-            + (
-                "above the brief's bar of 200."
-                if b["best20"] > 200
-                else "below the brief's bar of 200."
+            esc(
+                f"{a}: {pct(s[0])} success on {len(oc)} held-out pairs (Wilson 95 % CI {pct(s[1])} to {pct(s[2])}), {pct(oc.count('collision') / len(oc))} collisions."
             )
         )
-    for name, x in evald.items():
-        ev = x["eval"]
-        env = x["meta"]["env"]
-        trained = "random" if env.get("randomize") else "static"
-        out.append(
-            f"{name} (trained on {trained} colours): static-colour tracks {ev['static']['mean']:.1f}, "
-            f"random-colour tracks {ev['randomized']['mean']:.1f}."
-        )
-    out.append(
-        "Training returns overstate evaluation returns for two reasons: the training-only early "
-        "stop cuts off episodes once the car is lost (evaluation plays every one of the 1000 "
-        "frames), and the best snapshot is chosen on the noisy training mean. A policy that has "
-        "only seen the default grey road and green grass reads a recoloured track as a new "
-        "input distribution, which is why the random-colour scenarios are much harder for a "
-        "policy trained without randomization; training with `randomize=True` exposes the net "
-        "to that variation."
-    )
-    out.append(
-        "Wall times are measured with the process's clock and include any time it was paused "
-        "(runs that shared the machine with benchmarks were suspended while those measured), so "
-        "env frames are the fair measure of each run's budget."
-    )
-    out.append(
-        "**Not yet covered by committed runs.** Each configuration was trained once (one seed), "
-        "so differences of a few tens of points between runs are within run-to-run noise. The "
-        "plain DQN, Double DQN and Dueling DQN variants and the hyperparameter study (network "
-        "depth, replay size, batch size, gamma, epsilon schedule, frame stack, action repeat) "
-        "are supported by the code and the notebook's `TRAIN` mode but have no committed run in "
-        "this version of the report; the tables above list exactly what was run."
-    )
-    return "\n\n".join(out)
+    return out
 
 
-def discussion2() -> str:
-    runs = runs_in("robotnav")
-    evals = {r.name: load(r / "eval.json") for r in runs}
-    rates = {
-        k: max(
-            ((v.get(w) or {}).get("held_out") or {}).get("success_rate", 0)
-            for w in ("best", "final")
-        )
-        for k, v in evals.items()
-        if v
+def robotnav_env_facts() -> dict:
+    import robotnav_env.env as E
+
+    return {
+        "robot_radius": E.ROBOT_RADIUS,
+        "wheel_base": E.WHEEL_BASE,
+        "max_wheel": E.MAX_WHEEL_SPEED,
+        "dt": E.DT,
+        "goal_radius": E.GOAL_RADIUS,
+        "distance_scale": E.DISTANCE_SCALE,
+        "collision": E.COLLISION_REWARD,
+        "goal": E.GOAL_REWARD,
+        "max_steps": E.MAX_EPISODE_STEPS,
+        "min_dist": E.MIN_START_GOAL_DISTANCE,
+        "actions": "; ".join(f"({v:g} m/s, {w:+g} rad/s)" for v, w in E.DEFAULT_ACTIONS),
+        "n_actions": len(E.DEFAULT_ACTIONS),
     }
-    if not rates:
-        return ""
-    out = [
-        "Best held-out success rate per run (best of the two saved policies): "
-        + ", ".join(f"{k} {100 * v:.0f} %" for k, v in rates.items())
-        + "."
-    ]
-    out.append(
-        "With only the border walls, the pose alone is enough: the goal direction and the "
-        "heading determine the right turn. With obstacles, a PoseOnly agent cannot see what is "
-        "in its way, so it can only learn the layout of the one fixed obstacle set by heart; the "
-        "local map gives it the information to steer around obstacles"
-        + (
-            ", and it is the better of the two on held-out pairs."
-            if rates.get("obstacles_map", 0) > rates.get("obstacles_pose", 0)
-            else "; on held-out pairs it did not do better here."
+
+
+# ----------------------------------------------------------------------------- figures
+def savefig(fig, name: str) -> str:
+    FIG.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(FIG / name, dpi=150, metadata={"Software": None})
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return f"figures/{name}"
+
+
+def fig_curves(runs: list[Run]) -> str | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not runs:
+        return None
+    cells = group_cells(runs)
+    controls = sorted({control_of(m[0]) for m in cells.values()})
+    fig, axes = plt.subplots(
+        1, len(controls), figsize=(5.2 * len(controls), 3.4), squeeze=False, sharey=True
+    )
+    for ax, ctrl in zip(axes[0], controls, strict=True):
+        for cell, members in cells.items():
+            if control_of(members[0]) != ctrl:
+                continue
+            curves = [
+                (np.array([e["frames"] for e in r.episodes]), rolling(r.returns))
+                for r in members
+                if r.episodes
+            ]
+            end = min(c[0][-1] for c in curves)
+            grid = np.linspace(0, end, 300)
+            ys = np.array([np.interp(grid, x, y) for x, y in curves])
+            label = cell.replace(f", {ctrl}", "")
+            done = all(r.completed for r in members)
+            label += "" if done else " (stopped early)"
+            if len(members) > 1:
+                label += f", {len(members)} seeds (min–max band)"
+            (line,) = ax.plot(grid, ys.mean(axis=0), label=label, lw=1.2)
+            if len(members) > 1:
+                ax.fill_between(
+                    grid, ys.min(axis=0), ys.max(axis=0), color=line.get_color(), alpha=0.2
+                )
+            if not done:
+                ax.plot([end], [ys.mean(axis=0)[-1]], "x", color=line.get_color(), ms=7)
+        ax.axhline(GOAL, color="k", ls="--", lw=0.8)
+        ax.set_title(f"{ctrl} control", fontsize=9)
+        ax.set_xlabel("env frames (thousands)")
+        ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1e3:.0f}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6.5, loc="lower right")
+    axes[0][0].set_ylabel(f"training return, {WINDOW}-episode mean")
+    return savefig(fig, "report_carracing_curves.png")
+
+
+def fig_eval(runs: list[Run]) -> str | None:
+    import matplotlib.pyplot as plt
+
+    cells = group_cells(runs)
+    items = []
+    for cell, members in cells.items():
+        for proto, proto_txt in (("brief", "10 scenarios"), ("large", "large test set")):
+            for kind in ("static", "randomized"):
+                g = eval_groups(members, proto, "best", kind)
+                if g:
+                    items.append(
+                        (cell, proto_txt, kind, estimate(g, f"{cell}|best|{proto}|{kind}"))
+                    )
+    if not items:
+        return None
+    labels = list(dict.fromkeys(c for c, *_ in items))
+    fig, ax = plt.subplots(figsize=(7.2, 0.55 + 0.62 * len(labels)))
+    style = {
+        ("10 scenarios", "static"): ("o", "tab:blue", -0.27),
+        ("10 scenarios", "randomized"): ("s", "tab:orange", -0.09),
+        ("large test set", "static"): ("o", "tab:green", 0.09),
+        ("large test set", "randomized"): ("s", "tab:red", 0.27),
+    }
+    seen = set()
+    for cell, proto_txt, kind, (m, lo, hi) in items:
+        marker, color, dy = style[(proto_txt, kind)]
+        y = labels.index(cell) + dy
+        lab = f"{proto_txt}, {'random' if kind == 'randomized' else 'standard'} colours"
+        ax.errorbar(
+            [m],
+            [y],
+            xerr=[[m - lo], [hi - m]],
+            fmt=marker,
+            color=color,
+            ms=4,
+            capsize=2,
+            lw=1,
+            label=None if lab in seen else lab,
         )
-        + " Many random start poses cannot avoid a collision at all, "
-        "because every default action moves forward and the tightest turn has a fixed radius."
+        seen.add(lab)
+    ax.set_yticks(range(len(labels)), [textwrap_label(c) for c in labels], fontsize=7)
+    ax.invert_yaxis()
+    ax.axvline(GOAL, color="k", ls="--", lw=0.8)
+    ax.set_xlabel("test return per episode: mean and 95 % bootstrap CI (best snapshot)")
+    ax.grid(alpha=0.3, axis="x")
+    ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.32), ncol=2)
+    return savefig(fig, "report_carracing_eval.png")
+
+
+def textwrap_label(s: str, width: int = 28) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(s, width))
+
+
+def fig_epsilon(runs: list[Run]) -> str | None:
+    """One line per distinct schedule (runs sharing one are named together), drawn up to the
+    last logged step of the longest of those runs; dots: epsilon logged at episode ends."""
+    import matplotlib.pyplot as plt
+
+    from dqnlib.agent import linear_epsilon
+
+    if not runs:
+        return None
+    sched: dict[tuple, list[Run]] = {}
+    for r in runs:
+        key = (
+            r.dqn.get("eps_start", 1.0),
+            r.dqn.get("eps_end", 0.05),
+            r.dqn.get("eps_decay_steps", 0),
+        )
+        sched.setdefault(key, []).append(r)
+    fig, ax = plt.subplots(figsize=(6.5, 2.4))
+    for (s0, s1, n), members in sched.items():
+        end = max(r.steps for r in members)
+        xs = np.linspace(0, end, 400)
+        names = ", ".join(r.name for r in members)
+        (line,) = ax.plot(
+            xs,
+            [linear_epsilon(int(x), s0, s1, n) for x in xs],
+            lw=1.2,
+            label=textwrap_label(f"{s0:g} → {s1:g} over {n:,} steps: {names}", 70),
+        )
+        r0 = members[0]
+        ax.plot(
+            [e["steps"] for e in r0.episodes],
+            [e["epsilon"] for e in r0.episodes],
+            ".",
+            ms=2,
+            color=line.get_color(),
+        )
+    ax.set_xlabel("agent step (each line ends at its runs' last logged step)")
+    ax.set_ylabel("ε")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6.5)
+    return savefig(fig, "report_carracing_epsilon.png")
+
+
+def fig_rn_network(runs: list[Run]) -> str | None:
+    import matplotlib.pyplot as plt
+
+    from dqnlib.networks import build_qnet
+    from dqnlib.plots import network_diagram
+
+    shapes = {}
+    for r in runs:
+        shape = tuple(r.meta.get("obs_shape") or ())
+        if len(shape) == 1:
+            key = (
+                shape,
+                r.meta.get("n_actions"),
+                tuple(r.dqn.get("hidden", ())),
+                bool(r.dqn.get("dueling")),
+            )
+            shapes.setdefault(key, []).append(r)
+    if not shapes:
+        return None
+    fig, axes = plt.subplots(len(shapes), 1, figsize=(7.5, 1.45 * len(shapes)), squeeze=False)
+    for ax, ((shape, n_act, hidden, dueling), members) in zip(
+        axes[:, 0], shapes.items(), strict=True
+    ):
+        net = build_qnet(shape, n_act, (), hidden, dueling)
+        modes = sorted({str(r.env.get("mode")) for r in members})
+        network_diagram(
+            net, shape, title=f"{', '.join(modes)}: input {shape[0]}, {n_act} actions", ax=ax
+        )
+    return savefig(fig, "report_robotnav_network.png")
+
+
+def figure(path: str | None, fallback: str) -> dict:
+    ok = path is not None and (REPORT / path).is_file()
+    return {"file": path if ok else None, "missing": None if ok else fallback}
+
+
+def notebook_figure(name: str) -> dict:
+    p = f"figures/{name}"
+    return figure(
+        p, f"{name} not generated yet: run the notebooks (python scripts/run_notebooks.py)"
     )
-    out.append(
-        "Changes that should help: a reward for progress towards the goal (the change in "
-        "distance) instead of the raw distance, a slow or turn-in-place action paired with a "
-        "small time penalty so that spinning does not pay, the goal distance in the "
-        "observation, a curriculum from near to far goals, and more training steps and seeds."
-    )
-    return "\n\n".join(out)
 
 
-ENV_CHANGES = (
-    "**Environment changes.** CarRacing's own code is unchanged: everything is a wrapper or a "
-    "subclass. (1) Observations: grayscale and 84x84 resize (Gymnasium wrappers), frame stacking "
-    "(`FrameStackObservation`). (2) Action repeat: each decision is held for `action_repeat` "
-    "frames, rewards summed. (3) Continuous mode: a named discrete set of [steer, gas, brake] "
-    "vectors (`ACTION_SETS`). (4) Training only: truncation after `early_stop_patience` decisions "
-    "in a row with negative reward (after a grace period covering the zoom-in); never at "
-    "evaluation. (5) The renderer subclass `FastCarRacing` draws the same pixels faster (byte "
-    "equality is tested; it falls back to the stock env if Gymnasium's source differs). The "
-    "robot env is our own; every run uses its default rewards, actions and time limit, with "
-    "start and goal sampled at random during training (`random_start_goal=True`), as each run's "
-    "config.json records."
-)
+# ----------------------------------------------------------------------------- appendix
+def bench_data() -> dict:
+    base = ROOT / "bench" / "results"
+    files = sorted(base.glob("*.json")) if base.is_dir() else []
+    if not files:
+        return {"text": "No benchmark results are committed yet.", "rows": []}
+    rows = []
+    for f in files:
+        data = load(f)
+        if not isinstance(data, dict):
+            continue
+        for key in ("frames_per_s", "steps_per_s", "env_frames_per_s", "fps"):
+            if key in data:
+                rows.append([f.name, key.replace("_", " "), fmt(float(data[key]), 0)])
+                break
+    return {
+        "text": f"{len(files)} benchmark result files in {code('bench/results/')}; settings, conditions and every table in {code('bench/README.md')}.",
+        "rows": rows,
+    }
 
 
-def build() -> str:
-    discrete = ", ".join(f"{i} {a}" for i, a in enumerate(action_labels(False, None)))
-    sections = [
-        "# Deep Q-learning from pixels and for a mobile robot",
-        "*Generated by `report/build_report.py` from the committed runs in `results/` and the "
-        "benchmarks in `bench/results/`. Figures are written by the notebooks.*",
-        "## 1 What was built",
-        "One library, `dqnlib`, serves both parts: a validated hyperparameter dataclass, Q-networks "
-        "(a configurable convolutional net for frame stacks and an MLP for vectors, each with an "
-        "optional dueling head), two replay buffers, the agent with the DQN and Double DQN targets, "
-        "one training loop with checkpoints and resume, and the evaluation protocols. The two "
-        "notebooks import it and never re-implement it. Methods are switched by two flags: "
-        "`double` selects the target of eq. 5 instead of eq. 4, `dueling` the head of eq. 7.",
-        "## 2 Methods and implementation",
-        "**Targets.** For a batch of transitions the target is "
-        "y = r + γ (1 − terminated) · Q(s′, a⋆; θ′), where a⋆ = argmax Q(s′, ·; θ′) for DQN (eq. 4) "
-        "and a⋆ = argmax Q(s′, ·; θ) for Double DQN (eq. 5): the online net chooses, the target net "
-        "scores, which removes the upward bias of maximising over noisy estimates (a unit test "
-        "reproduces the bias on a small MDP). Only true termination stops bootstrapping: a time "
-        "limit or the training-only early stop truncates the episode and the target still "
-        "bootstraps. The loss is Huber (or MSE, eq. 4 as written) on Q(s, a; θ) − y, gradients are "
-        "clipped by global norm, and the target net is copied every `target_update` agent steps "
-        "(or Polyak-averaged).",
-        "**Dueling head.** The features feed two streams, V(s) and A(s, ·); the head returns "
-        "V + A − mean over actions of A (eq. 7), the mean taken per sample over actions only.",
-        "**Replay.** Vectors live in a preallocated ring. For image stacks each 84x84 frame is "
-        "stored once and the stack is rebuilt at sample time, never across an episode boundary, "
-        "reproducing Gymnasium's `FrameStackObservation` exactly (tested); the memory is within "
-        "1.1 × N × 84 × 84 bytes for N transitions.",
-        "**Exploration.** ε-greedy with ε decayed linearly from `eps_start` to `eps_end` over "
-        "`eps_decay_steps` agent steps.",
-        fig("carracing_network.png", "Q-networks used for CarRacing (plain and dueling heads)."),
-        "## 3 Part I: CarRacing from pixels",
-        "### 3.1 Environment and preprocessing",
-        "Gymnasium 1.x ships the brief's CarRacing-v2 as `CarRacing-v3`. `make_carracing` exposes "
-        "the brief's flags: `continuous` (UseContinuousControl), `randomize` (UseRandomize, the "
-        "env's `domain_randomize`), `same_track` (a fixed seed), `frame_stack`, `action_repeat`. "
-        "Frames are converted to grayscale and resized to 84x84 with Gymnasium's wrappers; each "
-        "decision is repeated for `action_repeat` frames with rewards summed. In discrete mode the "
-        f"env's own actions are used ({discrete}); in continuous mode a named discrete set of "
-        "[steer, gas, brake] vectors is mapped onto the Box action space. During training only, "
-        "an episode may be truncated after a run of decisions with negative reward (recorded in "
-        "each run's config); evaluation always plays full 1000-frame episodes. The renderer is a "
-        "vectorised subclass of the stock env whose observations are byte-identical to the stock "
-        "env's (tested step by step); it falls back to the stock env if Gymnasium's code changes.",
-        fig("carracing_observation.png", "A raw frame and the preprocessed stack the agent sees."),
-        fig("carracing_epsilon.png", "The exploration schedule."),
-        "### 3.2 Results",
-        part1(),
-        fig(
-            "carracing_learning_curves.png",
-            "Return per training episode and its 20-episode rolling mean; the dashed line is the "
-            "brief's 200 bar.",
-        ),
-        fig(
-            "carracing_eval.png",
-            "Returns in the 10 evaluation scenarios (S static, R random colours).",
-        ),
-        "### 3.3 Discussion",
-        discussion1(),
-        ENV_CHANGES,
-        "### 3.4 Hyperparameters",
-        hyperparameters("carracing"),
-        "## 4 Part II: robot navigation",
-        part2(),
-        fig("robotnav_scenarios.png", "The two scenarios."),
-        fig("robotnav_learning_curves.png", "Learning curves of the robot runs."),
-        fig("robotnav_trajectories.png", "Trajectories from several start/goal pairs."),
-        fig(
-            "robotnav_rates.png",
-            "Success, collision and timeout rates on held-out start/goal pairs.",
-        ),
-        "### 4.1 Discussion",
-        discussion2(),
-        "### 4.2 Hyperparameters",
-        hyperparameters("robotnav"),
-        "## 5 Benchmarks",
-        bench(),
+# ----------------------------------------------------------------------------- README table
+README_BEGIN = "<!-- results-table:begin (generated by report/build_report.py; do not edit) -->"
+README_END = "<!-- results-table:end -->"
+
+
+def readme_table() -> str:
+    """The README's results table: one row per committed run, from results/."""
+    lines = [
+        "| part | run | method / observation | steps of budget | best 20-ep train | test result [95 % CI] |",
+        "|---|---|---|---|---|---|",
     ]
-    return "\n\n".join(sections) + "\n"
+    for r in discover("carracing"):
+        ev = carracing_evals(r)
+        proto = "large" if ("large", "best") in ev else "brief"
+        e = ev.get((proto, "best"))
+        res = "not evaluated"
+        if e:
+            g = [e["static"]["returns"] + e["randomized"]["returns"]]
+            # the report's label: the same bootstrap draws, so the same interval as its table
+            res = f"{ci_txt(estimate(g, f'{cell_of(r)}|best|{proto}|all'))} on {len(g[0])} tracks"
+        lines.append(
+            f"| I | `{r.name}` | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
+            f"{budget_txt(r)} | {fmt(r.best20())} | {res} |"
+        )
+    for r in discover("robotnav"):
+        ev = r.evals.get("eval.json") or {}
+        held = (rn_tests(ev).get("best") or {}).get("held_out")
+        res = "not evaluated"
+        if held:
+            oc = held["outcomes"]
+            s = wilson(oc.count("success"), len(oc))
+            res = f"{pct(s[0])} success [{pct(s[1])}, {pct(s[2])}] on {len(oc)} start/goal pairs"
+        lines.append(
+            f"| II | `{r.name}` | {METHOD_NAMES[r.method]}, {r.env.get('scenario')}, {r.env.get('mode')} | "
+            f"{budget_txt(r)} | {fmt(r.best20())} | {res} |"
+        )
+    return "\n".join(lines).replace("−", "-")
 
 
-def main() -> int:
-    md = build()
-    (REPORT / "report.md").write_text(md)
-    print("wrote report/report.md")
-    try:
-        import markdown
-        import weasyprint
-    except ImportError:
-        print("markdown/weasyprint not installed (pip install -e '.[report]'): no PDF")
-        return 0
-    html = markdown.markdown(md, extensions=["tables"])
-    css = (
-        "@page { size: A4; margin: 1.8cm } body { font-family: sans-serif; font-size: 10pt } "
-        "table { border-collapse: collapse; font-size: 8pt } td, th { border: 1px solid #999; "
-        "padding: 2px 4px } img { max-width: 100% }"
+def readme_with_table(text: str) -> str:
+    if README_BEGIN not in text or README_END not in text:
+        raise ValueError("README.md has no results-table markers")
+    head, rest = text.split(README_BEGIN, 1)
+    _, tail = rest.split(README_END, 1)
+    return f"{head}{README_BEGIN}\n{readme_table()}\n{README_END}{tail}"
+
+
+def update_readme() -> bool:
+    path = ROOT / "README.md"
+    text = path.read_text()
+    new = readme_with_table(text)
+    if new != text:
+        path.write_text(new)
+        return True
+    return False
+
+
+# ----------------------------------------------------------------------------- build
+def build_data() -> dict:
+    car = [r for r in discover("carracing") if not is_study(r)]
+    rn = discover("robotnav")
+    data = {
+        "p1": part1_data(),
+        "p2": part2_data(),
+        "bench": bench_data(),
+        "fig": {
+            "car_network": notebook_figure("carracing_network.png"),
+            "car_obs": notebook_figure("carracing_observation.png"),
+            "car_curves": figure(fig_curves(car), "no CarRacing run committed yet"),
+            "car_eval": figure(fig_eval(car), "no CarRacing run evaluated yet"),
+            "car_eps": figure(fig_epsilon(car), "no CarRacing run committed yet"),
+            "rn_network": figure(fig_rn_network(rn), "no robot run committed yet"),
+            "rn_scenarios": notebook_figure("robotnav_scenarios.png"),
+            "rn_curves": notebook_figure("robotnav_learning_curves.png"),
+            "rn_traj": notebook_figure("robotnav_trajectories.png"),
+        },
+    }
+    return data
+
+
+def figure_files(data: dict) -> list[str]:
+    return [f["file"] for f in data["fig"].values() if f["file"]]
+
+
+def compile_pdf(out: Path | None = None, data: dict | None = None) -> Path:
+    """report.typ -> PDF; ``data`` (else report/data.json) is handed to the template directly."""
+    import typst
+
+    out = out or REPORT / "report.pdf"
+    inputs = {"data": json.dumps(data)} if data is not None else {}
+    typst.compile(
+        str(REPORT / "report.typ"),
+        output=str(out),
+        root=str(ROOT),
+        ignore_system_fonts=True,  # only the wheel's fonts: the same PDF on every machine
+        sys_inputs=inputs,
     )
-    doc = weasyprint.HTML(string=f"<style>{css}</style>{html}", base_url=str(REPORT))
-    pdf = doc.render()
-    pdf.write_pdf(REPORT / "report.pdf")
-    print(f"wrote report/report.pdf ({len(pdf.pages)} pages)")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    global COMMITTED_ONLY
+    argv = argv or []
+    if "--committed" in argv:  # ignore runs not in git yet (e.g. one training right now)
+        COMMITTED_ONLY = True
+    data = build_data()
+    text = json.dumps(data, indent=1, ensure_ascii=False) + "\n"
+    path = REPORT / "data.json"
+    if not path.is_file() or path.read_text() != text:
+        path.write_text(text)
+        print("wrote report/data.json")
+    pdf = compile_pdf()
+    from pypdf import PdfReader
+
+    print(f"wrote {pdf.relative_to(ROOT)} ({len(PdfReader(pdf).pages)} pages)")
+    if update_readme():
+        print("updated the README results table")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,98 @@
+"""The report: built with typst from results/, <= 15 pages, every figure it references exists, the
+README's results table is current, and the sentences that compare numbers follow the numbers."""
+
+from __future__ import annotations
+
+import doctest
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "report"))
+
+import build_report  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def data():
+    return build_report.build_data()
+
+
+def test_pdf_builds_within_15_pages_with_its_figures(data, tmp_path):
+    pypdf = pytest.importorskip("pypdf")
+    pdf = build_report.compile_pdf(tmp_path / "report.pdf", data=data)
+    reader = pypdf.PdfReader(pdf)
+    assert 1 <= len(reader.pages) <= 15, len(reader.pages)
+    files = build_report.figure_files(data)
+    assert files, "the report references no figure"
+    for f in files:
+        assert (ROOT / "report" / f).is_file(), f
+    # every image() in the template goes through data["fig"]; none is a literal path
+    template = (ROOT / "report" / "report.typ").read_text()
+    assert not re.search(r'image\("', template)
+    text = " ".join(p.extract_text() for p in reader.pages)
+    for needle in (r"Table\s+1\b", r"Figure\s+1\b", "References", "Part II", r"\(7\)"):
+        assert re.search(needle, text), needle
+
+
+def test_readme_results_table_is_current():
+    text = (ROOT / "README.md").read_text()
+    # A run training right now in this checkout (checkpoint.pt, budget not reached: never the
+    # case in a clean clone, which has no checkpoints) changes its row every episode.
+    live = [
+        r.name
+        for part in ("carracing", "robotnav")
+        for r in build_report.discover(part)
+        if (r.path / "checkpoint.pt").is_file() and not r.completed
+    ]
+
+    def settled(t: str) -> list[str]:
+        return [line for line in t.splitlines() if not any(f"`{n}`" in line for n in live)]
+
+    assert settled(build_report.readme_with_table(text)) == settled(text), (
+        "README results table is stale: run python report/build_report.py"
+    )
+
+
+def test_runs_that_stopped_early_are_labelled(data):
+    runs = build_report.discover("carracing") + build_report.discover("robotnav")
+    rows = data["p1"]["runs"]["rows"] + data["p2"]["runs"]["rows"]
+    for run in runs:
+        row = next(r for r in rows if r[0] == run.name)
+        assert ("stopped at" in " ".join(row)) == (not run.completed), run.name
+
+
+def test_compare_picks_the_verb_from_the_interval():
+    hi = build_report.compare("A", [[100, 110, 120] * 10], "B", [[0, 10, 20] * 10], "here")
+    lo = build_report.compare("B", [[0, 10, 20] * 10], "A", [[100, 110, 120] * 10], "here")
+    tie = build_report.compare("A", [[0, 100] * 3], "B", [[10, 90] * 3], "here")
+    assert "higher" in hi and "lower" in lo and "cannot be told apart" in tie
+    assert "CI" in hi and "n = 1 seed × 30 tracks" in hi
+
+
+def test_bootstrap_is_reproducible_and_pools_seeds():
+    a = build_report.estimate([[1.0, 2.0, 3.0], [10.0, 11.0]], "x")
+    assert a == build_report.estimate([[1.0, 2.0, 3.0], [10.0, 11.0]], "x")
+    assert a[0] == pytest.approx((2.0 + 10.5) / 2)
+    assert a[1] < a[0] < a[2]
+
+
+def test_doctests_of_the_generator():
+    assert doctest.testmod(build_report).failed == 0
+
+
+def test_env_changes_file_becomes_a_table(monkeypatch, tmp_path):
+    import json
+
+    part = tmp_path / "robotnav"
+    part.mkdir()
+    (part / "env_changes.json").write_text(
+        json.dumps([{"change": "turn in place", "why": "w", "before": "1 %", "after": "2 %"}])
+    )
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    d = build_report.part2_data()
+    assert d["changes"]["rows"] == [["turn in place", "w", "1 %", "2 %"]]
+    assert d["runs"]["rows"] == []  # no runs there: the sections say so, nothing breaks
