@@ -1,13 +1,54 @@
 """Execute a notebook top to bottom with parameter overrides (papermill's convention, no papermill).
 
 The notebook's first cell tagged ``parameters`` holds the defaults; overrides are injected as a new
-cell right after it, so a test or CI can run a notebook with tiny budgets.
+cell right after it, so a test or CI can run a notebook with tiny budgets. ``normalize`` strips what
+changes on every run (execution timestamps, the kernel's Python version), so re-executing an
+unchanged notebook leaves its file, and git, unchanged.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
+
+# Notebook-level metadata kept as written; anything else a kernel adds is dropped.
+VOLATILE_CELL_METADATA = ("execution", "collapsed", "scrolled", "ExecuteTime")
+
+
+def normalize(nb):
+    """Drop volatile metadata in place (and return ``nb``): per-cell execution timestamps and
+    the kernel's exact Python version, which differ between runs and machines.
+
+    >>> import nbformat
+    >>> nb = nbformat.v4.new_notebook()
+    >>> nb.cells = [nbformat.v4.new_code_cell("1", metadata={"execution": {"t": "x"}, "tags": []})]
+    >>> nb.metadata["language_info"] = {"name": "python", "version": "3.11.7"}
+    >>> dict(normalize(nb).cells[0].metadata), dict(nb.metadata["language_info"])
+    ({'tags': []}, {'name': 'python'})
+    """
+    for cell in nb.cells:
+        for key in VOLATILE_CELL_METADATA:
+            cell.metadata.pop(key, None)
+    info = nb.metadata.get("language_info")
+    if isinstance(info, dict):
+        info.pop("version", None)
+    nb.metadata.pop("widgets", None)  # ipywidgets state: per-run model ids
+    return nb
+
+
+def write_if_changed(nb, path: str | Path) -> bool:
+    """Write ``nb`` (normalized) to ``path`` only if its text differs; True if written."""
+    import nbformat
+
+    path = Path(path)
+    text = nbformat.writes(normalize(nb))
+    if not text.endswith("\n"):
+        text += "\n"
+    if path.is_file() and path.read_text() == text:
+        return False
+    path.write_text(text)
+    return True
 
 
 def execute_notebook(
@@ -22,7 +63,8 @@ def execute_notebook(
     Args:
         path: the .ipynb file.
         overrides: variable -> value; each becomes ``name = repr(value)`` in an injected cell.
-        out: where to save the executed notebook (None: not saved).
+        out: where to save the executed notebook, normalized, only if its text changed (None:
+            not saved).
         timeout: seconds allowed per cell.
         cwd: working directory of the kernel (default: the notebook's folder).
 
@@ -55,7 +97,17 @@ def execute_notebook(
         kernel_name="python3",
         resources={"metadata": {"path": str(cwd or path.parent)}},
     )
-    client.execute()
+    # The kernel inherits our environment: CI's MPLBACKEND=Agg would drop every inline figure.
+    saved = os.environ.get("MPLBACKEND")
+    os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+    try:
+        client.execute()
+    finally:
+        if saved is None:
+            os.environ.pop("MPLBACKEND", None)
+        else:
+            os.environ["MPLBACKEND"] = saved
+    normalize(nb)
     if out is not None:
-        nbformat.write(nb, str(out))
+        write_if_changed(nb, out)
     return nb
