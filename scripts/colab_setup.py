@@ -45,13 +45,13 @@ def colab_setup(repo_url, repo_dir="dqnlib-repo", probe="dqnlib", run=None):
         if (folder / "pyproject.toml").is_file() and (folder / probe).is_dir():
             if spec is None:  # a checkout without `pip install -e .`
                 sys.path.insert(0, str(folder))
-            return f"inside the repository {folder}: nothing to set up"
+            return "inside the repository: nothing to set up"
     repo = Path(repo_dir).resolve()
     if spec is not None and spec.origin:  # installed, e.g. Colab after a restart
         installed = Path(spec.origin).resolve().parent.parent
         if (installed / "notebooks").is_dir():
             os.chdir(installed / "notebooks")
-            return f"{probe} is installed from {installed}: working folder set to its notebooks/"
+            return f"{probe} is installed: working folder set to {installed.name}/notebooks"
     if not (repo / "pyproject.toml").is_file():
         run(["git", "clone", "--depth", "1", repo_url, str(repo)])
     pip = [sys.executable, "-m", "pip", "install", "-q"]
@@ -60,7 +60,7 @@ def colab_setup(repo_url, repo_dir="dqnlib-repo", probe="dqnlib", run=None):
     os.chdir(repo / "notebooks")
     if str(repo) not in sys.path:
         sys.path.insert(0, str(repo))
-    return f"cloned {repo_url} into {repo} and installed it"
+    return f"cloned {repo_url} into {repo.name}/ and installed it"
 
 
 def repo_url() -> str:
