@@ -146,6 +146,7 @@ def cmd_train(a: argparse.Namespace) -> int:
         a.steps,
         run_dir,
         resume=a.resume,
+        overwrite=a.overwrite,
         env_config=env_config,
         stop_at=a.stop_at,
         max_episodes=a.max_episodes,
@@ -243,7 +244,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--env-set", action="append", metavar="KEY=VALUE", help="an env-factory keyword argument"
     )
-    t.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    fresh = t.add_mutually_exclusive_group()
+    fresh.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    fresh.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="start afresh in a --run-dir that holds files (removes the run's own files)",
+    )
     t.add_argument("--stop-at", type=float, help="stop once the 20-episode mean exceeds this")
     t.add_argument("--max-episodes", type=positive_int, help="stop after this many episodes")
     t.add_argument(

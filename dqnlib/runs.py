@@ -5,7 +5,9 @@ Run directory layout (every file written atomically: a temp file, then ``os.repl
     config.json     every hyperparameter and env setting, package versions, the seed
     episodes.csv    one row per finished training episode (see EPISODE_FIELDS)
     checkpoint.pt   online + target weights, optimizer, counters, RNG states (to resume)
-    replay.pt       the replay buffer, only when asked for (it can be GBs)
+    replay-*.pt     the replay buffer, only when asked for (it can be GBs); checkpoint.pt names
+                    the one that belongs to it, so a kill between the two writes is harmless
+    .lock           fcntl.flock-ed by the training process (one trainer per dir), its pid
     model.pt        float16 weights of the best and the final policy + what rebuilds the net
     eval.json       evaluation results, where an evaluation ran
 
@@ -24,6 +26,7 @@ import json
 import os
 import pickle
 import platform
+import secrets
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -63,6 +66,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; a run's files are meant to be shared
+        pause_for_tests(f"atomic-write:{path.name}")
         os.replace(tmp, path)
     except BaseException as e:
         if os.path.exists(tmp):
@@ -416,6 +420,145 @@ def load_policy(
     return GreedyPolicy(net.to(dev), n, dev)
 
 
+# --- the run directory: one trainer at a time, no stale files -----------------------------------
+
+LOCK_NAME = ".lock"
+"""The lock file of a run dir: ``fcntl.flock``-ed by the training process, holding its pid."""
+
+TRAINER_FILES = ("config.json", "episodes.csv", "checkpoint.pt", "model.pt")
+"""The files ``train`` writes (plus ``replay-*.pt``); ``--overwrite`` also removes ``eval*.json``
+(the evaluation of a policy that is being replaced)."""
+
+
+class RunLockedError(OSError):
+    """The run dir is locked by another training process (its pid is in the message)."""
+
+
+_LOCK_FDS: set[int] = set()
+
+
+def _close_locks_in_child() -> None:
+    # A forked child (e.g. the env worker) must not keep the parent's lock alive: closing its
+    # copy of the descriptor leaves the parent's lock in place (flock locks belong to the open
+    # file, which the parent still holds).
+    for fd in list(_LOCK_FDS):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _LOCK_FDS.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_close_locks_in_child)
+
+
+def lock_run_dir(run_dir: str | os.PathLike) -> int | None:
+    """Take the exclusive lock of ``run_dir`` (created if needed) for this process.
+
+    Returns the lock's file descriptor, for :func:`unlock_run_dir` (None where ``fcntl`` is
+    missing, e.g. Windows: no lock). The kernel drops the lock when the process dies, however
+    it dies, so a killed run never leaves its dir locked.
+
+    Raises:
+        RunLockedError: another process holds it; the message names that process's pid.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not on Linux/macOS
+        return None
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    fd = os.open(run_dir / LOCK_NAME, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as e:
+        try:
+            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+        finally:
+            os.close(fd)
+        raise RunLockedError(
+            e.errno,
+            f"{run_dir} is in use by another training process (pid {pid}); wait for it to "
+            "end or stop it, then --resume",
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    _LOCK_FDS.add(fd)
+    return fd
+
+
+def unlock_run_dir(fd: int | None) -> None:
+    """Release a lock taken by :func:`lock_run_dir` (the lock file stays, harmless)."""
+    if fd is not None and fd in _LOCK_FDS:
+        _LOCK_FDS.discard(fd)
+        os.close(fd)
+
+
+def _is_trainer_temp(name: str) -> bool:
+    """A temp file of :func:`atomic_write_bytes` for one of the trainer's files."""
+    if not (name.startswith(".") and name.endswith(".tmp")):
+        return False
+    return name.startswith(tuple(f".{f}." for f in TRAINER_FILES) + (".replay",))
+
+
+def remove_stale_temp_files(run_dir: str | os.PathLike) -> list[str]:
+    """Remove the temp files a killed trainer left in ``run_dir`` (call with the lock held)."""
+    removed = []
+    for p in sorted(Path(run_dir).iterdir()):
+        if p.is_file() and _is_trainer_temp(p.name):
+            p.unlink()
+            removed.append(p.name)
+    return removed
+
+
+def run_dir_contents(run_dir: str | os.PathLike) -> list[str]:
+    """What ``run_dir`` holds, apart from its lock file and the trainer's temp files."""
+    d = Path(run_dir)
+    if not d.is_dir():
+        return []
+    return sorted(
+        p.name for p in d.iterdir() if p.name != LOCK_NAME and not _is_trainer_temp(p.name)
+    )
+
+
+def remove_run_files(run_dir: str | os.PathLike) -> list[str]:
+    """``--overwrite``: remove a run's own files (those ``train`` and ``eval`` write), nothing
+    else."""
+    removed = []
+    for p in sorted(Path(run_dir).iterdir()):
+        ours = p.name in TRAINER_FILES or p.name == "replay.pt"
+        ours = ours or (p.name.startswith("replay-") and p.name.endswith(".pt"))
+        ours = ours or (p.name.startswith("eval") and p.name.endswith(".json"))
+        if p.is_file() and ours:
+            p.unlink()
+            removed.append(p.name)
+    return removed
+
+
+_PAUSES: dict[str, int] = {}
+
+
+def pause_for_tests(point: str) -> None:
+    """A hook for kill tests; nothing happens unless ``DQNLIB_TEST_PAUSE`` names ``point``.
+
+    Then its ``DQNLIB_TEST_PAUSE_AT``-th pass (default the first) writes the pid to the file
+    ``DQNLIB_TEST_PAUSE_FILE`` and sleeps until the process is killed, so a test can kill it at
+    exactly that point. Points: ``atomic-write:<file name>`` (temp file written, not yet renamed)
+    and ``replay-saved`` (a checkpoint's replay written, its checkpoint.pt not yet).
+    """
+    if os.environ.get("DQNLIB_TEST_PAUSE") != point:
+        return
+    _PAUSES[point] = _PAUSES.get(point, 0) + 1
+    if _PAUSES[point] != int(os.environ.get("DQNLIB_TEST_PAUSE_AT", "1")):
+        return
+    import time
+
+    Path(os.environ["DQNLIB_TEST_PAUSE_FILE"]).write_text(f"{os.getpid()}\n")
+    while True:
+        time.sleep(1)
+
+
 TRAIN_SEED_STRIDE = 100_000
 """Training episode e of seed s resets with seed s * TRAIN_SEED_STRIDE + e (evaluation seeds start
 at 10**9, so the two never meet)."""
@@ -458,7 +601,10 @@ class TrainingRun:
         config: the hyperparameters (``config.seed`` seeds the episodes).
         total_steps: the budget in agent steps.
         run_dir: where the files go, or None for nothing on disk.
-        resume: continue the run in ``run_dir`` from its checkpoint.
+        resume: continue the run in ``run_dir`` from its checkpoint (a dir whose run was killed
+            before its first checkpoint starts over from step 0).
+        overwrite: start afresh in a ``run_dir`` that holds files (the run's own are removed);
+            without it (or ``resume``) a non-empty dir is refused.
         env_config, obs_shape, n_actions: saved in config.json.
         window, stop_at, max_episodes, checkpoint_every, save_replay: see ``train``.
         log: where messages go.
@@ -482,6 +628,7 @@ class TrainingRun:
         checkpoint_every: int,
         save_replay: bool,
         log,
+        overwrite: bool = False,
     ):
         import time
 
@@ -498,8 +645,16 @@ class TrainingRun:
         self.stop_reason = "budget"
         self.mid_episode = False  # replay's last transition neither terminated nor truncated
         self._new_episode()
+        self._lock: int | None = None
+        self._short_replay_logged = False
         if self.run_dir is not None:
-            self._open(resume, env_config)
+            if resume and overwrite:
+                raise ValueError("resume and overwrite exclude each other")
+            try:
+                self._open(resume, overwrite, env_config)
+            except BaseException:
+                self.close()
+                raise
         self.last_ckpt = self.step
         self._t0 = time.perf_counter()
 
@@ -508,9 +663,12 @@ class TrainingRun:
     def ckpt_path(self) -> Path | None:
         return self.run_dir / "checkpoint.pt" if self.run_dir is not None else None
 
-    def _open(self, resume: bool, env_config: dict[str, Any] | None) -> None:
+    def _open(self, resume: bool, overwrite: bool, env_config: dict[str, Any] | None) -> None:
         c, run_dir = self.config, self.run_dir
-        run_dir.mkdir(parents=True, exist_ok=True)
+        self._lock = lock_run_dir(run_dir)  # for the whole run; a second process gets the pid
+        stale = remove_stale_temp_files(run_dir)
+        if stale:
+            self.log(f"removed {len(stale)} temp file(s) a killed run left: {', '.join(stale)}")
         meta = {
             "dqn": c.to_dict(),
             "env": env_config or {},
@@ -520,56 +678,116 @@ class TrainingRun:
             "total_steps": self.total_steps,
             "versions": versions(),
         }
+        keep_replay = None
         if resume:
-            saved = self._resume(meta)
+            saved, keep_replay = self._resume(meta)
             meta["total_steps"] = max(self.total_steps, saved.get("total_steps", 0))
-        elif self.ckpt_path.exists() or (run_dir / "episodes.csv").exists():
-            raise FileExistsError(
-                f"{run_dir} already holds a run; pass resume=True to continue it or pick a new dir"
-            )
+        else:
+            held = run_dir_contents(run_dir)
+            if held and not overwrite:
+                more = ", ..." if len(held) > 4 else ""
+                raise FileExistsError(
+                    f"{run_dir} is not empty ({', '.join(held[:4])}{more}): pass resume=True "
+                    "(--resume) to continue the run in it, overwrite=True (--overwrite) to "
+                    "replace it, or pick a new dir"
+                )
+            if held:
+                gone = remove_run_files(run_dir)
+                self.log(f"overwrite: removed {', '.join(gone) or 'nothing'} from {run_dir}")
+        # Only now, with everything loaded, does anything on disk change.
+        if resume:
+            truncate_episodes(run_dir / "episodes.csv", self.episode)
+            self.episodes = read_episodes(run_dir) if self.episode else []
+        self._remove_replays(keep=keep_replay)
         save_json(run_dir / "config.json", meta)
 
-    def _resume(self, meta: dict[str, Any]) -> dict[str, Any]:
+    CHECKPOINT_KEYS = ("agent", "step", "frames", "episode", "wall_time", "best_mean", "rng")
+
+    def _resume(self, meta: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
+        """Load the checkpoint (and its replay) into memory; nothing on disk changes here.
+        Returns the saved config.json and the name of the replay file restored (or None)."""
         run_dir, ckpt_path, agent = self.run_dir, self.ckpt_path, self.agent
-        if not ckpt_path.exists():
+        config_path = run_dir / "config.json"
+        if not config_path.exists():
             raise CheckpointError(f"{ckpt_path}: nothing to resume from (no checkpoint)")
-        saved = load_json(run_dir / "config.json")
+        saved = load_json(config_path)
+        if not (isinstance(saved, dict) and isinstance(saved.get("dqn"), dict)):
+            raise ValueError(f"{config_path}: not a run's config.json (no 'dqn' block)")
         # Compare as JSON sees them: tuples (conv, hidden) come back from config.json as lists.
         now = json.loads(json.dumps({"dqn": meta["dqn"], "env": meta["env"]}))
+        # A field added since the run was saved compares as its default.
+        defaults = json.loads(json.dumps(DQNConfig().to_dict()))
+        saved_dqn = {**defaults, **saved["dqn"]}
         diff = sorted(
             k
-            for k in set(saved["dqn"]) | set(now["dqn"])
-            if k != "extra" and saved["dqn"].get(k) != now["dqn"].get(k)
+            for k in set(saved_dqn) | set(now["dqn"])
+            if k != "extra" and saved_dqn.get(k) != now["dqn"].get(k)
         )
         if diff or saved.get("env", {}) != now["env"]:
             raise ValueError(
                 f"{run_dir}: config differs from the saved run in {diff or ['env']}; "
                 "resume with the same config or start a new run directory"
             )
+        if not ckpt_path.exists():  # killed before its first checkpoint: nothing to restore
+            self.log(
+                f"{ckpt_path}: no checkpoint yet (the run stopped before its first one): "
+                "starting over from step 0"
+            )
+            return saved, None
         ck = safe_load(ckpt_path, map_location=agent.device)
+        missing = [k for k in self.CHECKPOINT_KEYS if not (isinstance(ck, dict) and k in ck)]
+        if missing:
+            raise CheckpointError(f"{ckpt_path}: incomplete checkpoint: missing {missing}")
+        # The replay file this checkpoint names (older checkpoints: replay.pt).
+        replay_file = ck.get("replay_file") or ("replay.pt" if ck.get("replay_saved") else None)
+        replay_state = None
+        if replay_file is not None and (run_dir / replay_file).exists():
+            replay_state = from_torch_tree(safe_load(run_dir / replay_file))
         try:
             agent.load_state_dict(ck["agent"])
         except RuntimeError as e:
             load_into(agent.online, ck["agent"]["online"], ckpt_path)  # clear error
             raise CheckpointError(f"{ckpt_path}: {e}") from e
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"{ckpt_path}: incomplete agent state ({e!r})") from e
+        if replay_state is not None:
+            try:
+                self.replay.load_state_dict(replay_state)
+            except (KeyError, TypeError, ValueError) as e:
+                raise CheckpointError(
+                    f"{run_dir / replay_file}: does not fit this replay buffer ({e})"
+                ) from e
+        try:
+            set_rng_states(ck["rng"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            raise CheckpointError(f"{ckpt_path}: unusable RNG states ({e!r})") from e
         self.step, self.frames, self.episode = ck["step"], ck["frames"], ck["episode"]
         self.wall_offset = ck["wall_time"]
         self.best_mean = ck["best_mean"]
         self.best_weights = ck.get("best_weights")
-        set_rng_states(ck["rng"])
-        truncate_episodes(run_dir / "episodes.csv", self.episode)
-        self.episodes = read_episodes(run_dir) if self.episode else []
-        replay_path = run_dir / "replay.pt"
         where = f"resumed at step {self.step}, episode {self.episode}"
-        if ck.get("replay_saved") and replay_path.exists():
-            self.replay.load_state_dict(from_torch_tree(safe_load(replay_path)))
+        if replay_state is not None:
             self.log(f"{where}; replay restored ({len(self.replay)})")
-        else:
-            self.log(
-                f"{where}; replay was not saved: refilling "
-                f"{self.config.learning_starts} transitions before updates continue"
+            return saved, replay_file
+        self.log(
+            f"{where}; replay was not saved: refilling "
+            f"{self.config.learning_starts} transitions before updates continue"
+        )
+        return saved, None
+
+    def _remove_replays(self, keep: str | None) -> None:
+        """Remove replay files other than ``keep`` (the one the current checkpoint names)."""
+        for p in self.run_dir.iterdir():
+            is_replay = p.name == "replay.pt" or (
+                p.name.startswith("replay-") and p.name.endswith(".pt")
             )
-        return saved
+            if is_replay and p.name != keep:
+                p.unlink()
+
+    def close(self) -> None:
+        """Release the run dir's lock (idempotent)."""
+        unlock_run_dir(self._lock)
+        self._lock = None
 
     def wall_time(self) -> float:
         import time
@@ -577,12 +795,19 @@ class TrainingRun:
         return self.wall_offset + time.perf_counter() - self._t0
 
     def checkpoint(self, with_replay: bool) -> None:
-        """checkpoint.pt (everything to resume), replay.pt if asked, and model.pt."""
+        """checkpoint.pt (everything to resume), the replay if asked, and model.pt.
+
+        The replay goes to a new file that checkpoint.pt then names, and older replay files are
+        removed only after checkpoint.pt is replaced: a kill anywhere leaves a checkpoint and
+        the replay that belongs to it (never a newer replay with an older checkpoint)."""
         if self.ckpt_path is None:
             return
         agent = self.agent
+        replay_file = None
         if with_replay:
-            atomic_torch_save(to_torch_tree(self.replay.state_dict()), self.run_dir / "replay.pt")
+            replay_file = f"replay-{self.step}-{secrets.token_hex(4)}.pt"
+            atomic_torch_save(to_torch_tree(self.replay.state_dict()), self.run_dir / replay_file)
+            pause_for_tests("replay-saved")
         atomic_torch_save(
             {
                 "agent": agent.state_dict(),
@@ -594,9 +819,11 @@ class TrainingRun:
                 "best_weights": self.best_weights,
                 "rng": rng_states(),
                 "replay_saved": with_replay,
+                "replay_file": replay_file,
             },
             self.ckpt_path,
         )
+        self._remove_replays(keep=replay_file)
         final = half_state(agent.online)
         save_model(
             self.run_dir / "model.pt",
@@ -622,13 +849,30 @@ class TrainingRun:
         step counter not yet advanced: the update of step t sees the t - 1 transitions before it.
         """
         c = self.config
-        return replay_len >= c.learning_starts and (self.step + 1) % c.train_every == 0
+        if (self.step + 1) % c.train_every != 0:
+            return False
+        if replay_len >= c.learning_starts:
+            return True
+        # A frame buffer whose frame ring wraps first (very short episodes) evicts transitions
+        # before it holds learning_starts sampleable ones, and may never get there: once it
+        # evicts it is as full as it gets, so warm-up is over.
+        evicting = getattr(self.replay, "num_added", replay_len) > replay_len
+        if not (evicting and replay_len >= c.batch_size):
+            return False
+        if not self._short_replay_logged:
+            self._short_replay_logged = True
+            self.log(
+                f"replay holds at most ~{replay_len} sampleable transitions (short episodes), "
+                f"fewer than learning_starts={c.learning_starts}: updates start now"
+            )
+        return True
 
     def log_loss(self, loss: float) -> bool:
         """Record an update's loss; False (and ``stop_reason`` set) if it is not finite."""
         if not np.isfinite(loss):
             self.stop_reason = f"non-finite loss ({loss}) at step {self.step + 1}"
             self.log(f"stopping: {self.stop_reason}; the last checkpoint is kept as it was")
+            self.close()  # the run ends here, writing nothing more
             return False
         self.ep_losses.append(loss)
         return True
@@ -688,6 +932,7 @@ class TrainingRun:
     def failed(self) -> None:
         if self.ckpt_path is not None and self.last_ckpt > 0:
             self.log(f"error at step {self.step}: the checkpoint of step {self.last_ckpt} is kept")
+        self.close()
 
     def finish(self) -> None:
         """The closing checkpoint. Replay is saved only at an episode boundary: a resumed run
@@ -701,6 +946,9 @@ class TrainingRun:
                 "replay not saved: the run stopped mid-episode or was interrupted (resume "
                 "refills it)"
             )
-        self.checkpoint(with_replay)
+        try:
+            self.checkpoint(with_replay)
+        finally:
+            self.close()  # the run is over: the dir is free for the next trainer
         if self.stop_reason != "budget":
             self.log(f"stopped: {self.stop_reason}")

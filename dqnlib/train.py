@@ -71,6 +71,7 @@ def train(
     run_dir: str | Path | None = None,
     *,
     resume: bool = False,
+    overwrite: bool = False,
     env_config: dict[str, Any] | None = None,
     stop_at: float | None = None,
     window: int = 20,
@@ -92,6 +93,9 @@ def train(
             is written).
         resume: continue the run in ``run_dir`` from its checkpoint: same step counter, epsilon and
             RNG states; episodes.csv is appended to. The config must equal the saved one.
+            While training, ``run_dir`` is locked (``fcntl.flock``): a second trainer is refused.
+        overwrite: start afresh in a ``run_dir`` that already holds files (the run's own files
+            are removed first); without it or ``resume``, a non-empty ``run_dir`` is refused.
         env_config: the env settings, saved in config.json (so ``eval`` can rebuild the env).
         stop_at: stop early once the mean return of the last ``window`` episodes exceeds this.
         window: episodes in the rolling mean (the brief's 20).
@@ -115,7 +119,8 @@ def train(
     replay = make_replay(env, c, agent.device)
     random.seed(c.seed)
     run = TrainingRun(
-        agent, replay, c, total_steps, run_dir, resume=resume, env_config=env_config,
+        agent, replay, c, total_steps, run_dir, resume=resume, overwrite=overwrite,
+        env_config=env_config,
         obs_shape=obs_shape, n_actions=int(env.action_space.n), window=window, stop_at=stop_at,
         max_episodes=max_episodes, checkpoint_every=checkpoint_every, save_replay=save_replay,
         log=log,

@@ -6,14 +6,22 @@ run code (pickles, ``module:EnvId`` env names) write a marker file if they ever 
 
 from __future__ import annotations
 
+import csv
 import errno
 import inspect
 import json
+import os
+import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
 import torch
+from gymnasium.wrappers import FrameStackObservation
 
 from dqnlib import __main__ as cli
 from dqnlib import config as config_module
@@ -22,7 +30,16 @@ from dqnlib.carracing import make_carracing
 from dqnlib.config import DQNConfig, preset
 from dqnlib.envs import make_env
 from dqnlib.networks import build_qnet
-from dqnlib.runs import CheckpointError, load_policy, safe_load, save_json, save_model
+from dqnlib.runs import (
+    CheckpointError,
+    RunLockedError,
+    load_policy,
+    read_episodes,
+    safe_load,
+    save_json,
+    save_model,
+)
+from dqnlib.train import train
 
 SMALL = dict(
     hidden=(16,),
@@ -34,7 +51,7 @@ SMALL = dict(
     lr=1e-3,
     seed=3,
 )
-CLI_SETS = ["hidden=[16]", "buffer_size=2000", "learning_starts=64", "batch_size=32", "seed=3"]
+CLI_SETS = [f"{k}={json.dumps(v)}" for k, v in SMALL.items()]  # the same config from the CLI
 
 
 def small(**overrides) -> DQNConfig:
@@ -347,13 +364,10 @@ def test_14_polyak_interval_is_documented_and_is_what_runs(tmp_path, monkeypatch
     assert "once every ``target_update`` agent steps" in source
     assert "set ``target_update=1``" in source
     from dqnlib.agent import DQNAgent
-    from dqnlib.train import train
 
     calls = []
     real = DQNAgent.sync_target
     monkeypatch.setattr(DQNAgent, "sync_target", lambda self: (calls.append(1), real(self)))
-    import gymnasium as gym
-
     train(
         gym.make("CartPole-v1"),
         small(tau=0.5, target_update=25),
@@ -363,3 +377,225 @@ def test_14_polyak_interval_is_documented_and_is_what_runs(tmp_path, monkeypatch
         log=lambda *_: None,
     )
     assert len(calls) == 200 // 25  # once per target_update steps, as documented
+
+
+# --- kill tests: a subprocess trainer, paused at a chosen point by a test hook, then SIGKILLed ---
+
+COMPARED = ("episode", "steps", "frames", "return", "length", "epsilon", "mean_loss")
+
+
+def columns(run_dir: Path) -> list[tuple]:
+    with open(run_dir / "episodes.csv", newline="") as f:
+        return [tuple(r[k] for k in COMPARED) for r in csv.DictReader(f)]
+
+
+def spawn_train(run_dir: Path, steps: int, *extra, pause: str, pause_at: int = 1):
+    """``python -m dqnlib train`` on CartPole that stops at the ``pause_at``-th pass of the hook
+    ``pause`` (see ``dqnlib.runs.pause_for_tests``) and waits there to be killed."""
+    marker = run_dir.parent / f"{run_dir.name}.paused"
+    env = {
+        **os.environ,
+        "DQNLIB_TEST_PAUSE": pause,
+        "DQNLIB_TEST_PAUSE_AT": str(pause_at),
+        "DQNLIB_TEST_PAUSE_FILE": str(marker),
+    }
+    args = [sys.executable, "-m", "dqnlib", "train", "--env", "CartPole-v1", "--method", "dqn"]
+    args += [x for s in CLI_SETS for x in ("--set", s)]
+    args += ["--steps", str(steps), "--run-dir", str(run_dir), "--no-progress", *map(str, extra)]
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 240  # a safety net only: the test waits for the marker
+    while not marker.exists():
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            raise AssertionError(f"trainer exited (rc {proc.returncode}) before {pause}: {err}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            raise AssertionError(f"trainer never reached {pause}")
+        time.sleep(0.02)
+    return proc
+
+
+def kill(proc) -> None:
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate()
+    assert proc.returncode == -signal.SIGKILL
+
+
+def api_train(run_dir, steps, logs=None, **kw):
+    return train(
+        gym.make("CartPole-v1"),
+        small(),
+        steps,
+        run_dir,
+        env_config={"name": "CartPole-v1"},
+        progress=False,
+        log=logs.append if logs is not None else (lambda *_: None),
+        **kw,
+    )
+
+
+def test_1_4_kill_between_replay_and_checkpoint_and_the_run_lock(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    every = ("--save-replay", "--checkpoint-every", 100)
+    proc = spawn_train(run_dir, 600, *every, pause="replay-saved", pause_at=2)
+
+    # 4: while it runs, a second trainer on the dir is refused, naming the pid; so is a resume.
+    for args in ([], ["--resume"], ["--overwrite"]):
+        rc, err = cli_err(
+            capsys, "train", "--env", "CartPole-v1", "--steps", 600, "--run-dir", run_dir,
+            "--no-progress", *args,
+        )  # fmt: skip
+        line = one_line_error(err)
+        assert rc == 2 and f"pid {proc.pid}" in line and str(run_dir) in line
+    with pytest.raises(RunLockedError, match=f"pid {proc.pid}"):
+        api_train(run_dir, 600, resume=True)
+    assert len(read_episodes(run_dir)) == len(set(r["episode"] for r in read_episodes(run_dir)))
+
+    # 1: killed after the second checkpoint's replay was written, before its checkpoint.pt.
+    kill(proc)
+    first = safe_load(run_dir / "checkpoint.pt")
+    assert 100 <= first["step"] < 200
+    logs: list[str] = []
+    api_train(run_dir, 600, logs, resume=True, save_replay=True, checkpoint_every=100)
+    assert any(f"resumed at step {first['step']}" in m and "replay restored" in m for m in logs)
+    api_train(tmp_path / "ref", 600, save_replay=True, checkpoint_every=100)
+    assert columns(run_dir) == columns(tmp_path / "ref")  # as if never killed
+    named = safe_load(run_dir / "checkpoint.pt")["replay_file"]  # None: ended mid-episode
+    assert sorted(p.name for p in run_dir.glob("replay*.pt")) == ([named] if named else [])
+
+
+def test_2_3_kill_before_the_first_checkpoint_restarts_cleanly(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    proc = spawn_train(
+        run_dir, 400, "--save-replay", "--checkpoint-every", 300,
+        pause="atomic-write:checkpoint.pt",
+    )  # fmt: skip
+    kill(proc)  # killed with the first checkpoint's temp file written, not yet renamed
+    names = sorted(p.name for p in run_dir.iterdir())
+    assert "checkpoint.pt" not in names and "config.json" in names
+    assert [n for n in names if n.startswith(".checkpoint.pt.") and n.endswith(".tmp")]
+    assert len(read_episodes(run_dir)) > 0  # the log ran ahead of any checkpoint
+
+    # 5: a fresh start into it is refused (it holds a run), pointing at --resume.
+    rc, err = cli_err(capsys, "train", "--env", "CartPole-v1", "--steps", 400, "--run-dir",
+                      run_dir, "--no-progress")  # fmt: skip
+    assert rc == 2 and "--resume" in one_line_error(err)
+
+    # 2: --resume starts it over from step 0, saying so; 3: stale temp files are removed.
+    args = ["train", "--env", "CartPole-v1", "--method", "dqn", "--steps", 400]
+    args += [x for s in CLI_SETS for x in ("--set", s)]
+    rc = cli.main(
+        [*map(str, args), "--run-dir", str(run_dir), "--resume", "--save-replay",
+         "--checkpoint-every", "300", "--no-progress"]
+    )  # fmt: skip
+    out = capsys.readouterr().out
+    assert rc == 0 and "no checkpoint" in out and "from step 0" in out
+    assert not [p.name for p in run_dir.iterdir() if p.name.endswith(".tmp")]
+    api_train(tmp_path / "ref", 400, save_replay=True, checkpoint_every=300)
+    assert columns(run_dir) == columns(tmp_path / "ref")
+
+
+def test_3_stale_temp_files_are_removed_on_start(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    stale = [".replay.pt.abc123.tmp", ".checkpoint.pt.x1.tmp", ".model.pt.q.tmp"]
+    for name in stale:
+        (run_dir / name).write_bytes(b"half a file")
+    (run_dir / ".eval.json.z.tmp").write_bytes(b"{")  # eval's, not the trainer's: kept
+    api_train(run_dir, 100, overwrite=True)
+    names = {p.name for p in run_dir.iterdir()}
+    assert not names & set(stale) and ".eval.json.z.tmp" in names
+
+
+# --- 5. a used dir is never silently overwritten ------------------------------------------------
+
+
+def test_5_non_empty_run_dir_needs_resume_or_overwrite(tmp_path, capsys):
+    run_dir = fake_run(tmp_path / "run")
+    (run_dir / "eval.json").write_text('{"mean": 1.0}')
+    model = (run_dir / "model.pt").read_bytes()
+    args = ["train", "--env", "CartPole-v1", "--method", "dqn", "--steps", 100]
+    args += [x for s in CLI_SETS for x in ("--set", s)]
+    args += ["--run-dir", run_dir, "--no-progress"]
+    rc, err = cli_err(capsys, *args)
+    line = one_line_error(err)
+    assert rc == 2 and "--resume" in line and "--overwrite" in line
+    assert (run_dir / "model.pt").read_bytes() == model
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="overwrite"):
+        api_train(other, 100)
+    api_train(tmp_path / "empty", 10)  # an empty (or new) dir is fine
+    (tmp_path / "empty2").mkdir()
+    api_train(tmp_path / "empty2", 10)
+
+    rc, err = cli_err(capsys, *args, "--overwrite")
+    assert rc == 0, err
+    assert not (run_dir / "eval.json").exists()  # no stale evaluation of another policy
+    assert (run_dir / "model.pt").read_bytes() != model
+    assert json.loads((run_dir / "config.json").read_text())["total_steps"] == 100
+
+
+# --- 9 / 12. a failed resume says why and changes nothing --------------------------------------
+
+
+def _used_run(run_dir: Path) -> dict[str, bytes]:
+    api_train(run_dir, 1_000, save_replay=True, checkpoint_every=100, max_episodes=8)
+    runs.append_episodes(run_dir / "episodes.csv", [{"episode": 8, "steps": 999}])  # ran ahead
+    return {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()}
+
+
+def test_9_12_resume_with_a_checkpoint_missing_keys(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    _used_run(run_dir)
+    ck = safe_load(run_dir / "checkpoint.pt")
+    del ck["rng"], ck["frames"]
+    runs.atomic_torch_save(ck, run_dir / "checkpoint.pt")
+    before = {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()}
+    rc, err = cli_err(capsys, "train", "--resume", "--run-dir", run_dir, "--steps", 2000,
+                      "--no-progress")  # fmt: skip
+    line = one_line_error(err)
+    assert rc == 2 and "checkpoint.pt" in line and "frames" in line and "rng" in line
+    after = {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()}
+    assert after == before  # config.json (total_steps) and episodes.csv untouched
+
+
+def test_12_failed_resume_rewrites_nothing(tmp_path):
+    run_dir = tmp_path / "run"
+    before = _used_run(run_dir)
+    for p in run_dir.glob("replay*.pt"):
+        p.write_bytes(b"not a torch file")
+        before[p.name] = p.read_bytes()
+    with pytest.raises(CheckpointError, match="replay"):
+        api_train(run_dir, 2_000, resume=True, save_replay=True)
+    after = {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()}
+    assert after == before
+
+
+# --- 13. learning_starts vs a frame buffer's usable length -------------------------------------
+
+
+class OneStepPixels(gym.Env):
+    """Episodes of one step: a frame buffer then keeps about half its capacity sampleable."""
+
+    observation_space = gym.spaces.Box(0, 255, (6, 6), np.uint8)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.full((6, 6), int(self.np_random.integers(200)), np.uint8), {}
+
+    def step(self, action):
+        return np.full((6, 6), 250, np.uint8), float(action), True, False, {}
+
+
+def test_13_learning_starts_equal_to_buffer_size_with_short_episodes_still_learns():
+    cfg = small(conv=((4, 3, 1),), hidden=(8,), buffer_size=40, learning_starts=40, batch_size=8)
+    logs: list[str] = []
+    env = FrameStackObservation(OneStepPixels(), 2)
+    res = train(env, cfg, 200, None, progress=False, log=logs.append, overlap=False)
+    losses = [e["mean_loss"] for e in res.episodes]
+    assert any(np.isfinite(x) for x in losses)  # before: every mean_loss NaN, no update ever
+    assert any("learning_starts" in m for m in logs)  # and it says why updates start early
+    assert res.agent.updates > 0
