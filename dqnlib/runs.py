@@ -472,13 +472,15 @@ def lock_run_dir(run_dir: str | os.PathLike) -> int | None:
     fd = os.open(run_dir / LOCK_NAME, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as e:
+    except BaseException as e:
+        if not isinstance(e, BlockingIOError):  # not "held by another process": as it is
+            os.close(fd)
+            raise
         try:
             pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
         finally:
             os.close(fd)
         raise RunLockedError(
-            e.errno,
             f"{run_dir} is in use by another training process (pid {pid}); wait for it to "
             "end or stop it, then --resume",
         ) from None
