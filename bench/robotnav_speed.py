@@ -1,8 +1,11 @@
-"""Steps per second of RobotNav-v0 (random actions, reset on episode end).
+"""Steps per second of RobotNav-v0 (random actions, reset on episode end), one core.
 
-Prints one JSON object per (mode, scenario):
+Prints one JSON object per (mode, scenario), with the goal it is held to (PoseOnly >= 20k
+steps/s, with a local map >= 10k) and whether it is met:
 
-    python bench/robotnav_speed.py --steps 20000
+    python bench/robotnav_speed.py --steps 20000 [--actions rotate]
+
+Resets sample random winnable start/goal pairs, so their cost is included.
 """
 
 from __future__ import annotations
@@ -19,9 +22,15 @@ import gymnasium as gym  # noqa: E402
 
 import robotnav_env  # noqa: E402
 
+GOALS = {"PoseOnly": 20_000, "PoseAndLocalMapInline": 10_000, "PoseAndLocalMap2D": 10_000}
+"""Steps per second each mode must reach on one core."""
 
-def measure(mode: str, scenario: str, steps: int, seed: int) -> dict:
-    env = gym.make(robotnav_env.ENV_ID, mode=mode, scenario=scenario, random_start_goal=True)
+
+def measure(mode: str, scenario: str, steps: int, seed: int, actions: str = "default") -> dict:
+    kwargs = {} if actions == "default" else {"actions": actions}
+    env = gym.make(
+        robotnav_env.ENV_ID, mode=mode, scenario=scenario, random_start_goal=True, **kwargs
+    )
     env.action_space.seed(seed)
     env.reset(seed=seed)
     episodes = 0
@@ -33,15 +42,22 @@ def measure(mode: str, scenario: str, steps: int, seed: int) -> dict:
             env.reset()
     elapsed = time.perf_counter() - t0
     env.close()
-    return {
+    rate = steps / elapsed
+    out = {
         "env": robotnav_env.ENV_ID,
         "mode": mode,
         "scenario": scenario,
         "steps": steps,
         "episodes": episodes,
         "seconds": round(elapsed, 4),
-        "steps_per_s": round(steps / elapsed, 1),
+        "steps_per_s": round(rate, 1),
     }
+    if actions != "default":
+        out["actions"] = actions
+    if mode in GOALS:
+        out["goal_steps_per_s"] = GOALS[mode]
+        out["meets_goal"] = rate >= GOALS[mode]
+    return out
 
 
 def main(argv=None) -> int:
@@ -50,10 +66,12 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--modes", nargs="+", default=["PoseOnly", "PoseAndLocalMapInline"])
     parser.add_argument("--scenarios", nargs="+", default=["empty", "obstacles"])
+    parser.add_argument("--actions", default="default", help="'default', 'rotate'")
     args = parser.parse_args(argv)
     for mode in args.modes:
         for scenario in args.scenarios:
-            print(json.dumps(measure(mode, scenario, args.steps, args.seed)), flush=True)
+            res = measure(mode, scenario, args.steps, args.seed, args.actions)
+            print(json.dumps(res), flush=True)
     return 0
 
 

@@ -105,17 +105,38 @@ def run_episode(
     return out
 
 
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval (95 % by default) of a proportion ``k / n``.
+
+    >>> [round(v, 4) for v in wilson(495, 500)]
+    [0.9768, 0.9957]
+    >>> wilson(0, 0)
+    (0.0, 1.0)
+    """
+    if n <= 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
 def summarize(outcomes: Sequence[str], returns: Sequence[float], lengths: Sequence[int]) -> dict:
-    """Rates of each outcome, mean/std return and mean steps of a list of episodes.
+    """Rates of each outcome (with Wilson 95 % intervals), mean/std return and mean steps.
 
     >>> s = summarize(["success", "timeout"], [90.0, -30.0], [100, 500])
     >>> s["success_rate"], s["timeout_rate"], s["mean_return"], s["mean_steps"]
     (0.5, 0.5, 30.0, 300.0)
+    >>> s["success_ci"]
+    [0.0945, 0.9055]
     """
     n = len(outcomes)
     out: dict[str, Any] = {"n": n}
     for kind in OUTCOMES:
-        out[f"{kind}_rate"] = sum(o == kind for o in outcomes) / n if n else float("nan")
+        k = sum(o == kind for o in outcomes)
+        out[f"{kind}_rate"] = k / n if n else float("nan")
+        out[f"{kind}_ci"] = [round(v, 4) for v in wilson(k, n)]
     out["mean_return"] = float(np.mean(returns)) if n else float("nan")
     out["std_return"] = float(np.std(returns)) if n else float("nan")
     out["mean_steps"] = float(np.mean(lengths)) if n else float("nan")
@@ -186,6 +207,21 @@ def goal_seeking_policy(obs: np.ndarray, tolerance: float = 0.15) -> int:
     return 1 if error > 0 else 2
 
 
+def rotate_goal_seeking_policy(obs: np.ndarray, turn_above: float = 0.6) -> int:
+    """Hand-written baseline for ``actions="rotate"``: turn on the spot (3 left, 4 right) while
+    more than ``turn_above`` rad off the goal direction, else :func:`goal_seeking_policy`.
+
+    >>> rotate_goal_seeking_policy(np.array([0.0, 1.0, 0.0])), rotate_goal_seeking_policy(
+    ...     np.array([1.0, 0.1, 0.0]))
+    (3, 0)
+    """
+    goal_angle = math.atan2(float(obs[1]), float(obs[0]))
+    error = (goal_angle - float(obs[2]) * math.pi + math.pi) % (2.0 * math.pi) - math.pi
+    if abs(error) > turn_above:
+        return 3 if error > 0 else 4
+    return goal_seeking_policy(obs)
+
+
 def held_out_env_config(env_config: Mapping[str, Any]) -> dict[str, Any]:
     """The run's env config with random start/goal on (held-out pairs come from the seeds)."""
     return {**env_config, "random_start_goal": True}
@@ -197,14 +233,16 @@ def evaluate_run(
     policies: Sequence[str] = ("best", "final"),
     save: bool = True,
     device: str | None = "cpu",
+    hard_cases: bool = True,
 ) -> dict[str, Any]:
     """Evaluate a run's policies on ``n`` held-out random start/goal pairs and the default pair.
 
     The held-out seeds are :func:`dqnlib.evaluate.eval_seeds` (disjoint from training seeds),
     the same for every run. Returns (and writes into ``run_dir/eval.json`` if ``save``)
-    ``{"env", "n", "seeds", "best": {"held_out", "default"}, "final": {...}}``: one entry per
-    policy of ``model.pt`` ('best': highest 20-episode training mean, 'final': the last
-    weights), each part holding the :func:`evaluate_rates` fields.
+    ``{"env", "n", "seeds", "best": {"held_out", "default", "hard_cases"}, "final": {...}}``:
+    one entry per policy of ``model.pt`` ('best': highest 20-episode training mean, 'final':
+    the last weights), each part holding the :func:`evaluate_rates` fields (``hard_cases``:
+    :func:`hard_case_results`, with ``names`` and ``poses``, if ``hard_cases``).
     """
     from .runs import load_json, load_policy, save_json
 
@@ -218,6 +256,8 @@ def evaluate_run(
             "held_out": evaluate_rates(policy, cfg, eval_seeds(n)),
             "default": evaluate_rates(policy, cfg, eval_seeds(1), options={"random": False}),
         }
+        if hard_cases and str(env_config.get("scenario", "empty")) in HARD_CASES:
+            res[which]["hard_cases"] = hard_case_results(policy, env_config)
     if save:
         save_json(run_dir / "eval.json", res)
     return res
@@ -285,3 +325,261 @@ def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
     for r in rows:
         lines.append("| " + " | ".join(str(r.get(c, "")) for c in cols) + " |")
     return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- hard cases
+HARD_CASES: dict[str, list[dict[str, Any]]] = {
+    "empty": [
+        {"name": "goal_behind", "start": (3.0, 5.0, 0.0), "goal": (0.8, 5.0)},
+        {"name": "start_in_corner", "start": (0.4, 0.4, -3 * math.pi / 4), "goal": (6.0, 6.0)},
+        {"name": "goal_across_map", "start": (0.5, 9.5, math.pi / 2), "goal": (9.5, 0.5)},
+        {"name": "start_facing_wall", "start": (0.45, 5.0, math.pi), "goal": (9.0, 5.0)},
+    ],
+    "obstacles": [
+        {"name": "goal_behind_obstacle", "start": (3.0, 5.0, 0.0), "goal": (7.0, 5.0)},
+        {"name": "goal_behind_wall", "start": (2.5, 8.5, -math.pi / 2), "goal": (2.5, 5.8)},
+        {"name": "start_in_corner", "start": (0.4, 0.4, -3 * math.pi / 4), "goal": (8.5, 8.5)},
+        {"name": "goal_across_map", "start": (0.5, 9.5, math.pi / 2), "goal": (9.5, 0.5)},
+        {"name": "start_facing_wall", "start": (0.45, 5.0, math.pi), "goal": (9.0, 5.0)},
+        {"name": "start_facing_obstacle", "start": (3.55, 5.0, 0.0), "goal": (8.5, 6.0)},
+    ],
+}
+"""Named start/goal pairs per scenario: the brief's "different goal and starting positions".
+
+``goal_behind_obstacle`` puts the 2 m central box between start and goal, ``goal_behind_wall``
+the 3 m bar at y = 7; ``start_in_corner`` and ``start_facing_wall`` leave 0.15-0.2 m between
+the robot and the walls it faces, ``goal_across_map`` is the longest diagonal, starting off
+the goal direction.
+"""
+
+
+def hard_case_results(policy: Any, env_config: Mapping[str, Any]) -> dict[str, Any]:
+    """One greedy episode per named hard case of the env's scenario.
+
+    Returns the :func:`evaluate_rates` fields (one entry per case, in order) plus ``names``,
+    ``winnable`` (the env's own check for each pair with these actions; a pair it rejects is
+    still run, with ``allow_unwinnable``) and ``poses`` (to draw).
+    """
+    from robotnav_env.winnable import winnable
+
+    cfg = {k: v for k, v in env_config.items() if k != "random_start_goal"}
+    cases = HARD_CASES[str(cfg.get("scenario", "empty"))]
+    e = _env_fn(cfg)()
+    u = e.unwrapped
+    rows, ok = [], []
+    try:
+        for case in cases:
+            won = winnable(u.scenario, case["start"], case["goal"], u.actions, u.goal_radius)[0]
+            ok.append(bool(won))
+            opts = {"start": case["start"], "goal": case["goal"], "allow_unwinnable": True}
+            rows.append(run_episode(policy, e, seed=0, options=opts))
+    finally:
+        e.close()
+    outcomes = [r["outcome"] for r in rows]
+    returns = [round(r["return"], 4) for r in rows]
+    lengths = [r["steps"] for r in rows]
+    res = summarize(outcomes, returns, lengths)
+    res.update(
+        names=[c["name"] for c in cases],
+        winnable=ok,
+        outcomes=outcomes,
+        returns=returns,
+        lengths=lengths,
+        starts=[[round(v, 4) for v in r["start"]] for r in rows],
+        goals=[[round(v, 4) for v in r["goal"]] for r in rows],
+        poses=[[[round(v, 3) for v in p] for p in r["poses"]] for r in rows],
+    )
+    return res
+
+
+def plot_trajectories(
+    episodes: Sequence[Mapping[str, Any]],
+    env_config: Mapping[str, Any],
+    titles: Sequence[str] | None = None,
+    suptitle: str | None = None,
+    path: str | os.PathLike | None = None,
+    cols: int = 3,
+):
+    """Draw each episode's trajectory on the scenario, one panel per episode.
+
+    ``episodes`` are :func:`run_episode` results (or dicts with ``poses``, ``goal`` and
+    ``outcome``); each panel shows the start (hollow circle), the path (green: success, red:
+    collision, orange: timeout), the final pose and the goal. Returns the matplotlib figure and
+    saves it to ``path`` if given.
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    colours = {"success": (30, 150, 60), "collision": (210, 40, 40), "timeout": (230, 140, 20)}
+    cfg = {k: v for k, v in env_config.items() if k != "random_start_goal"}
+    e = _env_fn({**cfg, "render_size": 360})()
+    u = e.unwrapped
+    n = len(episodes)
+    cols = max(1, min(cols, n))
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
+    try:
+        for k, ax in enumerate(axes.flat):
+            ax.axis("off")
+            if k >= n:
+                continue
+            ep = episodes[k]
+            col = colours.get(ep.get("outcome"), (60, 60, 200))
+            img = u.render_trajectory(ep["poses"], color=col, goal=ep["goal"])
+            ax.imshow(img)
+            head = titles[k] if titles else f"episode {k}"
+            ax.set_title(
+                f"{head}\n{ep.get('outcome', '')}, {len(ep['poses']) - 1} steps", fontsize=8
+            )
+    finally:
+        e.close()
+    if suptitle:
+        fig.suptitle(suptitle, fontsize=10)
+    fig.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+# ----------------------------------------------------------------------------- search
+def search_path(
+    env: gym.Env,
+    start: Sequence[float],
+    goal: Sequence[float],
+    repeat: int = 3,
+    max_expansions: int = 4000,
+    weight: float = 2.0,
+) -> list[int] | None:
+    """Find an action sequence that drives the real env from ``start`` into the goal.
+
+    Independent of the env's own winnability check: a weighted A* over the env's actions,
+    each held for ``repeat`` steps, stepping the pymunk physics itself (the robot is placed
+    with :meth:`robotnav_env.RobotNavEnv.teleport`). Poses are merged on a
+    0.15 m x 0.15 m x 22.5 deg lattice. Returns the per-step actions (the last step enters the
+    goal disc), or None when no sequence is found within ``max_expansions`` expansions.
+    """
+    import heapq
+
+    u = env.unwrapped
+    goal = (float(goal[0]), float(goal[1]))
+    n_act = int(u.action_space.n)
+    speed = max(abs(v) for v, _ in u.actions) or 1.0
+    step_len = speed * 0.1
+
+    def key(p):
+        return (round(p[0] / 0.15), round(p[1] / 0.15), round(p[2] / (math.pi / 8)) % 16)
+
+    def h(p):
+        return max(math.hypot(goal[0] - p[0], goal[1] - p[1]) - u.goal_radius, 0.0) / step_len
+
+    start = tuple(float(v) for v in start)
+    heap = [(weight * h(start), 0, 0, start, ())]
+    seen = {key(start)}
+    counter = 0
+    expansions = 0
+    while heap and expansions < max_expansions:
+        _, g, _, pose, path = heapq.heappop(heap)
+        expansions += 1
+        for a in range(n_act):
+            u.teleport(pose, goal)
+            info: dict[str, Any] = {}
+            done = False
+            taken = 0
+            for _ in range(repeat):
+                _, _, terminated, _, info = u.step(a)
+                taken += 1
+                if terminated:
+                    done = True
+                    break
+            new_path = path + (a,) * taken
+            if done:
+                if info["is_success"]:
+                    return list(new_path)
+                continue
+            p = tuple(info["pose"])
+            k = key(p)
+            if k in seen:
+                continue
+            seen.add(k)
+            counter += 1
+            heapq.heappush(heap, (g + taken + weight * h(p), g + taken, counter, p, new_path))
+    return None
+
+
+def survives_exhaustive(env: gym.Env, start: Sequence[float], depth: int = 10) -> bool:
+    """True if some sequence of ``depth`` actions from ``start`` avoids every collision.
+
+    Depth-first over all ``n_actions ** depth`` sequences (pruned at the first collision),
+    stepping the real env; independent of the env's own check.
+    """
+    u = env.unwrapped
+    w, h = u.world_size
+    corners = [(0.5, 0.5), (w - 0.5, 0.5), (0.5, h - 0.5), (w - 0.5, h - 0.5)]
+    far = max(corners, key=lambda c: math.hypot(c[0] - start[0], c[1] - start[1]))
+    n_act = int(u.action_space.n)
+
+    def dfs(pose, d) -> bool:
+        if d == 0:
+            return True
+        for a in range(n_act):
+            u.teleport(pose, far)
+            _, _, terminated, _, info = u.step(a)
+            if not (terminated and info["collision"]) and dfs(tuple(info["pose"]), d - 1):
+                return True
+        return False
+
+    return dfs(tuple(float(v) for v in start), depth)
+
+
+def hard_case_figure(
+    run_dirs: Mapping[str, str | os.PathLike], path: str | os.PathLike, which: str = "best"
+):
+    """One row of hard-case trajectory panels per run, read from each run's ``eval.json``.
+
+    ``run_dirs`` maps a label to a run directory evaluated by :func:`evaluate_run` (with hard
+    cases). Returns the figure (saved to ``path``).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from .runs import load_json
+
+    labelled = []
+    for label, d in run_dirs.items():
+        ev = load_json(Path(d) / "eval.json")
+        labelled.append((label, ev["env"], ev[which]["hard_cases"]))
+    cols = max(len(hc["names"]) for _, _, hc in labelled)
+    fig, axes = plt.subplots(
+        len(labelled), cols, figsize=(2.4 * cols, 2.75 * len(labelled)), squeeze=False
+    )
+    colours = {"success": (30, 150, 60), "collision": (210, 40, 40), "timeout": (230, 140, 20)}
+    for row, (label, env_cfg, hc) in enumerate(labelled):
+        cfg = {k: v for k, v in env_cfg.items() if k != "random_start_goal"}
+        e = _env_fn({**cfg, "render_size": 300})()
+        try:
+            for k in range(cols):
+                ax = axes[row, k]
+                ax.axis("off")
+                if k >= len(hc["names"]):
+                    continue
+                img = e.unwrapped.render_trajectory(
+                    hc["poses"][k], color=colours[hc["outcomes"][k]], goal=hc["goals"][k]
+                )
+                ax.imshow(img)
+                ax.set_title(
+                    f"{label}\n{hc['names'][k].replace('_', ' ')}: {hc['outcomes'][k]} "
+                    f"({hc['lengths'][k]})",
+                    fontsize=7,
+                )
+        finally:
+            e.close()
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return fig

@@ -15,6 +15,7 @@ Importing this package registers ``"RobotNav-v0"`` with Gymnasium (TimeLimit of
 import gymnasium as _gym
 
 from .env import (
+    ACTION_SETS,
     CLEARANCE_MARGIN,
     COLLISION_REWARD,
     DEFAULT_ACTIONS,
@@ -27,6 +28,7 @@ from .env import (
     MIN_START_GOAL_DISTANCE,
     PHYSICS_SUBSTEPS,
     ROBOT_RADIUS,
+    ROTATE_ACTIONS,
     WHEEL_BASE,
     Modes,
     RobotNavEnv,
@@ -53,6 +55,7 @@ if ENV_ID not in _gym.registry:
     )
 
 __all__ = [
+    "ACTION_SETS",
     "CLEARANCE_MARGIN",
     "COLLISION_REWARD",
     "DEFAULT_ACTIONS",
@@ -66,6 +69,7 @@ __all__ = [
     "MIN_START_GOAL_DISTANCE",
     "PHYSICS_SUBSTEPS",
     "ROBOT_RADIUS",
+    "ROTATE_ACTIONS",
     "SCENARIOS",
     "WHEEL_BASE",
     "Box",

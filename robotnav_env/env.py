@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import enum
 import math
 import numbers
@@ -12,8 +13,10 @@ import pymunk
 from gymnasium import spaces
 
 from .scenarios import Scenario, clearance, get_scenario
+from .winnable import point_clearance, start_survives, winnable
 
 __all__ = [
+    "ACTION_SETS",
     "CLEARANCE_MARGIN",
     "COLLISION_REWARD",
     "DEFAULT_ACTIONS",
@@ -27,6 +30,7 @@ __all__ = [
     "Modes",
     "PHYSICS_SUBSTEPS",
     "ROBOT_RADIUS",
+    "ROTATE_ACTIONS",
     "RobotNavEnv",
     "WHEEL_BASE",
     "wheel_speeds",
@@ -54,9 +58,26 @@ DEFAULT_ACTIONS: tuple[tuple[float, float], ...] = (
     (1.0, 1.5),  # 1: forward while turning left at 1.5 rad/s
     (1.0, -1.5),  # 2: forward while turning right at 1.5 rad/s
 )
-"""Default discrete actions as ``(v, omega)`` pairs in (m/s, rad/s)."""
+"""Default discrete actions (the brief's three) as ``(v, omega)`` pairs in (m/s, rad/s)."""
+
+ROTATE_ACTIONS: tuple[tuple[float, float], ...] = DEFAULT_ACTIONS + (
+    (0.0, 3.0),  # 3: turn left on the spot at 3 rad/s
+    (0.0, -3.0),  # 4: turn right on the spot at 3 rad/s
+)
+"""The brief's three actions plus turning on the spot both ways (``actions="rotate"``)."""
+
+ACTION_SETS: dict[str, tuple[tuple[float, float], ...]] = {
+    "default": DEFAULT_ACTIONS,
+    "rotate": ROTATE_ACTIONS,
+}
+"""Named action sets accepted by ``actions=``."""
+
+FRAMES = ("world", "robot")
+"""Observation frames: ``"world"`` (the brief's: world-frame goal direction, world-aligned map)
+or ``"robot"`` (goal direction relative to the heading, map rotated with the robot)."""
 
 _ROBOT_COLLISION_TYPE = 1
+_ROBOT_CATEGORY = 0b10
 _STATIC_COLLISION_TYPE = 2
 
 
@@ -84,7 +105,12 @@ class Modes(enum.Enum):
 def _validate_actions(actions) -> tuple[tuple[float, float], ...]:
     if actions is None:
         return DEFAULT_ACTIONS
-    expected = "a non-empty list of (v, omega) pairs of finite numbers"
+    if isinstance(actions, str) and actions in ACTION_SETS:
+        return ACTION_SETS[actions]
+    expected = (
+        f"one of the named sets {sorted(ACTION_SETS)} or a non-empty list of (v, omega) pairs "
+        "of finite numbers"
+    )
     if isinstance(actions, str | bytes | dict):
         raise ValueError(f"actions must be {expected}, got {actions!r}")
     try:
@@ -113,6 +139,34 @@ def _validate_actions(actions) -> tuple[tuple[float, float], ...]:
             )
         out.append((pair[0], pair[1]))
     return tuple(out)
+
+
+def _check_bool(value, name: str) -> bool:
+    """``value`` if it is a bool (numpy bools too), else a ValueError naming it."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    kind = type(value).__name__
+    raise ValueError(f"{name} must be a bool (True or False), got {value!r} ({kind})")
+
+
+def _check_int(value, name: str, allowed: str, low: int = 1, odd: bool = False) -> int:
+    """``value`` if it is an integer (not a bool, not a float) ``>= low`` (and odd if asked)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be {allowed}, got {value!r} ({type(value).__name__})")
+    if value < low or (odd and value % 2 == 0):
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+    return int(value)
+
+
+def _check_real(value, name: str, low: float | None = None) -> float:
+    """``value`` as a float if it is a finite real number (not a bool) ``>= low``."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a finite number, got {value!r} ({type(value).__name__})")
+    out = float(value)
+    if not math.isfinite(out) or (low is not None and out < low):
+        what = "a finite number" if low is None else f"a finite number >= {low:g}"
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return out
 
 
 def _as_mode(mode) -> Modes:
@@ -286,6 +340,10 @@ class RobotNavEnv(gym.Env):
         distance_scale: float = DISTANCE_SCALE,
         collision_reward: float = COLLISION_REWARD,
         goal_reward: float = GOAL_REWARD,
+        progress_scale: float = 0.0,
+        time_penalty: float = 0.0,
+        check_winnable: bool = True,
+        frame: str = "world",
         map_size: int = 11,
         map_resolution: float = 0.25,
         render_mode: str | None = None,
@@ -303,22 +361,22 @@ class RobotNavEnv(gym.Env):
         self.world_size = (sc.width, sc.height)
         self.actions = _validate_actions(actions)
 
-        if isinstance(map_size, bool) or not isinstance(map_size, numbers.Integral):
-            raise ValueError(f"map_size must be an odd positive int, got {map_size!r}")
-        if map_size < 1 or map_size % 2 == 0:
-            raise ValueError(f"map_size must be an odd positive int, got {map_size!r}")
-        self.map_size = int(map_size)
+        self.map_size = _check_int(map_size, "map_size", "an odd int >= 1", odd=True)
         self.map_resolution = self._positive(map_resolution, "map_resolution")
         self.goal_radius = self._positive(goal_radius, "goal_radius")
-        self.min_start_goal_distance = float(min_start_goal_distance)
-        if not math.isfinite(self.min_start_goal_distance) or self.min_start_goal_distance < 0:
-            raise ValueError(
-                f"min_start_goal_distance must be >= 0, got {min_start_goal_distance!r}"
-            )
-        self.distance_scale = float(distance_scale)
-        self.collision_reward = float(collision_reward)
-        self.goal_reward = float(goal_reward)
-        self.random_start_goal = bool(random_start_goal)
+        self.min_start_goal_distance = _check_real(
+            min_start_goal_distance, "min_start_goal_distance", low=0.0
+        )
+        self.distance_scale = _check_real(distance_scale, "distance_scale")
+        self.collision_reward = _check_real(collision_reward, "collision_reward")
+        self.goal_reward = _check_real(goal_reward, "goal_reward")
+        self.progress_scale = _check_real(progress_scale, "progress_scale")
+        self.time_penalty = _check_real(time_penalty, "time_penalty")
+        self.random_start_goal = _check_bool(random_start_goal, "random_start_goal")
+        self.check_winnable = _check_bool(check_winnable, "check_winnable")
+        if frame not in FRAMES:
+            raise ValueError(f"frame must be one of {list(FRAMES)}, got {frame!r}")
+        self.frame = frame
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -326,8 +384,8 @@ class RobotNavEnv(gym.Env):
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.render_size = int(render_size)
-        self.render_local_map = bool(render_local_map)
+        self.render_size = _check_int(render_size, "render_size", "an int >= 16", low=16)
+        self.render_local_map = _check_bool(render_local_map, "render_local_map")
 
         # Defaults: validated now so a bad constructor argument fails early.
         self.default_start = self._check_start(sc.start if start is None else start, "start")
@@ -356,6 +414,9 @@ class RobotNavEnv(gym.Env):
         self._build_map_geometry()
 
         self._goal = self.default_goal
+        self._dist = math.hypot(
+            self._goal[0] - self.default_start[0], self._goal[1] - self.default_start[1]
+        )
         self._collided = False
         self._success = False
         self._bg_cache = None
@@ -401,13 +462,21 @@ class RobotNavEnv(gym.Env):
         x, y = self._check_point(value, 2, what)
         return (x, y)
 
-    def _check_pair(self, start, goal) -> None:
+    def _check_pair(self, start, goal, allow_unwinnable: bool = False) -> None:
         d = math.hypot(goal[0] - start[0], goal[1] - start[1])
         if d < self.goal_radius:
             raise ValueError(
                 f"start {start!r} is already within goal_radius={self.goal_radius:g} m of "
                 f"goal {goal!r}"
             )
+        if self.check_winnable and not allow_unwinnable:
+            ok, why = winnable(self.scenario, start, goal, self.actions, self.goal_radius)
+            if not ok:
+                raise ValueError(
+                    f"start {tuple(start)!r} / goal {tuple(goal)!r} is not winnable with actions "
+                    f"{self.actions!r}: {why}; pass reset(options={{'allow_unwinnable': True}}) "
+                    "or check_winnable=False to use it anyway"
+                )
 
     # ------------------------------------------------------------------ world construction
     def _build_space(self) -> None:
@@ -438,6 +507,11 @@ class RobotNavEnv(gym.Env):
         body = pymunk.Body(1.0, pymunk.moment_for_circle(1.0, 0.0, ROBOT_RADIUS))
         shape = pymunk.Circle(body, ROBOT_RADIUS)
         shape.collision_type = _ROBOT_COLLISION_TYPE
+        shape.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
+        # queries for "is anything static near the robot" skip the robot's own shape
+        self._static_filter = pymunk.ShapeFilter(
+            mask=pymunk.ShapeFilter.ALL_MASKS() ^ _ROBOT_CATEGORY
+        )
         space.add(body, shape)
 
         def _begin(arbiter, _space, _data):
@@ -453,6 +527,17 @@ class RobotNavEnv(gym.Env):
         n, res = self.map_size, self.map_resolution
         c = n // 2
         self._map_offsets = (np.arange(n, dtype=np.float64) - c) * res
+        self._map_offsets_list = [float(o) for o in self._map_offsets]
+        # robot frame: cell [i, j] lies (c - i) * res ahead and (j - c) * res to the right
+        ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        self._ahead = ((c - ii) * res).astype(np.float64)
+        self._right = ((jj - c) * res).astype(np.float64)
+        self._window_radius = math.sqrt(2.0) * c * res  # centre to the farthest cell centre
+        self._map_obstacles = []
+        for o in self.scenario.obstacles:
+            circle = hasattr(o, "radius")
+            extra = (o.cx, o.cy, o.radius**2) if circle else (0.0, 0.0, 0.0)
+            self._map_obstacles.append((*o.bounds, circle, *extra))
         boxes = [o for o in self.scenario.obstacles if not hasattr(o, "radius")]
         circles = [o for o in self.scenario.obstacles if hasattr(o, "radius")]
         if boxes:
@@ -480,6 +565,19 @@ class RobotNavEnv(gym.Env):
         self._collided = False
         self._success = False
 
+    def teleport(self, pose, goal=None) -> None:
+        """Put the robot at ``pose`` ``(x, y, theta)`` (and the goal at ``goal``), unchecked.
+
+        For searches and tests that branch from arbitrary states: no clearance or winnability
+        check, the collision and success flags are cleared. Episodes should start with
+        :meth:`reset`.
+        """
+        if goal is not None:
+            self._goal = (float(goal[0]), float(goal[1]))
+        x, y, th = (float(v) for v in pose)
+        self._set_pose(x, y, th)
+        self._dist = math.hypot(self._goal[0] - x, self._goal[1] - y)
+
     @property
     def pose(self) -> tuple[float, float, float]:
         """Robot pose ``(x, y, theta)``, theta wrapped to ``[-pi, pi)``."""
@@ -501,28 +599,90 @@ class RobotNavEnv(gym.Env):
             px, py = self._body.position
             x = px if x is None else x
             y = py if y is None else y
-        off = self._map_offsets
+        n = self.map_size
         half = 0.5 * self.map_resolution
-        xs_lo = x + off - half
-        xs_hi = x + off + half
-        ys_lo = y - off - half  # row i is centred at y - off[i]
-        ys_hi = y - off + half
+        offs = self._map_offsets_list
+        # cell bounds, increasing: columns j left to right; rows i = n - 1 - k bottom to top
+        xlo = [x + o - half for o in offs]
+        xhi = [x + o + half for o in offs]
+        ylo = [y + o - half for o in offs]
+        yhi = [y + o + half for o in offs]
         w, h = self.world_size
-        occ = ((ys_lo < 0.0) | (ys_hi > h))[:, None] | ((xs_lo < 0.0) | (xs_hi > w))[None, :]
-        if self._has_boxes:
-            ox = (xs_lo < self._box_hi_x) & (xs_hi > self._box_lo_x)  # (K, n) columns
-            oy = (ys_lo < self._box_hi_y) & (ys_hi > self._box_lo_y)  # (K, n) rows
-            occ |= (oy.T.astype(np.float32) @ ox.astype(np.float32)) > 0.0
-        if self._has_circles:
-            # nearest point of each cell to each circle centre, per axis
-            ddx = (np.clip(self._circ_x, xs_lo, xs_hi) - self._circ_x) ** 2  # (Kc, n)
-            ddy = (np.clip(self._circ_y, ys_lo, ys_hi) - self._circ_y) ** 2  # (Kc, n)
-            occ |= ((ddy[:, :, None] + ddx[:, None, :]) < self._circ_r2).any(axis=0)
-        return occ.astype(np.float32)
+        occ = np.zeros((n, n), dtype=np.float32)
+        # outside the world rectangle: cells with lo < 0 or hi > size
+        j = bisect.bisect_left(xlo, 0.0)
+        if j:
+            occ[:, :j] = 1.0
+        j = bisect.bisect_right(xhi, w)
+        if j < n:
+            occ[:, j:] = 1.0
+        k = bisect.bisect_left(ylo, 0.0)
+        if k:
+            occ[n - k :, :] = 1.0
+        k = bisect.bisect_right(yhi, h)
+        if k < n:
+            occ[: n - k, :] = 1.0
+        # positive-area overlap with a box: lo_cell < hi_box and hi_cell > lo_box on both axes
+        x_min, x_max, y_min, y_max = xlo[0], xhi[-1], ylo[0], yhi[-1]
+        for bx0, by0, bx1, by1, is_circle, cx, cy, r2 in self._map_obstacles:
+            if bx0 > x_max or bx1 < x_min or by0 > y_max or by1 < y_min:
+                continue  # wholly outside the window
+            j0, j1 = bisect.bisect_right(xhi, bx0), bisect.bisect_left(xlo, bx1)
+            k0, k1 = bisect.bisect_right(yhi, by0), bisect.bisect_left(ylo, by1)
+            if not is_circle:
+                if j0 < j1 and k0 < k1:
+                    occ[n - k1 : n - k0, j0:j1] = 1.0
+                continue
+            # circle: the cell's nearest point to the centre is inside the disc (one more cell
+            # each side, so rounding at an exact edge decides as the formula does)
+            j0, j1, k0, k1 = max(j0 - 1, 0), min(j1 + 1, n), max(k0 - 1, 0), min(k1 + 1, n)
+            if j0 >= j1 or k0 >= k1:
+                continue
+            ddx = [(min(max(cx, xlo[jj]), xhi[jj]) - cx) ** 2 for jj in range(j0, j1)]
+            for kk in range(k0, k1):
+                ddy = (min(max(cy, ylo[kk]), yhi[kk]) - cy) ** 2
+                row = occ[n - 1 - kk]
+                for jj, dx2 in enumerate(ddx, j0):
+                    if dx2 + ddy < r2:
+                        row[jj] = 1.0
+        return occ
+
+    def local_map_robot(self) -> np.ndarray:
+        """Occupancy grid in the robot frame (``frame="robot"``): heading up, row 0 ahead.
+
+        Cell ``[i, j]`` is centred ``(c - i) * res`` ahead of the robot and ``(j - c) * res``
+        to its right (``c = map_size // 2``); it is occupied (1) when a wall or obstacle
+        comes closer than half a cell to its centre, or the centre lies outside the world.
+        """
+        x, y = self._body.position
+        th = self._body.angle
+        cs, sn = math.cos(th), math.sin(th)
+        px = x + self._ahead * cs + self._right * sn
+        py = y + self._ahead * sn - self._right * cs
+        half = 0.5 * self.map_resolution
+        reach = self._window_radius + half  # only what can reach a cell matters
+        w, h = self.world_size
+        d = np.full(px.shape, np.inf)
+        if x < reach:
+            d = np.minimum(d, px)
+        if y < reach:
+            d = np.minimum(d, py)
+        if w - x < reach:
+            d = np.minimum(d, w - px)
+        if h - y < reach:
+            d = np.minimum(d, h - py)
+        for o in self.scenario.obstacles:
+            if o.distance(x, y) < reach:
+                d = np.minimum(d, o.distance(px, py))
+        return (d < half).astype(np.float32)
 
     def _pose_obs(self) -> np.ndarray:
         x, y = self._body.position
         dx, dy = self._goal[0] - x, self._goal[1] - y
+        if self.frame == "robot":
+            th = self._body.angle
+            cs, sn = math.cos(th), math.sin(th)
+            dx, dy = dx * cs + dy * sn, dy * cs - dx * sn
         d = math.hypot(dx, dy)
         if d > 0.0:
             ux = min(1.0, max(-1.0, dx / d))
@@ -536,7 +696,7 @@ class RobotNavEnv(gym.Env):
         pose = self._pose_obs()
         if self.mode is Modes.PoseOnly:
             return pose
-        grid = self.local_map()
+        grid = self.local_map() if self.frame == "world" else self.local_map_robot()
         if self.mode is Modes.PoseAndLocalMapInline:
             return np.concatenate((pose, grid.ravel()))
         return {"pose": pose, "local_map": grid}
@@ -551,56 +711,85 @@ class RobotNavEnv(gym.Env):
             "goal": self._goal,
         }
 
-    def _sample_free(self, n: int = 64) -> np.ndarray:
-        """``(n, 2)`` uniform candidate points with enough clearance (may return fewer)."""
+    def _sample_point(self) -> tuple[float, float] | None:
+        """A uniform point with enough clearance (None after 64 misses)."""
         w, h = self.world_size
         need = ROBOT_RADIUS + CLEARANCE_MARGIN
-        pts = self.np_random.uniform((need, need), (w - need, h - need), size=(n, 2))
-        ok = clearance(self.scenario, pts[:, 0], pts[:, 1]) >= need
-        return pts[ok]
+        uniform = self.np_random.uniform
+        for _ in range(64):
+            x, y = uniform(need, w - need), uniform(need, h - need)
+            if point_clearance(self.scenario, x, y) >= need:
+                return (float(x), float(y))
+        return None
 
-    def _sample_start_goal(self, start, goal):
+    def _sample_start_goal(self, start, goal, check: bool = True):
+        """Sample the missing start and/or goal; with ``check_winnable``, only winnable pairs.
+
+        The start position, heading and goal are drawn uniformly (position and goal in the
+        free space, heading in ``[-pi, pi)``); a heading from which every action sequence
+        collides is redrawn (up to 16 times, then the position too), and so is a goal that
+        is not winnable from the start.
+        """
+        fixed_start, fixed_goal = start, goal
+        far = max(self.min_start_goal_distance, self.goal_radius)
         for _ in range(200):
+            start, goal = fixed_start, fixed_goal
             if start is None:
-                cand = self._sample_free()
-                if len(cand) == 0:
+                p = self._sample_point()
+                if p is None:
                     continue
-                theta = float(self.np_random.uniform(-math.pi, math.pi))
-                start = (float(cand[0, 0]), float(cand[0, 1]), theta)
+                for _ in range(16):
+                    theta = float(self.np_random.uniform(-math.pi, math.pi))
+                    if not check or start_survives(
+                        self.scenario, (p[0], p[1], theta), self.actions
+                    ):
+                        start = (p[0], p[1], theta)
+                        break
+                if start is None:
+                    continue
             if goal is None:
-                cand = self._sample_free()
-                far = np.hypot(cand[:, 0] - start[0], cand[:, 1] - start[1])
-                cand = cand[far >= max(self.min_start_goal_distance, self.goal_radius)]
-                if len(cand) == 0:
+                p = self._sample_point()
+                if p is None or math.hypot(p[0] - start[0], p[1] - start[1]) < far:
                     continue
-                goal = (float(cand[0, 0]), float(cand[0, 1]))
+                goal = p
+            if (
+                check
+                and not winnable(self.scenario, start, goal, self.actions, self.goal_radius)[0]
+            ):
+                continue
             return start, goal
         raise RuntimeError(
-            "could not sample a free start/goal pair; lower min_start_goal_distance "
-            f"(= {self.min_start_goal_distance} m) or remove obstacles"
+            "could not sample a free, winnable start/goal pair; lower min_start_goal_distance "
+            f"(= {self.min_start_goal_distance} m), remove obstacles or change the actions"
         )
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = {} if options is None else dict(options)
-        unknown = set(options) - {"start", "goal", "random"}
+        valid = {"start", "goal", "random", "allow_unwinnable"}
+        unknown = set(options) - valid
         if unknown:
-            raise ValueError(
-                f"unknown reset option(s) {sorted(unknown)}; valid: ['goal', 'random', 'start']"
-            )
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: {sorted(valid)}")
+        allow = _check_bool(options.get("allow_unwinnable", False), "options['allow_unwinnable']")
         start = options.get("start")
         goal = options.get("goal")
         start = None if start is None else self._check_start(start)
         goal = None if goal is None else self._check_goal(goal)
-        if bool(options.get("random", self.random_start_goal)):
-            start, goal = self._sample_start_goal(start, goal)
+        if _check_bool(options.get("random", self.random_start_goal), "options['random']"):
+            check = self.check_winnable and not allow
+            survives = start is None or start_survives(self.scenario, start, self.actions)
+            if check and not survives:
+                self._check_pair(start, goal or (math.inf, math.inf))  # raises, saying why
+            start, goal = self._sample_start_goal(start, goal, check)
+            self._check_pair(start, goal, allow_unwinnable=True)  # checked while sampling
         else:
             start = self.default_start if start is None else start
             goal = self.default_goal if goal is None else goal
-        self._check_pair(start, goal)
+            self._check_pair(start, goal, allow)
         self._goal = goal
         self._set_pose(*start)
+        self._dist = math.hypot(goal[0] - start[0], goal[1] - start[1])
         return self._get_obs(), self._get_info()
 
     def step(self, action):
@@ -614,13 +803,26 @@ class RobotNavEnv(gym.Env):
             ) from None
         body = self._body
         space = self._space
-        h = DT / PHYSICS_SUBSTEPS
+        # A crashed robot stays stuck (and keeps reporting the collision) until reset().
+        if self._collided:
+            substeps = 0
+        elif (
+            space.point_query_nearest(
+                body.position, ROBOT_RADIUS + abs(v) * DT + 0.01, self._static_filter
+            )
+            is None
+        ):
+            # Nothing static within reach of this step: no contact is possible, so one pymunk
+            # step of DT along the whole arc's chord lands on the same exact pose.
+            substeps = 1
+        else:
+            substeps = PHYSICS_SUBSTEPS
+        h = DT / max(substeps, 1)
         half_turn = 0.5 * omega * h
         # Exact unicycle integration: over a sub-step the chord has length
         # v*h*sinc(omega*h/2) and points along the mid-sub-step heading.
         speed = v * (math.sin(half_turn) / half_turn if half_turn != 0.0 else 1.0)
-        # A crashed robot stays stuck (and keeps reporting the collision) until reset().
-        for _ in range(0 if self._collided else PHYSICS_SUBSTEPS):
+        for _ in range(substeps):
             heading = body.angle + half_turn
             body.velocity = (speed * math.cos(heading), speed * math.sin(heading))
             body.angular_velocity = omega
@@ -638,7 +840,11 @@ class RobotNavEnv(gym.Env):
             self._success = True
             reward, terminated = self.goal_reward, True
         else:
-            reward, terminated = -self.distance_scale * dist, False
+            reward = -self.distance_scale * dist - self.time_penalty
+            if self.progress_scale:
+                reward += self.progress_scale * (self._dist - dist)
+            terminated = False
+        self._dist = dist
         return self._get_obs(), float(reward), terminated, False, self._get_info()
 
     # ------------------------------------------------------------------ rendering

@@ -102,10 +102,13 @@ def draw_robot(env, frame: np.ndarray, pose, color=ROBOT, filled: bool = True) -
 
 def draw_local_map(env, frame: np.ndarray) -> None:
     """Shade the occupied cells of the robot's local map and outline the window."""
-    x, y, _ = env.pose
-    grid = env.local_map()
+    x, y, th = env.pose
     n, res = env.map_size, env.map_resolution
     c = n // 2
+    if getattr(env, "frame", "world") == "robot":
+        _draw_robot_frame_map(env, frame, x, y, th, env.local_map_robot(), n, res, c)
+        return
+    grid = env.local_map()
     overlay = frame.copy()
     rows, cols = np.nonzero(grid > 0.5)
     for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
@@ -118,6 +121,26 @@ def draw_local_map(env, frame: np.ndarray) -> None:
     p0 = to_px(env, x - half, y + half)
     p1 = to_px(env, x + half, y - half)
     cv2.rectangle(frame, p0, p1, MAP_WINDOW, 1, cv2.LINE_AA, _SHIFT)
+
+
+def _draw_robot_frame_map(env, frame, x, y, th, grid, n, res, c) -> None:
+    cs, sn = math.cos(th), math.sin(th)
+
+    def corner(ahead, right):
+        return to_px(env, x + ahead * cs + right * sn, y + ahead * sn - right * cs)
+
+    overlay = frame.copy()
+    h = 0.5 * res
+    for i, j in zip(*np.nonzero(grid > 0.5), strict=True):
+        a, r = (c - i) * res, (j - c) * res
+        pts = [corner(a + da, r + dr) for da, dr in ((h, -h), (h, h), (-h, h), (-h, -h))]
+        cv2.fillPoly(overlay, [np.array(pts, dtype=np.int32)], MAP_OCCUPIED, cv2.LINE_8, _SHIFT)
+    cv2.addWeighted(overlay, 0.45, frame, 0.55, 0.0, dst=frame)
+    half = (c + 0.5) * res
+    box = [
+        corner(da, dr) for da, dr in ((half, -half), (half, half), (-half, half), (-half, -half))
+    ]
+    cv2.polylines(frame, [np.array(box, dtype=np.int32)], True, MAP_WINDOW, 1, cv2.LINE_AA, _SHIFT)
 
 
 def draw_trajectory(env, frame, poses, color, thickness, goal, show_robot) -> np.ndarray:

@@ -121,8 +121,12 @@ def test_hitting_wall_terminates_with_collision_reward():
 
 def test_hitting_obstacle_terminates():
     env = RobotNavEnv(scenario="obstacles")
-    # central box spans x in [4, 6]; start 1 m left of it facing +x
-    env.reset(options={"start": (3.0, 5.5, 0.0), "goal": FAR_GOAL})
+    # central box spans x in [4, 6]; start 1 m left of it facing +x: the brief's forward-only
+    # arcs cannot avoid it (no free turning circle), so the pair must be allowed explicitly
+    opts = {"start": (3.0, 5.5, 0.0), "goal": FAR_GOAL}
+    with pytest.raises(ValueError, match="not winnable"):
+        env.reset(options=opts)
+    env.reset(options={**opts, "allow_unwinnable": True})
     steps = 0
     term = False
     while not term and steps < 20:
@@ -275,7 +279,8 @@ def test_check_env(mode):
 
 
 def test_registered_env_truncates_at_time_limit():
-    env = gym.make("RobotNav-v0", actions=[(0.0, 1.0)])  # spin in place forever
+    # spin in place forever (never reaches the goal, so the winnability check is off)
+    env = gym.make("RobotNav-v0", actions=[(0.0, 1.0)], check_winnable=False)
     assert env.spec.max_episode_steps == robotnav_env.MAX_EPISODE_STEPS == 500
     env.reset(seed=0)
     steps, term, trunc = 0, False, False
