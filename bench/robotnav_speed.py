@@ -3,7 +3,7 @@
 Prints one JSON object per (mode, scenario), with the goal it is held to (PoseOnly >= 20k
 steps/s, with a local map >= 10k) and whether it is met:
 
-    python bench/robotnav_speed.py --steps 20000 [--actions rotate]
+    python bench/robotnav_speed.py --steps 20000 [--actions rotate] [--frame robot]
 
 Resets sample random winnable start/goal pairs, so their cost is included.
 """
@@ -26,8 +26,12 @@ GOALS = {"PoseOnly": 20_000, "PoseAndLocalMapInline": 10_000, "PoseAndLocalMap2D
 """Steps per second each mode must reach on one core."""
 
 
-def measure(mode: str, scenario: str, steps: int, seed: int, actions: str = "default") -> dict:
+def measure(
+    mode: str, scenario: str, steps: int, seed: int, actions: str = "default", frame="world"
+) -> dict:
     kwargs = {} if actions == "default" else {"actions": actions}
+    if frame != "world":
+        kwargs["frame"] = frame
     env = gym.make(
         robotnav_env.ENV_ID, mode=mode, scenario=scenario, random_start_goal=True, **kwargs
     )
@@ -52,8 +56,7 @@ def measure(mode: str, scenario: str, steps: int, seed: int, actions: str = "def
         "seconds": round(elapsed, 4),
         "steps_per_s": round(rate, 1),
     }
-    if actions != "default":
-        out["actions"] = actions
+    out.update(kwargs)
     if mode in GOALS:
         out["goal_steps_per_s"] = GOALS[mode]
         out["meets_goal"] = rate >= GOALS[mode]
@@ -67,10 +70,11 @@ def main(argv=None) -> int:
     parser.add_argument("--modes", nargs="+", default=["PoseOnly", "PoseAndLocalMapInline"])
     parser.add_argument("--scenarios", nargs="+", default=["empty", "obstacles"])
     parser.add_argument("--actions", default="default", help="'default', 'rotate'")
+    parser.add_argument("--frame", default="world", help="'world' (default) or 'robot'")
     args = parser.parse_args(argv)
     for mode in args.modes:
         for scenario in args.scenarios:
-            res = measure(mode, scenario, args.steps, args.seed, args.actions)
+            res = measure(mode, scenario, args.steps, args.seed, args.actions, args.frame)
             print(json.dumps(res), flush=True)
     return 0
 

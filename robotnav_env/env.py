@@ -13,7 +13,13 @@ import pymunk
 from gymnasium import spaces
 
 from .scenarios import Scenario, clearance, get_scenario
-from .winnable import point_clearance, start_survives, winnable
+from .winnable import (
+    point_clearance,
+    point_clearance_to,
+    same_component,
+    start_survives,
+    winnable,
+)
 
 __all__ = [
     "ACTION_SETS",
@@ -662,19 +668,17 @@ class RobotNavEnv(gym.Env):
         half = 0.5 * self.map_resolution
         reach = self._window_radius + half  # only what can reach a cell matters
         w, h = self.world_size
-        d = np.full(px.shape, np.inf)
-        if x < reach:
-            d = np.minimum(d, px)
-        if y < reach:
-            d = np.minimum(d, py)
-        if w - x < reach:
-            d = np.minimum(d, w - px)
-        if h - y < reach:
-            d = np.minimum(d, h - py)
+        # occupied: outside the world, or a wall / obstacle within half a cell of the centre
+        occ = (px < half) | (py < half) | (px > w - half) | (py > h - half)
         for o in self.scenario.obstacles:
-            if o.distance(x, y) < reach:
-                d = np.minimum(d, o.distance(px, py))
-        return (d < half).astype(np.float32)
+            if point_clearance_to(o, x, y) < reach:
+                if hasattr(o, "radius"):
+                    occ |= (px - o.cx) ** 2 + (py - o.cy) ** 2 < (o.radius + half) ** 2
+                else:
+                    dx = np.maximum(np.abs(px - o.cx) - 0.5 * o.width, 0.0)
+                    dy = np.maximum(np.abs(py - o.cy) - 0.5 * o.height, 0.0)
+                    occ |= dx * dx + dy * dy < half * half
+        return occ.astype(np.float32)
 
     def _pose_obs(self) -> np.ndarray:
         x, y = self._body.position
@@ -752,11 +756,8 @@ class RobotNavEnv(gym.Env):
                 if p is None or math.hypot(p[0] - start[0], p[1] - start[1]) < far:
                     continue
                 goal = p
-            if (
-                check
-                and not winnable(self.scenario, start, goal, self.actions, self.goal_radius)[0]
-            ):
-                continue
+            if check and not same_component(self.scenario, start, goal):
+                continue  # (the start's survival was checked when it was drawn or given)
             return start, goal
         raise RuntimeError(
             "could not sample a free, winnable start/goal pair; lower min_start_goal_distance "

@@ -73,6 +73,15 @@ def point_clearance(scenario: Scenario, x: float, y: float) -> float:
     return d
 
 
+def point_clearance_to(obstacle, x: float, y: float) -> float:
+    """Distance (m) from the point ``(x, y)`` to one obstacle (0 inside), plain Python."""
+    if hasattr(obstacle, "radius"):
+        return max(math.hypot(x - obstacle.cx, y - obstacle.cy) - obstacle.radius, 0.0)
+    ex = abs(x - obstacle.cx) - 0.5 * obstacle.width
+    ey = abs(y - obstacle.cy) - 0.5 * obstacle.height
+    return math.hypot(max(ex, 0.0), max(ey, 0.0))
+
+
 def can_rotate(actions) -> bool:
     """True if some action turns on the spot and some action translates."""
     rot = any(v == 0.0 and w != 0.0 for v, w in actions)
@@ -80,13 +89,20 @@ def can_rotate(actions) -> bool:
 
 
 def _segment_clear(scenario, x, y, th, length, need) -> bool:
-    n = max(1, int(math.ceil(abs(length) / 0.04)))
+    """True if every point of the segment keeps clearance >= ``need`` (sampled at least every
+    4 cm, and further apart where the clearance itself proves the gap free)."""
     c, s = math.cos(th), math.sin(th)
-    for i in range(1, n + 1):
-        t = length * i / n
-        if point_clearance(scenario, x + t * c, y + t * s) < need:
+    total = abs(length)
+    sign = 1.0 if length >= 0 else -1.0
+    t = 0.0
+    while True:
+        t = min(t, total)
+        clr = point_clearance(scenario, x + sign * t * c, y + sign * t * s)
+        if clr < need:
             return False
-    return True
+        if t >= total:
+            return True
+        t += max(clr - need, 0.04)
 
 
 def start_survives(scenario: Scenario, start, actions, margin: float = WIN_MARGIN) -> bool:
