@@ -218,6 +218,20 @@ def cmd_plot(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_campaign(a: argparse.Namespace) -> int:
+    from .campaign import parse_spec, run_campaign, summary
+
+    campaign = parse_spec(a.spec, results=a.results)
+    if a.status:
+        print(summary(campaign))
+        return 0
+    _set_threads(a.threads)
+    _sigterm_as_interrupt()
+    only = [x for item in a.only for x in item.split(",")] if a.only else None
+    return run_campaign(campaign, only=only, jobs=a.jobs, progress=a.progress,
+                        log=lambda m: print(m, flush=True))  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m dqnlib", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -282,6 +296,21 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--x", default="frames", choices=["frames", "steps", "episode"])
     pl.add_argument("--goal", type=float, default=200.0, help="goal line (default 200)")
     pl.set_defaults(func=cmd_plot)
+
+    c = sub.add_parser(
+        "campaign",
+        help="train, validate and evaluate every run of a spec file (rerun to continue it)",
+    )
+    c.add_argument("spec", help="the campaign's .toml or .json spec, e.g. experiments/part1.toml")
+    c.add_argument("--status", action="store_true", help="print the table of runs and exit")
+    c.add_argument("--only", action="append", help="run only these runs (names, comma-separated)")
+    c.add_argument("--jobs", type=positive_int, default=1,
+                   help="runs at a time, each in its own process (default 1: one training "
+                   "already uses both cores of a 2-core machine)")  # fmt: skip
+    c.add_argument("--results", default="results", help="root of the results tree")
+    c.add_argument("--threads", type=positive_int, default=1, help="torch threads per run")
+    c.add_argument("--progress", action="store_true", help="tqdm bar per run")
+    c.set_defaults(func=cmd_campaign)
     return p
 
 

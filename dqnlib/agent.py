@@ -93,31 +93,44 @@ class DQNAgent:
         c = self.config
         return build_qnet(self.obs_shape, self.n_actions, c.conv, c.hidden, c.dueling)
 
+    def _autocast(self):
+        """bfloat16 autocast when the config asks for it (conv nets; a no-op context else)."""
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
+
     def epsilon(self, step: int) -> float:
         """The exploration rate of the config's schedule at agent step ``step``."""
         c = self.config
         return linear_epsilon(step, c.eps_start, c.eps_end, c.eps_decay_steps)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q(s, .) of the online net for one observation."""
         x = torch.as_tensor(np.asarray(obs), device=self.device).unsqueeze(0)
-        return self.online(x)[0].float().cpu().numpy()
+        with self._autocast():
+            return self.online(x)[0].float().cpu().numpy()
 
     def act(self, obs: np.ndarray, epsilon: float) -> int:
         """Epsilon-greedy action (eq. 1 with probability 1 - epsilon)."""
         if self.rng.random() < epsilon:
             return int(self.rng.integers(self.n_actions))
-        return int(np.argmax(self.q_values(obs)))
+        with torch.inference_mode(), self._autocast():  # one host copy: the action index
+            x = torch.as_tensor(np.asarray(obs), device=self.device).unsqueeze(0)
+            return int(self.online(x)[0].argmax())
 
     def update(self, batch) -> float:
         """One gradient step on a replay batch; returns the loss value."""
         c = self.config
-        q = self.online(batch.obs).gather(1, batch.actions.view(-1, 1)).squeeze(1)  # Q(s,a;theta)
+        with self._autocast():
+            q = self.online(batch.obs).gather(1, batch.actions.view(-1, 1)).squeeze(1)  # Q(s,a)
+            with torch.no_grad():  # a separate pass: fusing it with the grad pass was slower
+                next_q_target = self.target(batch.next_obs)
+                next_q_online = self.online(batch.next_obs) if c.double else None
+        q = q.float()
         with torch.no_grad():
-            next_q_target = self.target(batch.next_obs)
-            next_q_online = self.online(batch.next_obs) if c.double else None
-            y = td_target(batch.rewards, batch.terminated, next_q_target, c.gamma, next_q_online)
+            next_q_online = next_q_online.float() if next_q_online is not None else None
+            y = td_target(
+                batch.rewards, batch.terminated, next_q_target.float(), c.gamma, next_q_online
+            )
         loss = F.smooth_l1_loss(q, y) if c.loss == "huber" else F.mse_loss(q, y)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

@@ -21,6 +21,8 @@ LOSSES = ("huber", "mse")
 
 # (out_channels, kernel, stride) per conv layer: the Nature-DQN trunk (Mnih et al., 2015).
 NATURE_CONV: tuple[tuple[int, int, int], ...] = ((32, 8, 4), (64, 4, 2), (64, 3, 1))
+# A two-layer trunk sized for a CPU learner (Mnih et al., 2013's NIPS net): ~2.5x cheaper.
+SMALL_CONV: tuple[tuple[int, int, int], ...] = ((16, 8, 4), (32, 4, 2))
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,9 @@ class DQNConfig:
     """Conv trunk for image observations: (out_channels, kernel, stride) per layer."""
     hidden: tuple[int, ...] = (512,)
     """Hidden layer sizes of the MLP head (images) or of the whole MLP (vectors)."""
+    bf16: bool = False
+    """Run the conv net's forward and backward passes under bfloat16 autocast on CPUs that
+    have bf16 units (weights, optimizer state and the TD target stay float32)."""
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
     """Free-form notes saved with the run (not used by the agent)."""
 
@@ -84,7 +89,7 @@ class DQNConfig:
         def is_real(v: Any) -> bool:
             return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
-        for name in ("double", "dueling"):
+        for name in ("double", "dueling", "bf16"):
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise ValueError(f"{name}={v!r} is not allowed: must be a boolean (true or false)")

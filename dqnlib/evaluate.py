@@ -80,3 +80,81 @@ def evaluate(
         "mean": float(np.mean(returns)) if returns else float("nan"),
         "std": float(np.std(returns)) if returns else float("nan"),
     }
+
+
+VALIDATION_SEED_BASE = 2 * 10**9
+"""Validation seeds (choosing the policy during training) start here: disjoint from training
+seeds (below 10**9 for seeds < 10_000) and from the test seeds at ``EVAL_SEED_BASE``."""
+
+
+def validation_seeds(n: int) -> list[int]:
+    """The ``n`` fixed validation seeds.
+
+    >>> validation_seeds(2)
+    [2000000000, 2000000001]
+    """
+    return [VALIDATION_SEED_BASE + i for i in range(n)]
+
+
+class Validation:
+    """Greedy episodes on fixed validation seeds every ``every`` agent steps, during training.
+
+    Besides the returns it logs what shows over- or underestimation (van Hasselt et al., 2016):
+    the online net's max_a Q(s0, a) at each episode start against the discounted return that the
+    greedy policy then obtained from s0 (rewards per decision, discounted by ``gamma``), and the
+    mean of max_a Q(s, a) over all visited states.
+
+    Args:
+        env_fn: builds the validation env (kept for all validations).
+        seeds: one greedy episode per seed each time (see :func:`validation_seeds`).
+        every: agent steps between validations (run at the next episode end).
+        gamma: the discount of the discounted return (the agent's gamma).
+    """
+
+    FIELDS = ("steps", "frames", "mean", "min", "max", "q_start", "g_start", "mean_max_q",
+              "wall_time")  # fmt: skip
+
+    def __init__(self, env_fn: Callable[[], gym.Env], seeds: Sequence[int], every: int,
+                 gamma: float):  # fmt: skip
+        if not (isinstance(every, int) and every >= 1):
+            raise ValueError(f"validation every={every!r} must be an integer >= 1")
+        if not seeds:
+            raise ValueError("validation needs at least one seed")
+        self.env_fn, self.seeds, self.every, self.gamma = env_fn, list(seeds), every, gamma
+        self._env: gym.Env | None = None
+
+    def __call__(self, q_values: Callable[[Any], np.ndarray]) -> dict[str, Any]:
+        """Play the validation episodes greedily with ``q_values(obs) -> Q(s, .)``."""
+        if self._env is None:
+            self._env = self.env_fn()
+        env = self._env
+        returns, q_start, g_start, max_q = [], [], [], []
+        for seed in self.seeds:
+            obs, _ = env.reset(seed=int(seed))
+            total, disc, k, done = 0.0, 0.0, 0, False
+            while not done:
+                q = q_values(obs)
+                if k == 0:
+                    q_start.append(float(np.max(q)))
+                max_q.append(float(np.max(q)))
+                obs, reward, terminated, truncated, _ = env.step(int(np.argmax(q)))
+                total += float(reward)
+                disc += self.gamma**k * float(reward)
+                k += 1
+                done = terminated or truncated
+            returns.append(total)
+            g_start.append(disc)
+        return {
+            "returns": returns,
+            "mean": float(np.mean(returns)),
+            "min": float(np.min(returns)),
+            "max": float(np.max(returns)),
+            "q_start": float(np.mean(q_start)),
+            "g_start": float(np.mean(g_start)),
+            "mean_max_q": float(np.mean(max_q)),
+        }
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+            self._env = None

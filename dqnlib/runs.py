@@ -210,6 +210,35 @@ def append_episodes(path: str | os.PathLike, rows: Iterable[dict[str, Any]]) -> 
         os.fsync(f.fileno())
 
 
+def append_rows(path: str | os.PathLike, rows: Iterable[dict[str, Any]], fields) -> None:
+    """Append rows to a CSV log with the given columns (header on creation), flushed."""
+    path = Path(path)
+    new = not path.exists() or path.stat().st_size == 0
+    with open(path, "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(fields))
+        if new:
+            w.writeheader()
+        for row in rows:
+            w.writerow({k: row.get(k, "") for k in fields})
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def truncate_rows(path: str | os.PathLike, keep) -> None:
+    """Keep the rows of a CSV log for which ``keep(row)`` is true (resume redoes the rest)."""
+    path = Path(path)
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        fields, rows = reader.fieldnames or [], list(reader)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields, lineterminator="\r\n")
+    w.writeheader()
+    w.writerows(r for r in rows if keep(r))
+    atomic_write_text(path, buf.getvalue())
+
+
 def read_episodes(path: str | os.PathLike) -> list[dict[str, float]]:
     """Rows of an ``episodes.csv`` (or of ``<run_dir>/episodes.csv``) as dicts of numbers."""
     path = Path(path)
@@ -497,6 +526,25 @@ def unlock_run_dir(fd: int | None) -> None:
         os.close(fd)
 
 
+def run_dir_is_locked(run_dir: str | os.PathLike) -> bool:
+    """Whether another process holds ``run_dir``'s lock now (a training is running there)."""
+    path = Path(run_dir) / LOCK_NAME
+    if not path.exists():
+        return False
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover
+        return False
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # closing drops the shared lock we may have taken
+    return False
+
+
 def _is_trainer_temp(name: str) -> bool:
     """A temp file of :func:`atomic_write_bytes` for one of the trainer's files."""
     if not (name.startswith(".") and name.endswith(".tmp")):
@@ -631,6 +679,7 @@ class TrainingRun:
         save_replay: bool,
         log,
         overwrite: bool = False,
+        validation=None,
     ):
         import time
 
@@ -643,6 +692,9 @@ class TrainingRun:
         self.step = self.frames = self.episode = 0
         self.wall_offset = 0.0
         self.best_mean, self.best_weights = -np.inf, None
+        # Validation (dqnlib.evaluate.Validation): picks the policy "best" when given.
+        self.validation = validation
+        self.best_val, self.best_val_weights, self.last_val = -np.inf, None, 0
         self.episodes: list[dict[str, float]] = []
         self.stop_reason = "budget"
         self.mid_episode = False  # replay's last transition neither terminated nor truncated
@@ -700,6 +752,7 @@ class TrainingRun:
         if resume:
             truncate_episodes(run_dir / "episodes.csv", self.episode)
             self.episodes = read_episodes(run_dir) if self.episode else []
+            truncate_rows(run_dir / "validation.csv", lambda r: int(r["steps"]) <= self.step)
         self._remove_replays(keep=keep_replay)
         save_json(run_dir / "config.json", meta)
 
@@ -767,6 +820,9 @@ class TrainingRun:
         self.wall_offset = ck["wall_time"]
         self.best_mean = ck["best_mean"]
         self.best_weights = ck.get("best_weights")
+        self.best_val = ck.get("best_val", -np.inf)
+        self.best_val_weights = ck.get("best_val_weights")
+        self.last_val = ck.get("last_val", 0)
         where = f"resumed at step {self.step}, episode {self.episode}"
         if replay_state is not None:
             self.log(f"{where}; replay restored ({len(self.replay)})")
@@ -819,6 +875,9 @@ class TrainingRun:
                 "wall_time": self.wall_time(),
                 "best_mean": self.best_mean,
                 "best_weights": self.best_weights,
+                "best_val": self.best_val,
+                "best_val_weights": self.best_val_weights,
+                "last_val": self.last_val,
                 "rng": rng_states(),
                 "replay_saved": with_replay,
                 "replay_file": replay_file,
@@ -832,8 +891,31 @@ class TrainingRun:
             self.obs_shape,
             agent.n_actions,
             self.config,
-            {"final": final, "best": self.best_weights or final},
+            self.policies(final),
         )
+
+    def policies(self, final: dict) -> dict[str, dict]:
+        """model.pt's policies: 'final'; 'best', chosen by validation where it ran (else by the
+        rolling training mean); 'best_train', by the rolling training mean."""
+        best_train = self.best_weights or final
+        if self.validation is None:
+            return {"final": final, "best": best_train}
+        return {"final": final, "best": self.best_val_weights or final, "best_train": best_train}
+
+    def validate(self) -> dict[str, Any]:
+        """Run the validation episodes now, log them to validation.csv, keep the best."""
+        res = self.validation(self.agent.q_values)
+        self.last_val = self.step
+        row = {"steps": self.step, "frames": self.frames, "wall_time": round(self.wall_time(), 3)}
+        row |= {k: res[k] for k in ("mean", "min", "max", "q_start", "g_start", "mean_max_q")}
+        if self.run_dir is not None:
+            append_rows(self.run_dir / "validation.csv", [row], self.validation.FIELDS)
+        if res["mean"] > self.best_val:
+            self.best_val, self.best_val_weights = res["mean"], half_state(self.agent.online)
+        self.log(
+            f"validation at step {self.step}: mean {res['mean']:.1f} (best {self.best_val:.1f})"
+        )
+        return row
 
     # ------------------------------------------------------------------ the loop's calls
     def _new_episode(self) -> None:
@@ -911,6 +993,8 @@ class TrainingRun:
         full = len(recent) == self.window
         if full and self.mean > self.best_mean:
             self.best_mean, self.best_weights = self.mean, half_state(self.agent.online)
+        if self.validation is not None and self.step - self.last_val >= self.validation.every:
+            self.validate()
         if self.step - self.last_ckpt >= self.checkpoint_every:
             self.checkpoint(self.save_replay)
             self.last_ckpt = self.step
@@ -923,6 +1007,19 @@ class TrainingRun:
             self.stop_reason = f"max_episodes ({self.max_episodes})"
             return None
         return row
+
+    def _mark_completion(self) -> None:
+        """config.json says whether the run reached its budget, and if not, why."""
+        if self.run_dir is None:
+            return
+        path = self.run_dir / "config.json"
+        meta = load_json(path)
+        done = self.step >= meta.get("total_steps", self.total_steps)
+        meta["completed"] = bool(done)
+        meta["stop_reason"] = self.stop_reason
+        meta["steps_done"] = self.step
+        meta["frames_done"] = self.frames
+        save_json(path, meta)
 
     def interrupted(self) -> None:
         self.stop_reason = "interrupted"
@@ -949,7 +1046,12 @@ class TrainingRun:
                 "refills it)"
             )
         try:
+            if self.validation is not None and self.stop_reason != "interrupted":
+                if self.step > self.last_val:
+                    self.validate()  # the final policy is a candidate too
+                self.validation.close()
             self.checkpoint(with_replay)
+            self._mark_completion()
         finally:
             self.close()  # the run is over: the dir is free for the next trainer
         if self.stop_reason != "budget":

@@ -81,6 +81,7 @@ def train(
     progress: bool = True,
     device: torch.device | str | None = None,
     overlap: bool | None = None,
+    validation=None,
     log=print,
 ) -> TrainResult:
     """Train a DQN-family agent on ``env`` for ``total_steps`` agent steps.
@@ -107,6 +108,9 @@ def train(
         overlap: step the env in a worker process while the update runs (``step_async`` ->
             update -> ``step_wait``). None: on for image observations (where a step costs more
             than the pipe), off for vectors. The results are the same either way.
+        validation: a :class:`dqnlib.evaluate.Validation`: greedy episodes on fixed validation
+            seeds every ``validation.every`` steps (at the next episode end, and at the end),
+            logged to validation.csv; model.pt's 'best' is then the best validated policy.
         log: where messages go (e.g. ``print`` or ``logging.info``).
     """
     if not isinstance(env.action_space, gym.spaces.Discrete):
@@ -123,7 +127,7 @@ def train(
         env_config=env_config,
         obs_shape=obs_shape, n_actions=int(env.action_space.n), window=window, stop_at=stop_at,
         max_episodes=max_episodes, checkpoint_every=checkpoint_every, save_replay=save_replay,
-        log=log,
+        log=log, validation=validation,
     )  # fmt: skip
     if overlap is None:  # worth a process only where a step costs more than the pipe
         overlap = len(obs_shape) >= 2 and env.observation_space.dtype == np.uint8

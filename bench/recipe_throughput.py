@@ -1,0 +1,140 @@
+"""End-to-end training throughput of dqnlib's own recipes, with the split of the time.
+
+Runs ``dqnlib.train.train`` on ``make_carracing`` (render skip on, the default) for each named
+variant, alternating the variants round by round (A B C A B C ...) so that background load hits
+all alike, each in a fresh subprocess. Reports env frames/s, agent steps/s and where the wall
+time went: ``act`` (the greedy forward passes), ``update`` (the gradient steps), ``env wait``
+(time blocked on the env: all of the env with overlap off, only what the update did not hide
+with overlap on) and ``other`` (replay, wrappers, logging, Python).
+
+    python bench/recipe_throughput.py --steps 20000 --rounds 1 \
+        --variants small_overlap,small_inproc,nature_overlap --out bench/results/recipe.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench.env_speed import cpu_model  # noqa: E402
+
+SMALL = [[16, 8, 4], [32, 4, 2]]
+NATURE = [[32, 8, 4], [64, 4, 2], [64, 3, 1]]
+BASE = {  # the campaign's learner settings (method flags per variant)
+    "buffer_size": 100_000,
+    "learning_starts": 1_000,
+    "batch_size": 32,
+    "train_every": 4,
+    "target_update": 2_500,
+    "lr": 2.5e-4,
+    "eps_decay_steps": 50_000,
+    "double": True,
+    "dueling": True,
+}
+VARIANTS = {
+    "small_overlap": ({"conv": SMALL, "hidden": [256]}, True),
+    "small_inproc": ({"conv": SMALL, "hidden": [256]}, False),
+    "small_bf16_overlap": ({"conv": SMALL, "hidden": [256], "bf16": True}, True),
+    "nature_overlap": ({"conv": NATURE, "hidden": [512]}, True),
+    "nature_inproc": ({"conv": NATURE, "hidden": [512]}, False),
+    "nature_bf16_overlap": ({"conv": NATURE, "hidden": [512], "bf16": True}, True),
+}
+ENV = {"continuous": True, "action_set": "basic5", "early_stop_patience": 25}
+
+
+def child(variant: str, steps: int, threads: int) -> dict:
+    import torch
+
+    from dqnlib.agent import DQNAgent
+    from dqnlib.carracing import make_carracing
+    from dqnlib.config import DQNConfig
+    from dqnlib.train import train
+    from dqnlib.worker import EnvWorker, InProcessEnv
+
+    torch.set_num_threads(threads)
+    overrides, overlap = VARIANTS[variant]
+    cfg = DQNConfig(**{**BASE, **overrides})
+    spent = {"act": 0.0, "update": 0.0, "env wait": 0.0}
+
+    def timed(cls, name, key):
+        f = getattr(cls, name)
+
+        def wrapper(*a, **k):
+            t = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                spent[key] += time.perf_counter() - t
+
+        setattr(cls, name, wrapper)
+
+    timed(DQNAgent, "act", "act")
+    timed(DQNAgent, "update", "update")
+    timed(EnvWorker, "step_wait", "env wait")
+    timed(InProcessEnv, "step_wait", "env wait")
+    t0 = time.perf_counter()
+    res = train(make_carracing(**ENV), cfg, steps, None, progress=False, overlap=overlap,
+                log=lambda m: None)  # fmt: skip
+    wall = time.perf_counter() - t0
+    split = {k: round(v / wall, 3) for k, v in spent.items()}
+    split["other"] = round(1 - sum(split.values()), 3)
+    return {
+        "variant": variant,
+        "overlap": overlap,
+        "config": overrides,
+        "threads": threads,
+        "steps": res.steps,
+        "frames": res.frames,
+        "seconds": round(wall, 2),
+        "frames_per_s": round(res.frames / wall, 1),
+        "steps_per_s": round(res.steps / wall, 1),
+        "share_of_wall_time": split,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=20_000, help="agent steps per measurement")
+    p.add_argument("--rounds", type=int, default=1)
+    p.add_argument("--threads", type=int, default=1, help="torch threads of the learner")
+    p.add_argument("--variants", default="small_overlap,small_inproc,nature_overlap")
+    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.child:
+        print(json.dumps(child(a.child, a.steps, a.threads)), flush=True)
+        return 0
+    names = a.variants.split(",")
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        p.error(f"unknown variants {unknown}; valid: {list(VARIANTS)}")
+    records = [{"cpu": cpu_model(), "args": vars(a) | {"out": str(a.out)}}]
+    print(json.dumps(records[0]), flush=True)
+    for r in range(a.rounds):
+        for n in names:
+            cmd = [sys.executable, __file__, "--child", n, "--steps", str(a.steps)]
+            out = subprocess.run(cmd + ["--threads", str(a.threads)], capture_output=True,
+                                 text=True, check=True).stdout  # fmt: skip
+            rec = json.loads(out.strip().splitlines()[-1]) | {"round": r}
+            records.append(rec)
+            print(json.dumps(rec), flush=True)
+    fps = {n: statistics.median([x["frames_per_s"] for x in records[1:] if x["variant"] == n])
+           for n in names}  # fmt: skip
+    summary = {"summary": "median env frames/s", "cpu": records[0]["cpu"], "frames_per_s": fps}
+    records.append(summary)
+    print(json.dumps(summary), flush=True)
+    if a.out:
+        a.out.write_text(json.dumps(records, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""The campaign runner: a spec, idempotent reruns, resume of a run cut off half-way."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from dqnlib.campaign import parse_spec, run_campaign, run_state, summary, train_run
+from dqnlib.runs import load_json
+
+SPEC = """
+name = "tiny"
+env = "CartPole-v1"
+steps = 300
+methods = ["dqn", "double"]
+seeds = [4]
+checkpoint_every = 100
+[dqn]
+hidden = [16]
+buffer_size = 2000
+learning_starts = 64
+batch_size = 16
+eps_decay_steps = 200
+target_update = 50
+[modes.plain]
+[validation]
+every = 100
+tracks = 2
+[test]
+per_kind = [3]
+"""
+
+
+def write(tmp_path, text=SPEC, name="spec.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def quiet(_m):
+    pass
+
+
+def test_spec_errors_name_the_value(tmp_path):
+    with pytest.raises(ValueError, match="unknown method 'ddqn'; valid"):
+        parse_spec(write(tmp_path, SPEC.replace('"double"]', '"ddqn"]')))
+    with pytest.raises(ValueError, match=r"unknown keys \['stepz'\]"):
+        parse_spec(write(tmp_path, SPEC.replace("steps = 300", "stepz = 300")))
+    with pytest.raises(ValueError, match="gamma=1.5 is out of range"):
+        parse_spec(write(tmp_path, SPEC.replace("[dqn]\n", "[dqn]\ngamma = 1.5\n")))
+    with pytest.raises(ValueError, match="seeds=.*non-empty list of integers"):
+        parse_spec(write(tmp_path, SPEC.replace("seeds = [4]", "seeds = []")))
+    with pytest.raises(ValueError, match="not valid TOML"):
+        parse_spec(write(tmp_path, SPEC + "\n[[["))
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        parse_spec(tmp_path / "nope.toml")
+
+
+def test_runs_are_named_by_settings_seed_by_seed(tmp_path):
+    text = SPEC.replace("seeds = [4]", "seeds = [4, 5]") + (
+        '[[extra]]\nname = "long"\nmethods = ["dqn"]\nsteps = 400\n'
+    )
+    c = parse_spec(write(tmp_path, text), results=tmp_path / "results")
+    names = [r.name for r in c.runs]
+    assert names == [
+        "dqn-plain-s4", "double-plain-s4", "dqn-plain-s5", "double-plain-s5",
+        "long-dqn-plain-s4", "long-dqn-plain-s5",
+    ]  # fmt: skip
+    assert c.root == tmp_path / "results" / "CartPole-v1" / "tiny"
+    assert c.runs[-1].steps == 400 and c.runs[-1].dqn["seed"] == 5
+
+
+def test_campaign_runs_once_resumes_and_skips(tmp_path):
+    c = parse_spec(write(tmp_path), results=tmp_path / "results")
+    first = c.runs[0]
+    # A run cut off half-way: train 150 of its 300 steps, as a killed session would leave it.
+    half = type(first)(**{**first.__dict__, "steps": 150})
+    train_run(c, half, log=quiet)
+    meta = load_json(c.root / first.name / "config.json")
+    assert meta["completed"] is True and meta["steps_done"] == 150  # complete for 150
+    # The campaign (budget 300) resumes it: config.json's budget is now 300.
+    assert run_state(c, first) == ("resume", "stopped at step 150 (budget)")
+    assert run_campaign(c, log=quiet) == 0
+    for r in c.runs:
+        d = c.root / r.name
+        meta = load_json(d / "config.json")
+        assert meta["completed"] and meta["steps_done"] == 300 and meta["total_steps"] == 300
+        ev = json.loads((d / "eval_6.json").read_text())
+        assert len(ev["returns"]) == 6 and ev["chosen_by"] == "validation" and ev["completed"]
+        with open(d / "validation.csv") as f:
+            val = list(csv.DictReader(f))
+        assert [int(v["steps"]) for v in val][-1] == 300
+        assert all(float(v["q_start"]) == float(v["q_start"]) for v in val)  # logged, finite
+        assert run_state(c, r) == ("done", "300 steps")
+    stamp = (c.root / first.name / "episodes.csv").stat().st_mtime_ns
+    assert run_campaign(c, log=quiet) == 0  # nothing left: nothing retrains
+    assert (c.root / first.name / "episodes.csv").stat().st_mtime_ns == stamp
+    assert "done: 2" in summary(c)
