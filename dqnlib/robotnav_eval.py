@@ -331,14 +331,14 @@ def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
 HARD_CASES: dict[str, list[dict[str, Any]]] = {
     "empty": [
         {"name": "goal_behind", "start": (3.0, 5.0, 0.0), "goal": (0.8, 5.0)},
-        {"name": "start_in_corner", "start": (0.4, 0.4, -3 * math.pi / 4), "goal": (6.0, 6.0)},
+        {"name": "start_in_corner", "start": (0.5, 0.5, -3 * math.pi / 4), "goal": (6.0, 6.0)},
         {"name": "goal_across_map", "start": (0.5, 9.5, math.pi / 2), "goal": (9.5, 0.5)},
         {"name": "start_facing_wall", "start": (0.45, 5.0, math.pi), "goal": (9.0, 5.0)},
     ],
     "obstacles": [
         {"name": "goal_behind_obstacle", "start": (3.0, 5.0, 0.0), "goal": (7.0, 5.0)},
         {"name": "goal_behind_wall", "start": (2.5, 8.5, -math.pi / 2), "goal": (2.5, 5.8)},
-        {"name": "start_in_corner", "start": (0.4, 0.4, -3 * math.pi / 4), "goal": (8.5, 8.5)},
+        {"name": "start_in_corner", "start": (0.5, 0.5, -3 * math.pi / 4), "goal": (8.5, 8.5)},
         {"name": "goal_across_map", "start": (0.5, 9.5, math.pi / 2), "goal": (9.5, 0.5)},
         {"name": "start_facing_wall", "start": (0.45, 5.0, math.pi), "goal": (9.0, 5.0)},
         {"name": "start_facing_obstacle", "start": (3.55, 5.0, 0.0), "goal": (8.5, 6.0)},
@@ -347,9 +347,9 @@ HARD_CASES: dict[str, list[dict[str, Any]]] = {
 """Named start/goal pairs per scenario: the brief's "different goal and starting positions".
 
 ``goal_behind_obstacle`` puts the 2 m central box between start and goal, ``goal_behind_wall``
-the 3 m bar at y = 7; ``start_in_corner`` and ``start_facing_wall`` leave 0.15-0.2 m between
-the robot and the walls it faces, ``goal_across_map`` is the longest diagonal, starting off
-the goal direction.
+the 3 m bar at y = 7; ``start_in_corner`` faces the corner with 0.25 m between the robot and
+both walls, ``start_facing_wall`` / ``start_facing_obstacle`` face a wall or the box 0.2 m
+away; ``goal_across_map`` is the longest diagonal, starting off the goal direction.
 """
 
 

@@ -24,6 +24,7 @@ from .winnable import (
 __all__ = [
     "ACTION_SETS",
     "CLEARANCE_MARGIN",
+    "CREEP_ACTIONS",
     "COLLISION_REWARD",
     "DEFAULT_ACTIONS",
     "DISTANCE_SCALE",
@@ -72,9 +73,18 @@ ROTATE_ACTIONS: tuple[tuple[float, float], ...] = DEFAULT_ACTIONS + (
 )
 """The brief's three actions plus turning on the spot both ways (``actions="rotate"``)."""
 
+CREEP_ACTIONS: tuple[tuple[float, float], ...] = DEFAULT_ACTIONS + (
+    (0.25, 2.5),  # 3: creep forward at 0.25 m/s turning left at 2.5 rad/s (radius 0.1 m)
+    (0.25, -2.5),  # 4: the same to the right
+)
+"""The brief's three actions plus slow, tight turns (``actions="creep"``): the robot can turn
+round almost on the spot but never stands still, so alternating left and right is no
+stationary loop."""
+
 ACTION_SETS: dict[str, tuple[tuple[float, float], ...]] = {
     "default": DEFAULT_ACTIONS,
     "rotate": ROTATE_ACTIONS,
+    "creep": CREEP_ACTIONS,
 }
 """Named action sets accepted by ``actions=``."""
 

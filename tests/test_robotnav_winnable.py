@@ -26,7 +26,7 @@ def _replay(env, start, goal, actions) -> dict:
     return info
 
 
-@pytest.mark.parametrize("actions", ["default", "rotate"])
+@pytest.mark.parametrize("actions", ["default", "rotate", "creep"])
 @pytest.mark.parametrize("scenario", ["empty", "obstacles"])
 def test_sampled_pairs_are_winnable_by_independent_search(scenario, actions):
     # A* over the real env's steps (pymunk physics, not the env's own geometric check) finds an
@@ -84,8 +84,9 @@ def test_explicit_unwinnable_pair_raises_and_can_be_allowed():
 
 
 @pytest.mark.parametrize("scenario", ["empty", "obstacles"])
-def test_hard_cases_are_valid_and_winnable_with_rotation(scenario):
-    env = gym.make("RobotNav-v0", scenario=scenario, actions="rotate")
+@pytest.mark.parametrize("actions", ["rotate", "creep"])
+def test_hard_cases_are_valid_and_winnable_with_rotation(scenario, actions):
+    env = gym.make("RobotNav-v0", scenario=scenario, actions=actions)
     for case in HARD_CASES[scenario]:
         env.reset(options={"start": case["start"], "goal": case["goal"]})
         assert search_path(env, case["start"], case["goal"]) is not None, case["name"]
@@ -111,7 +112,7 @@ def test_hard_cases_are_valid_and_winnable_with_rotation(scenario):
         ({"progress_scale": float("nan")}, r"progress_scale must be a finite number"),
         ({"time_penalty": True}, r"time_penalty must be a finite number.*\(bool\)"),
         ({"min_start_goal_distance": -1.0}, r"min_start_goal_distance must be .*>= 0"),
-        ({"actions": "spin"}, r"named sets \['default', 'rotate'\]"),
+        ({"actions": "spin"}, r"named sets \['creep', 'default', 'rotate'\]"),
     ],
 )
 def test_constructor_types_are_strict(kwargs, match):
@@ -244,3 +245,17 @@ def test_check_env_robot_frame(mode):
     assert env.render().shape == (480, 480, 3)
     with pytest.raises(ValueError, match=r"frame must be one of \['world', 'robot'\]"):
         RobotNavEnv(frame="ego")
+
+
+def test_creep_actions_turn_tightly_and_keep_moving():
+    env = RobotNavEnv(actions="creep")
+    assert env.action_space.n == 5
+    env.reset(options={"start": (5.0, 5.0, 0.0), "goal": (9.0, 9.0)})
+    _, _, _, _, info = env.step(3)  # 0.25 m/s, 2.5 rad/s for 0.1 s: arc of radius 0.1 m
+    r, dth = 0.1, 0.25
+    expected = (5.0 + r * math.sin(dth), 5.0 + r * (1 - math.cos(dth)), dth)
+    assert info["pose"] == pytest.approx(expected)
+    # from 0.2 m in front of a wall: the brief's arcs cannot turn away, creeping turns can
+    start, goal = (0.45, 5.0, math.pi), (9.0, 5.0)
+    env.reset(options={"start": start, "goal": goal})
+    assert survives_exhaustive(env, start, depth=10)
