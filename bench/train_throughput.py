@@ -312,7 +312,10 @@ def child(args) -> int:
     sys.path.insert(0, str(ROOT))
     from dqnlib.carracing import make_carracing
 
-    env = make_carracing(fast=args.renderer == "fast", **ENV_KWARGS)
+    # "fast": dqnlib's default env (fast renderer, only observed frames rendered); "stock": the
+    # stock Gymnasium renderer drawing every frame.
+    fast = args.renderer == "fast"
+    env = make_carracing(fast=fast, render_skip=fast, **ENV_KWARGS)
     obs_space = env.observation_space
     assert obs_space.shape == (4, 84, 84) and obs_space.dtype == np.uint8, obs_space
     from dqnlib.fast_carracing import FastCarRacing

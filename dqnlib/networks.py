@@ -115,9 +115,6 @@ class ConvQNet(nn.Module):
             n_features = self.trunk(torch.zeros(1, channels, height, width)).shape[1]
         self.n_features = n_features
         self.head = _head(n_features, n_actions, hidden, dueling)
-        # NHWC is the layout oneDNN's CPU convolutions prefer (no reorder per call); the maths
-        # is the same. Weights are kept channels_last too.
-        self.trunk.to(memory_format=torch.channels_last)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         if obs.dtype == torch.uint8:
@@ -125,7 +122,7 @@ class ConvQNet(nn.Module):
         if obs.dim() == 5:  # (B, S, H, W, 3) -> (B, 3S, H, W)
             b, s, h, w, c = obs.shape
             obs = obs.permute(0, 1, 4, 2, 3).reshape(b, s * c, h, w)
-        obs = obs.contiguous(memory_format=torch.channels_last)
+        # channels_last (NHWC) was tried and measured no faster here (bench/learner_update.py).
         return self.head(self.trunk(obs))
 
 

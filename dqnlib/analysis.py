@@ -1,0 +1,229 @@
+"""Campaign statistics: per method x mode, the mean and IQM of test returns with bootstrap CIs.
+
+Following Agarwal et al. (2021, "Deep RL at the edge of the statistical precipice"): with few
+seeds, report the interquartile mean (IQM) besides the mean, and a stratified bootstrap CI that
+resamples seeds and, within each seed, its test tracks.
+
+>>> iqm([0, 1, 2, 3, 4, 5, 6, 7])
+3.5
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import DQNConfig, method_name
+
+
+def iqm(values: Sequence[float]) -> float:
+    """Interquartile mean: the mean of the middle 50% (the 25%-75% trimmed mean)."""
+    x = np.sort(np.asarray(values, dtype=float).ravel())
+    n = len(x)
+    if n == 0:
+        return float("nan")
+    lo, hi = int(np.floor(0.25 * n)), int(np.ceil(0.75 * n))
+    return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
+
+
+def bootstrap_ci(
+    per_seed: Sequence[Sequence[float]],
+    stat=np.mean,
+    reps: int = 2000,
+    level: float = 0.95,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Two-level bootstrap CI of ``stat`` over all returns: resample seeds, then each chosen
+    seed's tracks. With one seed it is the CI over that seed's tracks only (say n!)."""
+    groups = [np.asarray(g, dtype=float) for g in per_seed if len(g)]
+    if not groups:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    out = np.empty(reps)
+    for i in range(reps):
+        pick = rng.integers(len(groups), size=len(groups))
+        sample = [groups[j][rng.integers(len(groups[j]), size=len(groups[j]))] for j in pick]
+        out[i] = stat(np.concatenate(sample))
+    a = (1 - level) / 2
+    return float(np.quantile(out, a)), float(np.quantile(out, 1 - a))
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def campaign_runs(root: str | Path) -> list[dict[str, Any]]:
+    """Every run dir under a campaign root with its config, state and test evaluations."""
+    root = Path(root)
+    runs = []
+    for d in sorted(p for p in root.iterdir() if (p / "config.json").exists()):
+        meta = _read_json(d / "config.json") or {}
+        dqn = meta.get("dqn", {})
+        try:
+            method = method_name(DQNConfig.from_dict(dqn))
+        except (TypeError, ValueError):
+            method = "?"
+        env = meta.get("env", {})
+        mode = "continuous" if env.get("continuous") else "discrete"
+        runs.append({
+            "name": d.name, "dir": d, "method": method, "mode": mode, "seed": meta.get("seed"),
+            "randomize": bool(env.get("randomize", False)),
+            "completed": bool(meta.get("completed")), "steps_done": meta.get("steps_done"),
+            "total_steps": meta.get("total_steps"), "frames_done": meta.get("frames_done"),
+            "eval10": _read_json(d / "eval.json"), "eval100": _read_json(d / "eval_100.json"),
+        })  # fmt: skip
+    return runs
+
+
+def cell_table(runs: list[dict[str, Any]], key: str = "eval100") -> list[dict[str, Any]]:
+    """One row per (method, mode, randomize): seeds done, mean, IQM and 95% CIs of the test
+    returns (``key``: 'eval100' for the 50 + 50 tracks, 'eval10' for the brief's 5 + 5),
+    static and random colours separately too. Only completed runs count; the row says how
+    many runs were left out as unfinished."""
+    cells: dict[tuple, dict[str, Any]] = {}
+    for r in runs:
+        c = cells.setdefault(
+            (r["method"], r["mode"], r["randomize"]), {"done": [], "unfinished": 0}
+        )
+        if r["completed"] and r.get(key):
+            c["done"].append(r)
+        else:
+            c["unfinished"] += 1
+    rows = []
+    for (method, mode, rand), c in sorted(cells.items()):
+        per_seed = [r[key]["returns"] for r in c["done"]]
+        row = {"method": method, "mode": mode, "randomize": rand, "seeds": len(per_seed),
+               "unfinished": c["unfinished"]}  # fmt: skip
+        for kind in ("all", "static", "randomized"):
+            groups = per_seed if kind == "all" else [r[key][kind]["returns"] for r in c["done"]]
+            flat = [x for g in groups for x in g]
+            row[kind] = {
+                "n": len(flat),
+                "mean": float(np.mean(flat)) if flat else float("nan"),
+                "mean_ci": bootstrap_ci(groups),
+                "iqm": iqm(flat),
+                "iqm_ci": bootstrap_ci(groups, stat=iqm),
+            }
+        rows.append(row)
+    return rows
+
+
+def read_csv(path: str | Path) -> list[dict[str, float]]:
+    """A CSV log (episodes.csv, validation.csv) as rows of floats."""
+    with open(path, newline="") as f:
+        return [{k: float(v) if v not in ("", None) else float("nan") for k, v in row.items()}
+                for row in csv.DictReader(f)]  # fmt: skip
+
+
+def seed_band(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray):
+    """Mean, min and max over seeds of curves (x, y) interpolated on ``grid`` (within each
+    curve's own x range; NaN outside)."""
+    ys = []
+    for x, y in curves:
+        yi = np.interp(grid, x, y, left=np.nan, right=np.nan)
+        ys.append(yi)
+    Y = np.vstack(ys)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanmean(Y, 0), np.nanmin(Y, 0), np.nanmax(Y, 0)
+
+
+METHOD_ORDER = ("dqn", "double", "dueling", "double_dueling")
+
+
+def _curves(runs, file: str, x: str, y: str, smooth: int = 1):
+    out = []
+    for r in runs:
+        path = Path(r["dir"]) / file
+        if not path.exists():
+            continue
+        rows = read_csv(path)
+        if not rows:
+            continue
+        xs = np.array([row[x] for row in rows])
+        ys = np.array([row[y] for row in rows])
+        if smooth > 1 and len(ys) >= 1:
+            from .runs import rolling_mean
+
+            ys = rolling_mean(ys, smooth)
+        out.append((xs, ys))
+    return out
+
+
+def plot_campaign_curves(root: str | Path, randomize: bool = False, goal: float = 200.0):
+    """Learning curves, one panel per mode, one colour per method: the mean over seeds with a
+    min-max band, of the training return (rolling 20) and of the validation return (dashed).
+    Unfinished runs are drawn too, to where they stopped; the legend gives seeds done/total."""
+    import matplotlib.pyplot as plt
+
+    runs = [r for r in campaign_runs(root) if r["randomize"] == randomize]
+    modes = sorted({r["mode"] for r in runs})
+    fig, axes = plt.subplots(1, max(len(modes), 1), figsize=(6 * max(len(modes), 1), 4),
+                             squeeze=False, sharey=True)  # fmt: skip
+    for ax, mode in zip(axes[0], modes, strict=False):
+        for i, method in enumerate(METHOD_ORDER):
+            sel = [r for r in runs if r["mode"] == mode and r["method"] == method]
+            if not sel:
+                continue
+            color = f"C{i}"
+            done = f"{sum(r['completed'] for r in sel)}/{len(sel)} done"
+            for file, x, y, smooth, style, label in (
+                ("episodes.csv", "frames", "return", 20, "-", f"{method} train ({done})"),
+                ("validation.csv", "frames", "mean", 1, "--", f"{method} validation"),
+            ):  # fmt: skip
+                curves = _curves(sel, file, x, y, smooth)
+                if not curves:
+                    continue
+                grid = np.linspace(0, max(c[0].max() for c in curves), 200)
+                mean, lo, hi = seed_band(curves, grid)
+                ax.plot(grid, mean, style, color=color, label=label, lw=1.5)
+                if len(curves) > 1:
+                    ax.fill_between(grid, lo, hi, color=color, alpha=0.15, lw=0)
+        ax.axhline(goal, color="k", lw=0.8, ls=":", label=f"{goal:.0f} (the brief's bar)")
+        ax.set_title(f"{mode} mode" + (", random colours" if randomize else ""))
+        ax.set_xlabel("env frames")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("return (mean over seeds, band: min-max)")
+    axes[0][-1].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def plot_q_estimates(root: str | Path, randomize: bool = False):
+    """Over- and underestimation: the online net's max_a Q(s0, a) at the validation episodes'
+    starts (solid) against the discounted return the greedy policy then obtained (dashed), per
+    method, mean over seeds. DQN's overestimation shows as solid far above dashed."""
+    import matplotlib.pyplot as plt
+
+    runs = [r for r in campaign_runs(root) if r["randomize"] == randomize]
+    modes = sorted({r["mode"] for r in runs})
+    fig, axes = plt.subplots(1, max(len(modes), 1), figsize=(6 * max(len(modes), 1), 4),
+                             squeeze=False)  # fmt: skip
+    for ax, mode in zip(axes[0], modes, strict=False):
+        for i, method in enumerate(METHOD_ORDER):
+            sel = [r for r in runs if r["mode"] == mode and r["method"] == method]
+            for y, style, what in (("q_start", "-", "predicted Q(s0)"),
+                                   ("g_start", "--", "discounted return")):  # fmt: skip
+                curves = _curves(sel, "validation.csv", "frames", y)
+                if not curves:
+                    continue
+                grid = np.linspace(0, max(c[0].max() for c in curves), 100)
+                mean, _, _ = seed_band(curves, grid)
+                ax.plot(grid, mean, style, color=f"C{i}", label=f"{method}: {what}")
+        ax.set_title(f"{mode} mode: Q estimates vs returns obtained")
+        ax.set_xlabel("env frames")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
