@@ -36,6 +36,29 @@ A spec (TOML or JSON) holds the shared settings and the grid::
 Runs are named by their settings, ``<method>-<mode>-s<seed>`` (extras prefix their name), never
 by a counter, so a rerun finds its directory. They go seed by seed: all cells of seed 0 first,
 so a campaign cut short still covers every cell.
+
+A study varies one factor at a time around a baseline, the spec's main runs::
+
+    baseline = "part1"              # optional: the main runs are results/<part>/part1/<run>,
+                                    # trained by that campaign, reused here and never retrained
+    [[vary]]                        # one factor: its values, each a run per method/mode/seed
+    factor = "gamma"                # -> gamma=0.95-double_dueling-continuous-s0, ...
+    dqn = { gamma = [0.95, 0.999] }
+    [[vary]]
+    factor = "network"
+    labels = ["nature", "deep_head"]   # needed when a value is not a number, word or bool
+    [vary.dqn]                      # several keys vary together: lists of the same length
+    conv = [[[32, 8, 4], [64, 4, 2], [64, 3, 1]], [[16, 8, 4], [32, 4, 2]]]
+    hidden = [[512], [512, 256]]
+    [[vary]]
+    factor = "frame_stack"
+    env_settings = { frame_stack = [1, 2] }
+    # steps = [..] may vary too (per value), e.g. to hold env frames fixed
+
+A baseline in another campaign must have the same settings (DQNConfig, env, steps,
+validation and test), checked against that campaign's frozen spec when it exists and against
+each run's config.json; a mismatch is an error, never a silent comparison of unlike runs. A
+vary value equal to the baseline's own setting is an error too (the baseline has those runs).
 """
 
 from __future__ import annotations
@@ -50,8 +73,11 @@ from typing import Any
 from .config import PRESETS, DQNConfig, preset
 
 SPEC_KEYS = {"name", "env", "steps", "methods", "seeds", "dqn", "env_settings", "modes",
-             "validation", "test", "extra", "part", "checkpoint_every", "description"}  # fmt: skip
+             "validation", "test", "extra", "part", "checkpoint_every", "description",
+             "baseline", "vary"}  # fmt: skip
 EXTRA_KEYS = {"name", "methods", "modes", "seeds", "dqn", "env_settings", "steps"}
+VARY_KEYS = {"factor", "dqn", "env_settings", "steps", "labels"}
+LABEL_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._+-")
 
 
 @dataclass(frozen=True)
@@ -66,6 +92,27 @@ class RunSpec:
     env: dict[str, Any]  # the env_config saved with the run (has 'name')
     steps: int
     group: str = "main"
+    factor: str | None = None  # a study's vary run: its factor and value label
+    label: str | None = None
+    root: Path | None = None  # where the run dir lives if not the campaign's root (a baseline)
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One ``[[vary]]`` entry of a study: the settings of each value, and the baseline's."""
+
+    name: str
+    labels: list[str]
+    settings: list[dict[str, Any]]  # per value: {"dqn.gamma": 0.95, "steps": ...}
+    baseline_label: str
+    baseline_setting: dict[str, Any]
+
+    def numeric(self) -> bool:
+        """One key whose values (and the baseline's) are all numbers: a numeric x axis."""
+        rows = [*self.settings, self.baseline_setting]
+        return len(self.baseline_setting) == 1 and all(
+            isinstance(v, int | float) and not isinstance(v, bool) for r in rows for v in r.values()
+        )
 
 
 @dataclass
@@ -79,6 +126,16 @@ class Campaign:
     test_per_kind: list[int] = field(default_factory=lambda: [5])
     checkpoint_every: int = 10_000
     spec_path: Path | None = None
+    baseline: str | None = None  # the campaign whose dir holds the main (baseline) runs
+    factors: list[Factor] = field(default_factory=list)
+
+    def run_dir(self, run: RunSpec) -> Path:
+        """The run's directory (a reused baseline's lives in its own campaign)."""
+        return (run.root if run.root is not None else self.root) / run.name
+
+    def trains(self, run: RunSpec) -> bool:
+        """False for a baseline run that another campaign trains."""
+        return run.root is None
 
 
 def _load(path: Path) -> dict[str, Any]:
@@ -177,6 +234,11 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
                         raise ValueError(f"{gwhere}, run {run_name}: {e}") from None
                     runs.append(RunSpec(run_name, method, mode, seed, dqn, env, g_steps,
                                         g["name"] or "main"))  # fmt: skip
+    main_runs = [r for r in runs if r.group == "main"]
+    factors, vary_runs = _parse_vary(spec, main_runs, where)
+    runs += vary_runs
+    if env_name == "carracing":
+        _check_carracing_keys(runs, where)
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise ValueError(f"{where}: two runs share a name; give each extra its own name")
@@ -185,7 +247,7 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
         per_kind = [per_kind]
     _int_list({"per_kind": per_kind}, "per_kind", f"{where} [test]")
     part = spec.get("part", "carracing" if env_name == "carracing" else env_name)
-    return Campaign(
+    campaign = Campaign(
         name=name,
         root=Path(results) / part / name,
         runs=runs,
@@ -193,7 +255,248 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
         test_per_kind=per_kind,
         checkpoint_every=int(spec.get("checkpoint_every", 10_000)),
         spec_path=path,
+        factors=factors,
     )
+    baseline = spec.get("baseline")
+    if baseline is not None:
+        _use_baseline(campaign, baseline, results, where)
+    return campaign
+
+
+# ---------------------------------------------------------------------------- studies
+def _label(value: Any) -> str | None:
+    """A value's name in a run name, or None if it has none (a list, a table)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str) and value and set(value) <= LABEL_CHARS:
+        return value
+    return None
+
+
+def _parse_vary(
+    spec: dict[str, Any], main: list[RunSpec], where: str
+) -> tuple[list[Factor], list[RunSpec]]:
+    """The ``[[vary]]`` entries: one Factor each and its runs, seed by seed across factors
+    (seed 0 of every factor first), each run the baseline's with the factor's keys changed."""
+    vary = spec.get("vary", [])
+    if not isinstance(vary, list) or not all(isinstance(v, dict) for v in vary):
+        raise ValueError(f"{where}: vary must be a list of tables ([[vary]] entries)")
+    if vary and not main:
+        raise ValueError(f"{where}: [[vary]] needs the main runs (methods, seeds): the baseline")
+    factors: list[Factor] = []
+    per_setting: list[tuple[Factor, int]] = []
+    ref = main[0] if main else None
+    for i, v in enumerate(vary):
+        vwhere = f"{where} vary[{i}]"
+        bad = sorted(set(v) - VARY_KEYS)
+        if bad:
+            raise ValueError(f"{vwhere}: unknown keys {bad}; allowed: {sorted(VARY_KEYS)}")
+        fname = v.get("factor")
+        if not (isinstance(fname, str) and fname and set(fname) <= LABEL_CHARS - {"-"}):
+            raise ValueError(
+                f"{vwhere}: factor={fname!r} must be a word (letters, digits, . + and _)"
+            )
+        if fname in {f.name for f in factors}:
+            raise ValueError(f"{vwhere}: factor {fname!r} is listed twice")
+        vwhere = f"{where} vary {fname!r}"
+        lists: dict[str, Any] = {}
+        for table in ("dqn", "env_settings"):
+            t = v.get(table, {})
+            if not isinstance(t, dict):
+                raise ValueError(f"{vwhere}: {table} must be a table of value lists")
+            for key, values in t.items():
+                if table == "dqn" and key == "seed":
+                    raise ValueError(f"{vwhere}: dqn.seed cannot vary; seeds are the spec's")
+                lists[f"{'dqn' if table == 'dqn' else 'env'}.{key}"] = values
+        if "steps" in v:
+            lists["steps"] = v["steps"]
+        if not lists:
+            raise ValueError(f"{vwhere}: nothing varies; give dqn, env_settings or steps lists")
+        for key, values in lists.items():
+            if not (isinstance(values, list) and values):
+                raise ValueError(
+                    f"{vwhere}: {key}={values!r} must be a non-empty list of values, one per run"
+                )
+        n = len(next(iter(lists.values())))
+        if any(len(x) != n for x in lists.values()):
+            lens = {k: len(x) for k, x in lists.items()}
+            raise ValueError(f"{vwhere}: the value lists differ in length {lens}; one per value")
+        if "steps" in lists and not all(isinstance(s, int) and s >= 1 for s in lists["steps"]):
+            raise ValueError(f"{vwhere}: steps={lists['steps']!r} must be integers >= 1")
+        settings = [{k: x[j] for k, x in lists.items()} for j in range(n)]
+        labels = v.get("labels")
+        if labels is None:
+            auto = [_label(s[k]) for s in settings for k in s] if len(lists) == 1 else [None]
+            if None in auto:
+                raise ValueError(
+                    f"{vwhere}: give labels = [...] ({n} words naming the values): "
+                    + ("several keys vary" if len(lists) > 1 else "a value is not a number/word")
+                )
+            labels = auto
+        if not (
+            isinstance(labels, list)
+            and len(labels) == n
+            and all(isinstance(x, str) and x and set(x) <= LABEL_CHARS for x in labels)
+        ):
+            raise ValueError(
+                f"{vwhere}: labels={labels!r} must be {n} words (letters, digits, . + - _)"
+            )
+        if len(set(labels)) != n:
+            raise ValueError(f"{vwhere}: labels={labels!r} repeat a name")
+        base = _setting_of(ref, list(lists)) if ref else {}
+        base_label = _label(next(iter(base.values()))) if len(base) == 1 else None
+        if base_label is None or base_label in labels:
+            base_label = "baseline"
+        factor = Factor(fname, labels, settings, base_label, base)
+        factors.append(factor)
+        per_setting += [(factor, j) for j in range(n)]
+    runs: list[RunSpec] = []
+    seeds = sorted({r.seed for r in main}, key=[r.seed for r in main].index)
+    for seed in seeds:
+        for factor, j in per_setting:
+            for b in (r for r in main if r.seed == seed):
+                runs.append(_varied(b, factor, j, where))
+    return factors, runs
+
+
+def _setting_of(run: RunSpec, keys: list[str]) -> dict[str, Any]:
+    """A run's resolved values of ``keys`` ('dqn.gamma', 'env.frame_stack', 'steps')."""
+    cfg = preset(run.method, **run.dqn)
+    out: dict[str, Any] = {}
+    for k in keys:
+        if k == "steps":
+            out[k] = run.steps
+        elif k.startswith("dqn."):
+            value = getattr(cfg, k[4:], None)
+            out[k] = json.loads(json.dumps(value))  # tuples as lists, as a spec writes them
+        else:
+            key = k[4:]
+            out[k] = run.env[key] if key in run.env else _env_default(run.env["name"], key)
+    return out
+
+
+def _env_default(env_name: str, key: str) -> Any:
+    if env_name != "carracing":
+        return None
+    import inspect
+
+    from .carracing import make_carracing
+
+    p = inspect.signature(make_carracing).parameters.get(key)
+    return None if p is None else p.default
+
+
+def _varied(base: RunSpec, factor: Factor, j: int, where: str) -> RunSpec:
+    s = factor.settings[j]
+    dqn = {**base.dqn, **{k[4:]: v for k, v in s.items() if k.startswith("dqn.")}}
+    env = {**base.env, **{k[4:]: v for k, v in s.items() if k.startswith("env.")}}
+    name = f"{factor.name}={factor.labels[j]}-{base.name}"
+    try:
+        cfg = preset(base.method, **dqn)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{where} vary {factor.name!r}, run {name}: {e}") from None
+    steps = s.get("steps", base.steps)
+    if cfg == preset(base.method, **base.dqn) and env == base.env and steps == base.steps:
+        raise ValueError(
+            f"{where} vary {factor.name!r}: value {factor.labels[j]!r} ({s}) is the baseline's "
+            "own setting; the baseline runs are the spec's main runs, list only other values"
+        )
+    return RunSpec(name, base.method, base.mode, base.seed, dqn, env, steps, factor.name,
+                   factor.name, factor.labels[j])  # fmt: skip
+
+
+def _check_carracing_keys(runs: list[RunSpec], where: str) -> None:
+    import inspect
+
+    from .carracing import make_carracing
+
+    allowed = set(inspect.signature(make_carracing).parameters) - {"render_mode"}
+    for r in runs:
+        bad = sorted(set(r.env) - allowed - {"name"})
+        if bad:
+            raise ValueError(
+                f"{where}, run {r.name}: unknown env_settings {bad}; "
+                f"make_carracing takes {sorted(allowed)}"
+            )
+
+
+def _use_baseline(campaign: Campaign, baseline: Any, results: str | Path, where: str) -> None:
+    """Point the main runs at another campaign's dir and check that campaign's frozen spec
+    (when it exists) has the same runs with the same settings."""
+    if not (isinstance(baseline, str) and baseline.replace("_", "").replace("-", "").isalnum()):
+        raise ValueError(f"{where}: baseline={baseline!r} must be a campaign name (a word)")
+    if baseline == campaign.name:
+        raise ValueError(f"{where}: baseline={baseline!r} is this campaign; leave it out")
+    other_root = campaign.root.parent / baseline
+    campaign.baseline = baseline
+    main = [r for r in campaign.runs if r.group == "main"]
+    if not main:
+        raise ValueError(f"{where}: baseline={baseline!r} needs the main runs (methods, seeds)")
+    by_name = {r.name: r for r in campaign.runs}
+    for r in main:
+        by_name[r.name] = RunSpec(**{**r.__dict__, "root": other_root})
+    campaign.runs = [by_name[r.name] for r in campaign.runs]
+    frozen = [p for p in (other_root / "spec.toml", other_root / "spec.json") if p.exists()]
+    if not frozen:
+        return  # not started yet: each run's config.json is checked when it appears
+    other = parse_spec(frozen[0], results=results)
+    theirs = {r.name: r for r in other.runs}
+    for r in main:
+        if r.name not in theirs:
+            raise ValueError(
+                f"{where}: baseline run {r.name} is not in campaign {baseline!r} "
+                f"({frozen[0]}); its runs: {sorted(theirs)}"
+            )
+        diff = _differences(r, theirs[r.name])
+        if diff:
+            raise ValueError(
+                f"{where}: baseline run {r.name} differs from campaign {baseline!r}'s in "
+                f"{diff}; copy its settings exactly"
+            )
+    for key, mine, their in (
+        ("validation", campaign.validation, other.validation),
+        ("test.per_kind", campaign.test_per_kind, other.test_per_kind),
+    ):
+        if mine != their:
+            raise ValueError(
+                f"{where}: {key}={mine!r} but baseline campaign {baseline!r} has {their!r}; "
+                "the same evaluation, or the numbers do not compare"
+            )
+
+
+def _differences(mine: RunSpec, theirs: RunSpec) -> dict[str, tuple[Any, Any]]:
+    """{key: (mine, theirs)} where two runs' resolved settings differ."""
+    a, b = preset(mine.method, **mine.dqn).to_dict(), preset(theirs.method, **theirs.dqn).to_dict()
+    out = {f"dqn.{k}": (a[k], b.get(k)) for k in a if a[k] != b.get(k)}
+    out |= {
+        f"env.{k}": (mine.env.get(k), theirs.env.get(k))
+        for k in set(mine.env) | set(theirs.env)
+        if mine.env.get(k) != theirs.env.get(k)
+    }
+    if mine.steps != theirs.steps:
+        out["steps"] = (mine.steps, theirs.steps)
+    return out
+
+
+def _meta_differences(run: RunSpec, meta: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+    """{key: (spec, config.json)} where a run dir's saved settings differ from the spec's."""
+    try:
+        saved = DQNConfig.from_dict(meta.get("dqn", {})).to_dict()
+    except (TypeError, ValueError):
+        return {"dqn": ("?", "unreadable")}
+    want = preset(run.method, **run.dqn).to_dict()
+    out = {f"dqn.{k}": (want[k], saved.get(k)) for k in want if want[k] != saved.get(k)}
+    env = meta.get("env", {})
+    out |= {
+        f"env.{k}": (run.env.get(k), env.get(k))
+        for k in set(run.env) | set(env)
+        if run.env.get(k) != env.get(k)
+    }
+    if meta.get("total_steps") != run.steps:
+        out["steps"] = (run.steps, meta.get("total_steps"))
+    return out
 
 
 # ---------------------------------------------------------------------------- state of a run
@@ -203,10 +506,37 @@ def eval_file(per_kind: int) -> str:
 
 
 def run_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
-    """('done' | 'evaluate' | 'running' | 'resume' | 'new', detail) for one run."""
+    """('done' | 'evaluate' | 'running' | 'resume' | 'new', detail) for one run; a baseline
+    run another campaign trains is 'done', 'running', 'elsewhere' (that campaign has it to do)
+    or 'mismatch' (its config.json differs from this spec)."""
+    if not campaign.trains(run):
+        return _baseline_state(campaign, run)
+    return _own_state(campaign, run)
+
+
+def _baseline_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
+    from .runs import load_json
+
+    d = campaign.run_dir(run)
+    state, detail = _own_state(campaign, run)
+    if state != "new" and (d / "config.json").exists():
+        try:
+            diff = _meta_differences(run, load_json(d / "config.json"))
+        except (OSError, ValueError):
+            diff = {}
+        if diff:
+            return "mismatch", f"{d} differs from the spec in {diff}"
+    where = f"in {campaign.baseline}"
+    if state in ("done", "running"):
+        return state, f"{detail} ({where})"
+    detail = f"{state}: {detail}" if detail else state
+    return "elsewhere", f"campaign {campaign.baseline} trains it ({detail})"
+
+
+def _own_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
     from .runs import load_json, run_dir_is_locked
 
-    d = campaign.root / run.name
+    d = campaign.run_dir(run)
     cfg_path = d / "config.json"
     if not cfg_path.exists():
         return "new", ""
@@ -239,6 +569,10 @@ def summary(campaign: Campaign) -> str:
 
 
 # ---------------------------------------------------------------------------- running
+SKIP_STATES = ("done", "running", "elsewhere", "mismatch")
+"""States the runner leaves alone: finished, locked by another process, or another campaign's."""
+
+
 def _validation(campaign: Campaign, run: RunSpec, gamma: float):
     from .evaluate import Validation, validation_seeds
 
@@ -262,7 +596,7 @@ def evaluate_run(campaign: Campaign, run: RunSpec, log=print) -> None:
     from .evaluate import eval_seeds, evaluate
     from .runs import load_json, load_policy, save_json
 
-    d = campaign.root / run.name
+    d = campaign.run_dir(run)
     meta = load_json(d / "config.json")
     policy = load_policy(d, "best")
     offset = 0
@@ -297,7 +631,9 @@ def train_run(campaign: Campaign, run: RunSpec, progress: bool = False, log=prin
     from .envs import make_env
     from .train import train
 
-    d = campaign.root / run.name
+    if not campaign.trains(run):
+        raise ValueError(f"{run.name} is campaign {campaign.baseline}'s run; it trains it")
+    d = campaign.run_dir(run)
     cfg = preset(run.method, **run.dqn)
     resume = (d / "config.json").exists()
     for n in campaign.test_per_kind:  # evaluations of an earlier, shorter budget are stale
@@ -346,7 +682,7 @@ def run_campaign(
         return _run_parallel(campaign, runs, jobs, log)
     for run in runs:
         state, detail = run_state(campaign, run)
-        if state in ("done", "running"):
+        if state in SKIP_STATES:
             continue
         if state in ("new", "resume"):
             log(f"{run.name}: {'start' if state == 'new' else 'resume: ' + detail}")
@@ -368,7 +704,7 @@ def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log) -> in
     from concurrent.futures import ThreadPoolExecutor
 
     spec = str(campaign.spec_path)
-    todo = [r for r in runs if run_state(campaign, r)[0] not in ("done", "running")]
+    todo = [r for r in runs if run_state(campaign, r)[0] not in SKIP_STATES]
 
     def one(run: RunSpec) -> int:
         cmd = [sys.executable, "-m", "dqnlib", "campaign", spec, "--only", run.name,

@@ -1,0 +1,189 @@
+"""Studies on the campaign runner: [[vary]] runs around a baseline, a baseline reused from
+another campaign (never retrained), and the errors that name the bad key or value."""
+
+from __future__ import annotations
+
+import pytest
+
+from dqnlib.campaign import parse_spec, run_campaign, run_state, summary
+
+BASE = """
+name = "base"
+env = "CartPole-v1"
+steps = 200
+methods = ["dqn"]
+seeds = [0, 1]
+checkpoint_every = 100
+[dqn]
+hidden = [16]
+buffer_size = 1000
+learning_starts = 50
+batch_size = 16
+eps_decay_steps = 150
+target_update = 50
+[modes.plain]
+[validation]
+every = 100
+tracks = 2
+[test]
+per_kind = [2]
+"""
+
+VARY = """
+[[vary]]
+factor = "gamma"
+dqn = { gamma = [0.9, 0.95] }
+[[vary]]
+factor = "net"
+labels = ["wide", "deep"]
+[vary.dqn]
+hidden = [[32], [16, 16]]
+lr = [1e-3, 3e-4]
+"""
+
+
+def write(tmp_path, text, name="study.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def quiet(_m):
+    pass
+
+
+def test_vary_runs_are_named_by_factor_and_value_seed_by_seed(tmp_path):
+    c = parse_spec(write(tmp_path, BASE.replace('"base"', '"st"') + VARY), results=tmp_path)
+    names = [r.name for r in c.runs]
+    assert names == [
+        "dqn-plain-s0", "dqn-plain-s1",  # the baseline: the spec's main runs
+        "gamma=0.9-dqn-plain-s0", "gamma=0.95-dqn-plain-s0",
+        "net=wide-dqn-plain-s0", "net=deep-dqn-plain-s0",
+        "gamma=0.9-dqn-plain-s1", "gamma=0.95-dqn-plain-s1",
+        "net=wide-dqn-plain-s1", "net=deep-dqn-plain-s1",
+    ]  # fmt: skip
+    deep = c.runs[5]
+    assert deep.dqn["hidden"] == [16, 16] and deep.dqn["lr"] == 3e-4 and deep.dqn["seed"] == 0
+    assert deep.dqn["buffer_size"] == 1000  # everything else is the baseline's
+    assert (deep.factor, deep.label, deep.group) == ("net", "deep", "net")
+    gamma, net = c.factors
+    assert gamma.labels == ["0.9", "0.95"] and gamma.baseline_label == "0.99"
+    assert gamma.baseline_setting == {"dqn.gamma": 0.99} and gamma.numeric()
+    assert net.baseline_label == "baseline" and not net.numeric()
+    assert net.baseline_setting == {"dqn.hidden": [16], "dqn.lr": 1e-4}
+    assert all(c.trains(r) for r in c.runs) and c.run_dir(deep) == tmp_path / "CartPole-v1" / (
+        "st/net=deep-dqn-plain-s0"
+    )
+
+
+def test_vary_steps_and_env_settings(tmp_path):
+    text = BASE + '[[vary]]\nfactor = "len"\nsteps = [100, 400]\n'
+    c = parse_spec(write(tmp_path, text), results=tmp_path)
+    assert [(r.name, r.steps) for r in c.runs if r.factor] == [
+        ("len=100-dqn-plain-s0", 100), ("len=400-dqn-plain-s0", 400),
+        ("len=100-dqn-plain-s1", 100), ("len=400-dqn-plain-s1", 400),
+    ]  # fmt: skip
+    car = """
+name = "car"
+steps = 100
+methods = ["dqn"]
+seeds = [0]
+[env_settings]
+frame_stack = 4
+[[vary]]
+factor = "frame_stack"
+env_settings = { frame_stack = [1, 2] }
+"""
+    c = parse_spec(write(tmp_path, car), results=tmp_path)
+    assert [r.env["frame_stack"] for r in c.runs] == [4, 1, 2]
+    assert c.factors[0].baseline_label == "4"
+    with pytest.raises(ValueError, match=r"unknown env_settings \['frame_stak'\].*takes"):
+        parse_spec(write(tmp_path, car.replace("{ frame_stack", "{ frame_stak")))
+    with pytest.raises(ValueError, match="value '4' .* is the baseline's own setting"):
+        parse_spec(write(tmp_path, car.replace("[1, 2]", "[1, 4]")))
+    # action_repeat's default (4) is the baseline's value when the spec does not set it
+    c = parse_spec(
+        write(tmp_path, car.replace("{ frame_stack = [1, 2] }", "{ action_repeat = [2] }"))
+    )
+    assert c.factors[0].baseline_setting == {"env.action_repeat": 4}
+
+
+@pytest.mark.parametrize(
+    ("vary", "message"),
+    [
+        ('factor = "g"\ndqn = { gamma = [0.9] }\nvalues = 1', r"unknown keys \['values'\]"),
+        ('dqn = { gamma = [0.9] }', "factor=None must be a word"),
+        ('factor = "a-b"\ndqn = { gamma = [0.9] }', "factor='a-b' must be a word"),
+        ('factor = "g"', "nothing varies"),
+        ('factor = "g"\ndqn = { gamma = 0.9 }', "dqn.gamma=0.9 must be a non-empty list"),
+        ('factor = "g"\ndqn = { gamma = [0.9], lr = [1e-3, 1e-4] }\nlabels = ["a"]',
+         "lists differ in length"),
+        ('factor = "g"\ndqn = { gamma = [0.9], lr = [1e-3] }', "give labels"),
+        ('factor = "g"\ndqn = { hidden = [[8]] }', "a value is not a number/word"),
+        ('factor = "g"\ndqn = { gamma = [0.9, 0.8] }\nlabels = ["a", "a"]', "repeat a name"),
+        ('factor = "g"\ndqn = { gamma = [0.9] }\nlabels = ["a b"]', "must be 1 words"),
+        ('factor = "g"\ndqn = { gamma = [1.5] }', "run g=1.5-dqn-plain-s0: gamma=1.5 is out"),
+        ('factor = "g"\ndqn = { gama = [0.9] }', r"unknown DQNConfig field\(s\) \['gama'\]"),
+        ('factor = "g"\ndqn = { seed = [7] }', "dqn.seed cannot vary"),
+        ('factor = "g"\ndqn = { gamma = [0.99] }', "'0.99' .* is the baseline's own setting"),
+        ('factor = "g"\nsteps = [0]', r"steps=\[0\] must be integers >= 1"),
+        ('factor = "g"\ndqn = { gamma = [0.9] }\n[[vary]]\nfactor = "g"\ndqn = { lr = [1.0] }',
+         "factor 'g' is listed twice"),
+    ],
+)  # fmt: skip
+def test_vary_errors_name_the_key_and_what_is_allowed(tmp_path, vary, message):
+    with pytest.raises(ValueError, match=message):
+        parse_spec(write(tmp_path, BASE + "[[vary]]\n" + vary + "\n"))
+
+
+def test_a_baseline_in_another_campaign_is_reused_never_retrained(tmp_path):
+    results = tmp_path / "results"
+    study_text = BASE.replace('name = "base"', 'name = "st"\nbaseline = "base"') + (
+        '[[vary]]\nfactor = "gamma"\ndqn = { gamma = [0.9] }\n'
+    )
+    study = parse_spec(write(tmp_path, study_text), results=results)
+    base_runs = [r for r in study.runs if not study.trains(r)]
+    assert [r.name for r in base_runs] == ["dqn-plain-s0", "dqn-plain-s1"]
+    assert study.run_dir(base_runs[0]) == results / "CartPole-v1" / "base" / "dqn-plain-s0"
+    # Not trained yet: the study leaves them to their campaign and trains only its own runs.
+    assert run_state(study, base_runs[0]) == ("elsewhere", "campaign base trains it (new)")
+    assert run_campaign(study, log=quiet) == 0
+    assert not (results / "CartPole-v1" / "base").exists()
+    assert [run_state(study, r)[0] for r in study.runs] == ["elsewhere"] * 2 + ["done"] * 2
+    # The baseline campaign trains them; the study then counts them done, and rerunning it
+    # touches nothing of theirs.
+    base = parse_spec(write(tmp_path, BASE, "base.toml"), results=results)
+    assert run_campaign(base, log=quiet) == 0
+    stamp = (study.run_dir(base_runs[0]) / "episodes.csv").stat().st_mtime_ns
+    study = parse_spec(write(tmp_path, study_text), results=results)  # checks base's spec
+    assert run_state(study, base_runs[0]) == ("done", "200 steps (in base)")
+    assert run_campaign(study, log=quiet) == 0
+    assert (study.run_dir(base_runs[0]) / "episodes.csv").stat().st_mtime_ns == stamp
+    assert "done: 4" in summary(study)
+    # A baseline that differs from the other campaign's runs is an error at parse time...
+    with pytest.raises(ValueError, match=r"differs from campaign 'base''s in \{'dqn.lr'"):
+        parse_spec(write(tmp_path, study_text.replace("[dqn]\n", "[dqn]\nlr = 0.01\n")),
+                   results=results)  # fmt: skip
+    with pytest.raises(ValueError, match="validation=.* but baseline campaign 'base' has"):
+        parse_spec(write(tmp_path, study_text.replace("tracks = 2", "tracks = 3")),
+                   results=results)  # fmt: skip
+    with pytest.raises(ValueError, match="baseline run dqn-plain-s2 is not in campaign 'base'"):
+        parse_spec(write(tmp_path, study_text.replace("seeds = [0, 1]", "seeds = [2]")),
+                   results=results)  # fmt: skip
+    # ...and, without that campaign's frozen spec, its run dirs' config.json is checked.
+    (results / "CartPole-v1" / "base" / "spec.toml").unlink()
+    other = parse_spec(write(tmp_path, study_text.replace("steps = 200", "steps = 300")),
+                       results=results)  # fmt: skip
+    state, detail = run_state(other, other.runs[0])
+    assert state == "mismatch" and "'steps': (300, 200)" in detail
+    assert run_campaign(other, only=["dqn-plain-s0"], log=quiet) == 0  # left alone
+    assert (study.run_dir(base_runs[0]) / "episodes.csv").stat().st_mtime_ns == stamp
+
+
+def test_baseline_errors(tmp_path):
+    with pytest.raises(ValueError, match="baseline='a b' must be a campaign name"):
+        parse_spec(write(tmp_path, BASE.replace('name = "base"', 'name = "x"\nbaseline = "a b"')))
+    with pytest.raises(ValueError, match="baseline='base' is this campaign"):
+        parse_spec(
+            write(tmp_path, BASE.replace('name = "base"', 'name = "base"\nbaseline = "base"'))
+        )
