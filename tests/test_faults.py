@@ -389,6 +389,20 @@ def columns(run_dir: Path) -> list[tuple]:
         return [tuple(r[k] for k in COMPARED) for r in csv.DictReader(f)]
 
 
+_SPAWNED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_trainer_outlives_its_test():
+    """A failed assertion must not leave a paused trainer behind."""
+    yield
+    while _SPAWNED:
+        proc = _SPAWNED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 def spawn_train(run_dir: Path, steps: int, *extra, pause: str, pause_at: int = 1):
     """``python -m dqnlib train`` on CartPole that stops at the ``pause_at``-th pass of the hook
     ``pause`` (see ``dqnlib.runs.pause_for_tests``) and waits there to be killed."""
@@ -403,6 +417,7 @@ def spawn_train(run_dir: Path, steps: int, *extra, pause: str, pause_at: int = 1
     args += [x for s in CLI_SETS for x in ("--set", s)]
     args += ["--steps", str(steps), "--run-dir", str(run_dir), "--no-progress", *map(str, extra)]
     proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _SPAWNED.append(proc)
     deadline = time.monotonic() + 240  # a safety net only: the test waits for the marker
     while not marker.exists():
         if proc.poll() is not None:
