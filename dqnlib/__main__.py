@@ -228,6 +228,12 @@ def cmd_campaign(a: argparse.Namespace) -> int:
     _set_threads(a.threads)
     _sigterm_as_interrupt()
     only = [x for item in a.only for x in item.split(",")] if a.only else None
+    if a.engine == "ray":  # the same runs as Ray Tune trials (dqnlib/ray_engine.py)
+        from .ray_engine import run_ray
+
+        return run_ray(campaign, only=only, cpus_per_trial=a.cpus_per_trial,
+                       gpus_per_trial=a.gpus_per_trial, threads=a.threads,
+                       address=a.ray_address, log=lambda m: print(m, flush=True))  # fmt: skip
     return run_campaign(campaign, only=only, jobs=a.jobs, progress=a.progress,
                         log=lambda m: print(m, flush=True))  # fmt: skip
 
@@ -310,6 +316,14 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--results", default="results", help="root of the results tree")
     c.add_argument("--threads", type=positive_int, default=1, help="torch threads per run")
     c.add_argument("--progress", action="store_true", help="tqdm bar per run")
+    c.add_argument("--engine", choices=["local", "ray"], default="local",
+                   help="local: this process (default); ray: each run a Ray Tune trial "
+                   "(pip install -e '.[sweep]')")  # fmt: skip
+    c.add_argument("--cpus-per-trial", type=float, default=2.0,
+                   help="ray: CPUs a trial reserves (default 2: learner, env worker)")  # fmt: skip
+    c.add_argument("--gpus-per-trial", type=float, default=0.0, help="ray: GPUs per trial")
+    c.add_argument("--ray-address", default=None,
+                   help="ray: a running cluster ('auto'); default: start a local Ray")  # fmt: skip
     c.set_defaults(func=cmd_campaign)
     return p
 

@@ -227,3 +227,186 @@ def plot_q_estimates(root: str | Path, randomize: bool = False):
         ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+# ---------------------------------------------------------------------------- studies (issue 14)
+def curve_auc(x: Sequence[float], y: Sequence[float], x_max: float | None = None) -> float:
+    """Area under a learning curve per unit of x: the trapezoid integral of ``y`` from the first
+    to the last point (those at ``x <= x_max``), divided by that span, so it is the curve's
+    average height, in return units, comparable across runs of one budget. One point: its y;
+    none: NaN.
+
+    >>> curve_auc([10, 20, 40], [0, 10, 10])  # (10 * 5 + 20 * 10) / 30
+    8.333333333333334
+    >>> curve_auc([10, 20, 40], [0, 10, 10], x_max=20)
+    5.0
+    """
+    xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x_max is not None:
+        keep = xs <= x_max
+        xs, ys = xs[keep], ys[keep]
+    if len(xs) == 0:
+        return float("nan")
+    if len(xs) == 1 or xs[-1] == xs[0]:
+        return float(ys.mean())
+    area = float(np.sum((xs[1:] - xs[:-1]) * (ys[1:] + ys[:-1]) / 2))
+    return area / float(xs[-1] - xs[0])
+
+
+def _curve_auc_file(path: Path, y: str, x_max: int) -> float:
+    if not path.exists():
+        return float("nan")
+    rows = read_csv(path)
+    return curve_auc([r["steps"] for r in rows], [r[y] for r in rows], x_max)
+
+
+def study_runs(campaign, eval_name: str | None = None) -> list[dict[str, Any]]:
+    """Every run of a study (a :class:`dqnlib.campaign.Campaign` with ``[[vary]]`` factors),
+    the baseline's included wherever its dir is: factor ('baseline' for the main runs), value
+    label, seed, completed, test returns (``eval_name``, default the largest test set of the
+    spec, e.g. eval_100.json) and the areas under its validation and training curves
+    (:func:`curve_auc` over agent steps, up to the run's budget)."""
+    from .campaign import eval_file
+
+    eval_name = eval_name or eval_file(max(campaign.test_per_kind))
+    factors = {f.name for f in campaign.factors}
+    out = []
+    for r in campaign.runs:
+        if r.group != "main" and r.factor not in factors:
+            continue  # an [[extra]] run: not part of the one-factor-at-a-time design
+        d = campaign.run_dir(r)
+        meta = _read_json(d / "config.json") or {}
+        ev = _read_json(d / eval_name)
+        done = bool(meta.get("completed")) and (meta.get("steps_done") or 0) >= r.steps
+        out.append({
+            "name": r.name, "dir": d, "factor": r.factor or "baseline",
+            "label": r.label or "baseline", "seed": r.seed, "steps": r.steps,
+            "completed": done and ev is not None,
+            "returns": list(ev["returns"]) if ev else [],
+            "val_auc": _curve_auc_file(d / "validation.csv", "mean", r.steps),
+            "train_auc": _curve_auc_file(d / "episodes.csv", "return", r.steps),
+        })  # fmt: skip
+    return out
+
+
+def _setting_row(sel: list[dict[str, Any]]) -> dict[str, Any]:
+    done = [r for r in sel if r["completed"]]
+    per_seed = [r["returns"] for r in done]
+    flat = [x for g in per_seed for x in g]
+
+    def mean(key: str) -> float:
+        v = [r[key] for r in done if r[key] == r[key]]
+        return float(np.mean(v)) if v else float("nan")
+
+    return {
+        "seeds": len(done),
+        "unfinished": len(sel) - len(done),
+        "n": len(flat),
+        "mean": float(np.mean(flat)) if flat else float("nan"),
+        "mean_ci": bootstrap_ci(per_seed),
+        "seed_means": [float(np.mean(g)) if len(g) else float("nan") for g in per_seed],
+        "val_auc": mean("val_auc"),
+        "val_auc_seeds": [r["val_auc"] for r in done],
+        "train_auc": mean("train_auc"),
+        "train_auc_seeds": [r["train_auc"] for r in done],
+    }
+
+
+def study_table(campaign, runs: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
+    """One row per factor value, the factor's baseline value first (the baseline's runs,
+    ``is_baseline``), then the study's values in spec order: seeds done, the mean test return
+    with its two-level bootstrap 95% CI (seeds, then tracks), the per-seed means, and the mean
+    (and per-seed) areas under the validation and training curves. Only completed, evaluated
+    runs count; ``unfinished`` says how many were left out."""
+    runs = study_runs(campaign) if runs is None else runs
+    base = _setting_row([r for r in runs if r["factor"] == "baseline"])
+    rows = []
+    for f in campaign.factors:
+        rows.append({"factor": f.name, "value": f.baseline_label, "is_baseline": True,
+                     "setting": f.baseline_setting, **base})  # fmt: skip
+        for label, setting in zip(f.labels, f.settings, strict=True):
+            sel = [r for r in runs if r["factor"] == f.name and r["label"] == label]
+            rows.append({"factor": f.name, "value": label, "is_baseline": False,
+                         "setting": setting, **_setting_row(sel)})  # fmt: skip
+    return rows
+
+
+def format_study_table(rows: list[dict[str, Any]]) -> str:
+    """The study table as Markdown (the notebook's and README's view of it)."""
+    lines = ["| factor | value | seeds | test return (95% CI) | validation AUC | training AUC |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        lo, hi = r["mean_ci"]
+        value = f"**{r['value']}** (baseline)" if r["is_baseline"] else r["value"]
+        seeds = f"{r['seeds']}" + (f" (+{r['unfinished']} unfinished)" if r["unfinished"] else "")
+        lines.append(f"| {r['factor']} | {value} | {seeds} | {r['mean']:.1f} [{lo:.1f}, {hi:.1f}] "
+                     f"| {r['val_auc']:.1f} | {r['train_auc']:.1f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def _factor_order(factor, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """A factor's rows on its x axis: by value when numeric, else baseline first."""
+    mine = [r for r in rows if r["factor"] == factor.name]
+    if factor.numeric():
+        return sorted(mine, key=lambda r: next(iter(r["setting"].values())))
+    return mine
+
+
+def plot_factor(campaign, factor: str, rows: list[dict[str, Any]] | None = None):
+    """One factor of a study: the final test return (left) and the area under the validation
+    curve (right) against the factor's values, each seed a point, the mean over seeds a bar
+    (with the test return's 95% CI), the baseline's value in black."""
+    import matplotlib.pyplot as plt
+
+    f = next((x for x in campaign.factors if x.name == factor), None)
+    if f is None:
+        names = [x.name for x in campaign.factors]
+        raise ValueError(f"unknown factor {factor!r}; the study has {names}")
+    rows = study_table(campaign) if rows is None else rows
+    mine = _factor_order(f, rows)
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+    xs = np.arange(len(mine))
+    for ax, seeds_key, mean_key, ylabel in (
+        (axes[0], "seed_means", "mean", "test return"),
+        (axes[1], "val_auc_seeds", "val_auc", "area under validation curve"),
+    ):  # fmt: skip
+        for x, r in zip(xs, mine, strict=True):
+            color = "k" if r["is_baseline"] else "C0"
+            pts = r[seeds_key]
+            offs = np.linspace(-0.08, 0.08, len(pts)) if len(pts) > 1 else np.zeros(len(pts))
+            ax.plot(x + offs, pts, "o", color=color, alpha=0.6, ms=5,
+                    label="seed" if x == 0 else None)  # fmt: skip
+            if r[mean_key] == r[mean_key]:
+                yerr = None
+                if mean_key == "mean":
+                    lo, hi = r["mean_ci"]
+                    yerr = [[r["mean"] - lo], [hi - r["mean"]]]
+                ax.errorbar(x, r[mean_key], yerr=yerr, fmt="_", color=color, ms=18, mew=2,
+                            capsize=4, label="mean over seeds" if x == 0 else None)  # fmt: skip
+        ax.set_xticks(xs, [f"{r['value']}\n(baseline)" if r["is_baseline"] else r["value"]
+                           for r in mine], fontsize=8)  # fmt: skip
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, axis="y")
+    keys = ", ".join(f.baseline_setting)
+    axes[0].set_title(f"{f.name} ({keys}): test return", fontsize=9)
+    axes[1].set_title(f"{f.name}: learning speed", fontsize=9)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def plot_study(campaign, out_dir: str | Path, prefix: str = "study_") -> list[Path]:
+    """One figure per factor (:func:`plot_factor`) as ``<out_dir>/<prefix><factor>.png``."""
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = study_table(campaign)
+    paths = []
+    for f in campaign.factors:
+        fig = plot_factor(campaign, f.name, rows)
+        path = out_dir / f"{prefix}{f.name}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -657,6 +657,46 @@ def train_run(campaign: Campaign, run: RunSpec, progress: bool = False, log=prin
     return res.stop_reason
 
 
+def select_runs(campaign: Campaign, only: list[str] | None = None) -> list[RunSpec]:
+    """The campaign's runs, or those named in ``only`` (an unknown name is an error)."""
+    runs = campaign.runs
+    if only:
+        unknown = sorted(set(only) - {r.name for r in runs})
+        if unknown:
+            raise ValueError(f"unknown runs {unknown}; the campaign has {[r.name for r in runs]}")
+        runs = [r for r in runs if r.name in only]
+    return runs
+
+
+def prepare(campaign: Campaign) -> None:
+    """Create the campaign's dir and put a frozen copy of the spec beside the runs."""
+    campaign.root.mkdir(parents=True, exist_ok=True)
+    if campaign.spec_path is not None:
+        (campaign.root / f"spec{campaign.spec_path.suffix}").write_text(
+            campaign.spec_path.read_text()
+        )
+
+
+def run_one(campaign: Campaign, run: RunSpec, progress: bool = False, log=print) -> str:
+    """Bring one run as far as it goes now: 'skipped' (done, or not this process's),
+    'done', 'interrupted', or 'stopped' (before its budget; it resumes next time)."""
+    state, detail = run_state(campaign, run)
+    if state in SKIP_STATES:
+        return "skipped"
+    if state in ("new", "resume"):
+        log(f"{run.name}: {'start' if state == 'new' else 'resume: ' + detail}")
+        reason = train_run(campaign, run, progress=progress, log=log)
+        if reason == "interrupted":
+            log(f"{run.name}: interrupted; rerun the same command to continue")
+            return "interrupted"
+        if run_state(campaign, run)[0] != "evaluate":
+            log(f"{run.name}: stopped before its budget ({reason}); it will resume")
+            return "stopped"
+    evaluate_run(campaign, run, log=log)
+    log(f"{run.name}: done")
+    return "done"
+
+
 def run_campaign(
     campaign: Campaign,
     *,
@@ -666,35 +706,14 @@ def run_campaign(
     log=print,
 ) -> int:
     """Bring every run of the campaign to 'done'; returns 0, or 1 if a run was interrupted."""
-    runs = campaign.runs
-    if only:
-        unknown = sorted(set(only) - {r.name for r in runs})
-        if unknown:
-            raise ValueError(f"unknown runs {unknown}; the campaign has {[r.name for r in runs]}")
-        runs = [r for r in runs if r.name in only]
-    campaign.root.mkdir(parents=True, exist_ok=True)
-    if campaign.spec_path is not None:  # a frozen copy of the spec beside the runs
-        (campaign.root / f"spec{campaign.spec_path.suffix}").write_text(
-            campaign.spec_path.read_text()
-        )
+    runs = select_runs(campaign, only)
+    prepare(campaign)
     log(summary(campaign))
     if jobs > 1:
         return _run_parallel(campaign, runs, jobs, log)
     for run in runs:
-        state, detail = run_state(campaign, run)
-        if state in SKIP_STATES:
-            continue
-        if state in ("new", "resume"):
-            log(f"{run.name}: {'start' if state == 'new' else 'resume: ' + detail}")
-            reason = train_run(campaign, run, progress=progress, log=log)
-            if reason == "interrupted":
-                log(f"{run.name}: interrupted; rerun the same command to continue")
-                return 1
-            if run_state(campaign, run)[0] != "evaluate":
-                log(f"{run.name}: stopped before its budget ({reason}); it will resume")
-                continue
-        evaluate_run(campaign, run, log=log)
-        log(f"{run.name}: done")
+        if run_one(campaign, run, progress=progress, log=log) == "interrupted":
+            return 1
     log(summary(campaign))
     return 0
 

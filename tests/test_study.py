@@ -3,8 +3,12 @@ another campaign (never retrained), and the errors that name the bad key or valu
 
 from __future__ import annotations
 
+import json
+
+import numpy as np
 import pytest
 
+from dqnlib.analysis import format_study_table, plot_factor, plot_study, study_runs, study_table
 from dqnlib.campaign import parse_spec, run_campaign, run_state, summary
 
 BASE = """
@@ -187,3 +191,64 @@ def test_baseline_errors(tmp_path):
         parse_spec(
             write(tmp_path, BASE.replace('name = "base"', 'name = "base"\nbaseline = "base"'))
         )
+
+
+# ---------------------------------------------------------------------------- per-factor results
+def _fake_run(d, returns, val=None, episodes=None, completed=True, steps=200):
+    """A run dir as train + evaluate leave it: config.json, eval_4.json, the two CSV logs."""
+    d.mkdir(parents=True)
+    meta = {"completed": completed, "steps_done": steps if completed else steps // 2}
+    (d / "config.json").write_text(json.dumps(meta))
+    if completed:
+        (d / "eval_4.json").write_text(json.dumps({"returns": returns}))
+    for name, col, pts in (("validation.csv", "mean", val), ("episodes.csv", "return", episodes)):
+        if pts:
+            lines = [f"steps,{col}"] + [f"{s},{y}" for s, y in pts]
+            (d / name).write_text("\n".join(lines) + "\n")
+
+
+def test_study_table_and_figures_from_run_dirs(tmp_path):
+    results = tmp_path / "results"
+    text = BASE.replace('name = "base"', 'name = "st"\nbaseline = "base"') + VARY
+    study = parse_spec(write(tmp_path, text), results=results)
+    base, st = results / "CartPole-v1" / "base", study.root
+    _fake_run(base / "dqn-plain-s0", [10, 20, 30, 40], val=[(100, 0), (200, 20)],
+              episodes=[(50, 0), (150, 10), (200, 10)])  # fmt: skip
+    _fake_run(base / "dqn-plain-s1", [50, 50, 50, 50], val=[(100, 10), (200, 10)])
+    _fake_run(st / "gamma=0.9-dqn-plain-s0", [0, 0, 0, 0], val=[(100, 4), (200, 8), (300, 99)])
+    _fake_run(st / "gamma=0.9-dqn-plain-s1", [], completed=False)
+    _fake_run(st / "gamma=0.95-dqn-plain-s0", [100] * 4)
+    _fake_run(st / "gamma=0.95-dqn-plain-s1", [200] * 4)
+    runs = {r["name"]: r for r in study_runs(study)}
+    assert runs["dqn-plain-s0"]["factor"] == "baseline" and runs["dqn-plain-s0"]["completed"]
+    assert runs["dqn-plain-s0"]["val_auc"] == pytest.approx(10.0)  # (0 + 20) / 2
+    assert runs["dqn-plain-s0"]["train_auc"] == pytest.approx((100 * 5 + 50 * 10) / 150)
+    # the point at step 300 lies past the 200-step budget: left out
+    assert runs["gamma=0.9-dqn-plain-s0"]["val_auc"] == pytest.approx(6.0)
+    rows = study_table(study)
+    keys = ("factor", "value", "is_baseline", "seeds", "unfinished")
+    assert [tuple(r[k] for k in keys) for r in rows] == [
+        ("gamma", "0.99", True, 2, 0), ("gamma", "0.9", False, 1, 1),
+        ("gamma", "0.95", False, 2, 0), ("net", "baseline", True, 2, 0),
+        ("net", "wide", False, 0, 2), ("net", "deep", False, 0, 2),
+    ]  # fmt: skip
+    b, g09, g095 = rows[:3]
+    assert b["mean"] == pytest.approx(300 / 8) and b["seed_means"] == [25.0, 50.0]
+    assert b["val_auc"] == pytest.approx(10.0) and b["val_auc_seeds"] == [10.0, 10.0]
+    lo, hi = b["mean_ci"]
+    assert 10 <= lo <= 300 / 8 <= hi <= 50
+    assert g09["mean"] == 0 and g09["mean_ci"] == (0.0, 0.0) and g09["val_auc"] == 6.0
+    assert g095["mean"] == 150 and g095["seed_means"] == [100.0, 200.0]
+    assert np.isnan(g095["val_auc"]) and np.isnan(rows[4]["mean"])  # no curves / no runs
+    md = format_study_table(rows)
+    assert "| gamma | **0.99** (baseline) | 2 | 37.5 [" in md and "| 1 (+1 unfinished) |" in md
+    paths = plot_study(study, tmp_path / "fig")
+    assert [p.name for p in paths] == ["study_gamma.png", "study_net.png"]
+    assert all(p.stat().st_size > 1000 for p in paths)
+    fig = plot_factor(study, "gamma", rows)  # numeric: by value, the baseline marked
+    ticks = [t.get_text() for t in fig.axes[0].get_xticklabels()]
+    assert ticks == ["0.9", "0.95", "0.99\n(baseline)"]
+    with pytest.raises(
+        ValueError, match=r"unknown factor 'gama'; the study has \['gamma', 'net'\]"
+    ):
+        plot_factor(study, "gama", rows)
