@@ -17,6 +17,7 @@ from __future__ import annotations
 import ast
 import json
 import math
+import re
 import sys
 import zlib
 from collections import Counter
@@ -478,7 +479,7 @@ def part1_data() -> dict:
     per = []
     for r in runs:
         for (proto, pol), ev in sorted(carracing_evals(r).items()):
-            if proto != "brief":
+            if proto != "brief" or (r.campaign and pol != "best"):
                 continue
             per.append(
                 [
@@ -500,8 +501,19 @@ def part1_data() -> dict:
     }
     d["eval_text"] = eval_sentences(cells)
     d["method_text"] = method_sentences(cells)
+    reached = [r.name for r in runs if r.best20() > GOAL]
+    d["goal_text"] = (
+        f"{len(reached)} of {len(runs)} CarRacing runs reached the brief's bar, a {WINDOW}-episode "
+        f"training mean above {GOAL:.0f}"
+        + (": " + ", ".join(code(n) for n in reached) + "." if reached else ".")
+    )
     d["train_vs_eval"] = train_vs_eval(runs)
     d["randomized"] = randomized_sentences(cells)
+    d["conclusion"] = (
+        [d["goal_text"]]
+        + [t for t in d["eval_text"] if "is noisy" not in t]
+        + [t for t in d["randomized"] if "larger test set" in t]
+    )
     d["study"] = study_data(study)
     d["hp"] = hp_table(runs + study, image=True)
     d["env_settings"] = env_table(runs + study, DEFAULTS)
@@ -714,7 +726,8 @@ def field_docs() -> dict[str, str]:
                         and isinstance(b.value.value, str)
                     ):
                         text = " ".join(b.value.value.split())
-                        docs[a.target.id] = text.split(". ")[0].rstrip(".") + "."
+                        first = re.split(r"\.\s+(?=[A-Z])", text)[0]
+                        docs[a.target.id] = first.rstrip(".") + "."
     return docs
 
 
@@ -741,7 +754,11 @@ def values_txt(values: list[tuple[str, object]]) -> str:
         by.setdefault(show(v), []).append(name)
     if len(by) == 1:
         return next(iter(by))
-    return "; ".join(f"{v} ({', '.join(ns)})" for v, ns in by.items())
+
+    def who(ns: list[str]) -> str:
+        return ", ".join(ns) if len(ns) <= 3 else f"{len(ns)} runs"
+
+    return "; ".join(f"{v} ({who(ns)})" for v, ns in by.items())
 
 
 SKIP_DQN = {"extra", "double", "dueling", "seed"}
@@ -998,37 +1015,51 @@ def part2_data() -> dict:
 
 
 def part2_sentences(runs: list[Run]) -> list[str]:
-    best_of: dict[str, tuple[str, list[str]]] = {}
+    """Per scenario and observation mode the run with the most held-out successes; the modes of
+    one scenario compared (one sentence per pair), then each of those runs' rate."""
+    best: dict[tuple[str, str], tuple[str, list[str]]] = {}
+    n_eval = 0
     for r in runs:
         ev = r.evals.get("eval.json") or next(iter(r.evals.values()), None)
         held = (rn_tests(ev or {}).get("best") or {}).get("held_out")
-        if held:
-            best_of[r.name] = (f"{r.env.get('scenario')}|{r.env.get('mode')}", held["outcomes"])
-    if not best_of:
+        if not held:
+            continue
+        n_eval += 1
+        key = (str(r.env.get("scenario")), str(r.env.get("mode")))
+        oc = held["outcomes"]
+        rate = oc.count("success") / len(oc)
+        if key not in best or rate > best[key][1].count("success") / len(best[key][1]):
+            best[key] = (r.name, oc)
+    if not best:
         return ["No robot run has a held-out evaluation yet."]
-    out = []
-    names = list(best_of)
-    for i, a in enumerate(names):
-        for b in names[i + 1 :]:
-            sa, sb = best_of[a][0].split("|"), best_of[b][0].split("|")
-            if sa[0] == sb[0]:  # same scenario: the two observation modes
+    out = [
+        f"{n_eval} evaluated robot runs; per scenario and observation mode the one with the "
+        "highest held-out success rate (best snapshot) is compared here, @tab:tests lists all."
+    ]
+    keys = sorted(best)
+    for i, a in enumerate(keys):
+        for b in keys[i + 1 :]:
+            if a[0] == b[0]:
+                (na, oa), (nb, ob) = best[a], best[b]
                 out.append(
                     esc(
                         compare_rates(
-                            f"{a} ({sa[1]})",
-                            best_of[a][1],
-                            f"{b} ({sb[1]})",
-                            best_of[b][1],
-                            f"on held-out pairs of the {sa[0]} scenario",
+                            f"{na} ({a[1]})",
+                            oa,
+                            f"{nb} ({b[1]})",
+                            ob,
+                            f"on held-out pairs of the {a[0]} scenario",
                         )
                     )
                 )
-    for a in names:
-        oc = best_of[a][1]
+    for key in keys:
+        name, oc = best[key]
         s = wilson(oc.count("success"), len(oc))
         out.append(
             esc(
-                f"{a}: {pct(s[0])} success on {len(oc)} held-out pairs (Wilson 95 % CI {pct(s[1])} to {pct(s[2])}), {pct(oc.count('collision') / len(oc))} collisions."
+                f"{name} ({key[0]}, {key[1]}): {pct(s[0])} success on {len(oc)} held-out pairs "
+                f"(Wilson 95 % CI {pct(s[1])} to {pct(s[2])}), "
+                f"{pct(oc.count('collision') / len(oc))} collisions."
             )
         )
     return out
@@ -1253,24 +1284,64 @@ def notebook_figure(name: str) -> dict:
 
 
 # ----------------------------------------------------------------------------- appendix
+def throughput() -> dict[tuple, list[float]]:
+    """(system, renderer, threads, same tracks) -> env frames/s of every training-throughput record
+    in bench/results/train_throughput*.json (each a short DQN training run)."""
+    out: dict[tuple, list[float]] = {}
+    for f in sorted((ROOT / "bench" / "results").glob("train_throughput*.json")):
+        data = load(f)
+        recs = data.get("records", []) if isinstance(data, dict) else []
+        for r in recs:
+            if isinstance(r, dict) and "frames_per_s" in r and "system" in r:
+                key = (
+                    r["system"],
+                    r.get("renderer", "?"),
+                    r.get("threads"),
+                    bool(r.get("same_tracks")),
+                )
+                out.setdefault(key, []).append(float(r["frames_per_s"]))
+    return out
+
+
 def bench_data() -> dict:
     base = ROOT / "bench" / "results"
     files = sorted(base.glob("*.json")) if base.is_dir() else []
     if not files:
         return {"text": "No benchmark results are committed yet.", "rows": []}
-    rows = []
-    for f in files:
-        data = load(f)
-        if not isinstance(data, dict):
-            continue
-        for key in ("frames_per_s", "steps_per_s", "env_frames_per_s", "fps"):
-            if key in data:
-                rows.append([f.name, key.replace("_", " "), fmt(float(data[key]), 0)])
-                break
+    rows = [
+        [
+            system,
+            renderer,
+            str(threads),
+            "yes" if same else "no",
+            str(len(v)),
+            fmt(float(np.median(v))),
+            f"{fmt(min(v))}–{fmt(max(v))}",
+        ]
+        for (system, renderer, threads, same), v in sorted(throughput().items(), key=str)
+    ]
     return {
-        "text": f"{len(files)} benchmark result files in {code('bench/results/')}; settings, conditions and every table in {code('bench/README.md')}.",
+        "text": "Training throughput of a short DQN run on CarRacing pixels (3,000 agent steps, the "
+        "same settings in both libraries), dqnlib against Stable-Baselines3 as a reference, on the "
+        f"2-core CPU the runs used; {len(files)} result files in {code('bench/results/')}, settings "
+        f"and the remaining tables in {code('bench/README.md')}.",
         "rows": rows,
     }
+
+
+def training_speed_line() -> str:
+    """One README line: the measured training speed of dqnlib on this CPU (from bench/results)."""
+    t = throughput()
+    v = t.get(("dqnlib", "fast", 1, True)) or t.get(("dqnlib", "fast", 1, False))
+    if not v:
+        return "Training speed: no throughput benchmark is committed yet."
+    fps = float(np.median(v))
+    per100k = 100_000 * 4 / fps / 60  # action repeat 4: 4 env frames per agent step
+    return (
+        f"Training speed on the 2-core CPU (median of {len(v)} benchmark runs, dqnlib, fast "
+        f"renderer, 1 torch thread, `bench/results/train_throughput*.json`): {fps:.0f} env "
+        f"frames/s, so about {per100k:.0f} min per 100,000 agent steps at action repeat 4."
+    )
 
 
 # ----------------------------------------------------------------------------- README table
@@ -1281,8 +1352,8 @@ README_END = "<!-- results-table:end -->"
 def readme_table() -> str:
     """The README's results table: one row per committed run, from results/."""
     lines = [
-        "| part | run | method / observation | steps of budget | best 20-ep train | test result [95 % CI] |",
-        "|---|---|---|---|---|---|",
+        "| part | run | method / observation | steps of budget | best 20-ep train | test result [95 % CI] | wall min |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in discover("carracing"):
         ev = carracing_evals(r)
@@ -1295,7 +1366,7 @@ def readme_table() -> str:
             res = f"{ci_txt(estimate(g, f'{cell_of(r)}|best|{proto}|all'))} on {len(g[0])} tracks"
         lines.append(
             f"| I | `{r.name}` | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
-            f"{budget_txt(r)} | {fmt(r.best20())} | {res} |"
+            f"{budget_txt(r)} | {fmt(r.best20())} | {res} | {r.wall_s() / 60:.0f} |"
         )
     for r in discover("robotnav"):
         ev = r.evals.get("eval.json") or {}
@@ -1307,8 +1378,9 @@ def readme_table() -> str:
             res = f"{pct(s[0])} success [{pct(s[1])}, {pct(s[2])}] on {len(oc)} start/goal pairs"
         lines.append(
             f"| II | `{r.name}` | {METHOD_NAMES[r.method]}, {r.env.get('scenario')}, {r.env.get('mode')} | "
-            f"{budget_txt(r)} | {fmt(r.best20())} | {res} |"
+            f"{budget_txt(r)} | {fmt(r.best20())} | {res} | {r.wall_s() / 60:.1f} |"
         )
+    lines += ["", training_speed_line()]
     return "\n".join(lines).replace("−", "-")
 
 

@@ -144,7 +144,7 @@ schedule, ending at the last logged step; dots are the $epsilon$ logged at episo
 
 == Training runs and rewards per episode
 @tab:runs lists the committed runs and their budgets; @fig:curves shows the reward per training
-episode (20-episode rolling mean) against environment frames. #md(p1.unfinished)
+episode (20-episode rolling mean) against environment frames. #md(p1.unfinished) #md(p1.goal_text)
 
 #figure(tbl(p1.runs, size: 6.3pt), caption: [CarRacing training runs. Best/last 20-episode
 means are training returns (with exploration and early stop), not test scores.]) <tab:runs>
@@ -254,8 +254,8 @@ reward for the decrease in distance, a curriculum from near to far goals, and mo
 each is to be measured before it is kept#if p2.changes != none [ (@tab:changes lists those that were)].
 
 = Conclusion
-#paras(p1.eval_text.slice(0, calc.min(1, p1.eval_text.len())))
-#paras(p2.text.slice(calc.max(0, p2.text.len() - 3)))
+#paras(p1.conclusion)
+#paras(p2.text.slice(calc.min(1, p2.text.len())))
 The library, the notebooks and this report are generated from one set of committed runs; the
 sections that say data is missing fill themselves when the method × mode campaign, the
 hyperparameter study and further robot runs are committed.
@@ -265,5 +265,5 @@ hyperparameter study and further robot runs are committed.
 #heading(numbering: none)[Appendix: benchmarks]
 #md(data.bench.text)
 #if data.bench.rows.len() > 0 [
-  #figure(tbl((header: ("file", "quantity", "value"), rows: data.bench.rows)), caption: [Headline numbers of the committed benchmark files.])
+  #figure(tbl((header: ("system", "renderer", "threads", "same tracks", "runs", "median env frames/s", "range"), rows: data.bench.rows)), caption: [Training throughput, env frames per second.]) <tab:bench>
 ]

@@ -52,9 +52,17 @@ def test_readme_results_table_is_current():
     def settled(t: str) -> list[str]:
         return [line for line in t.splitlines() if not any(f"`{n}`" in line for n in live)]
 
-    assert settled(build_report.readme_with_table(text)) == settled(text), (
-        "README results table is stale: run python report/build_report.py"
-    )
+    if settled(build_report.readme_with_table(text)) == settled(text):
+        return
+    # Runs not yet in git (another session's work in this checkout): the committed README is
+    # right if it matches the committed runs (a clean clone has no others).
+    build_report.COMMITTED_ONLY = True
+    try:
+        assert build_report.readme_with_table(text) == text, (
+            "README results table is stale: run python report/build_report.py"
+        )
+    finally:
+        build_report.COMMITTED_ONLY = False
 
 
 def test_runs_that_stopped_early_are_labelled(data):
