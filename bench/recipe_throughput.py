@@ -39,18 +39,19 @@ BASE = {  # the campaign's learner settings (method flags per variant)
     "double": True,
     "dueling": True,
 }
-VARIANTS = {
-    "small_overlap": ({"conv": SMALL, "hidden": [256]}, True),
-    "small_inproc": ({"conv": SMALL, "hidden": [256]}, False),
-    "small_bf16_overlap": ({"conv": SMALL, "hidden": [256], "bf16": True}, True),
-    "nature_overlap": ({"conv": NATURE, "hidden": [512]}, True),
-    "nature_inproc": ({"conv": NATURE, "hidden": [512]}, False),
-    "nature_bf16_overlap": ({"conv": NATURE, "hidden": [512], "bf16": True}, True),
+VARIANTS = {  # name: (config overrides, overlap, torch threads)
+    "small_overlap": ({"conv": SMALL, "hidden": [256]}, True, 1),
+    "small_overlap_t2": ({"conv": SMALL, "hidden": [256]}, True, 2),
+    "small_inproc": ({"conv": SMALL, "hidden": [256]}, False, 1),
+    "small_bf16_overlap": ({"conv": SMALL, "hidden": [256], "bf16": True}, True, 1),
+    "nature_overlap": ({"conv": NATURE, "hidden": [512]}, True, 1),
+    "nature_inproc": ({"conv": NATURE, "hidden": [512]}, False, 1),
+    "nature_bf16_overlap": ({"conv": NATURE, "hidden": [512], "bf16": True}, True, 1),
 }
 ENV = {"continuous": True, "action_set": "basic5", "early_stop_patience": 25}
 
 
-def child(variant: str, steps: int, threads: int) -> dict:
+def child(variant: str, steps: int) -> dict:
     import torch
 
     from dqnlib.agent import DQNAgent
@@ -59,8 +60,8 @@ def child(variant: str, steps: int, threads: int) -> dict:
     from dqnlib.train import train
     from dqnlib.worker import EnvWorker, InProcessEnv
 
+    overrides, overlap, threads = VARIANTS[variant]
     torch.set_num_threads(threads)
-    overrides, overlap = VARIANTS[variant]
     cfg = DQNConfig(**{**BASE, **overrides})
     spent = {"act": 0.0, "update": 0.0, "env wait": 0.0}
 
@@ -104,13 +105,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=20_000, help="agent steps per measurement")
     p.add_argument("--rounds", type=int, default=1)
-    p.add_argument("--threads", type=int, default=1, help="torch threads of the learner")
     p.add_argument("--variants", default="small_overlap,small_inproc,nature_overlap")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.child:
-        print(json.dumps(child(a.child, a.steps, a.threads)), flush=True)
+        print(json.dumps(child(a.child, a.steps)), flush=True)
         return 0
     names = a.variants.split(",")
     unknown = [n for n in names if n not in VARIANTS]
@@ -121,8 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in range(a.rounds):
         for n in names:
             cmd = [sys.executable, __file__, "--child", n, "--steps", str(a.steps)]
-            out = subprocess.run(cmd + ["--threads", str(a.threads)], capture_output=True,
-                                 text=True, check=True).stdout  # fmt: skip
+            out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
             rec = json.loads(out.strip().splitlines()[-1]) | {"round": r}
             records.append(rec)
             print(json.dumps(rec), flush=True)

@@ -153,6 +153,7 @@ def cmd_train(a: argparse.Namespace) -> int:
         checkpoint_every=a.checkpoint_every,
         save_replay=a.save_replay,
         progress=not a.no_progress,
+        overlap=a.overlap,
     )
     rets = res.returns()
     last = rets[-20:].mean() if len(rets) else float("nan")
@@ -279,6 +280,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--save-replay", action="store_true", help="save replay with checkpoints")
     t.add_argument("--eval", action="store_true", help="evaluate the best policy afterwards")
     t.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
+    t.add_argument(
+        "--overlap",
+        action="store_true",
+        help="step the env in a worker process while the learner updates (same results; pays "
+        "where env and learner get a physical core each, not on a 2-vCPU box)",
+    )
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_train, out=None)
 

@@ -80,7 +80,7 @@ def train(
     save_replay: bool = False,
     progress: bool = True,
     device: torch.device | str | None = None,
-    overlap: bool | None = None,
+    overlap: bool = False,
     validation=None,
     log=print,
 ) -> TrainResult:
@@ -106,8 +106,10 @@ def train(
         progress: show a tqdm bar with the rolling mean.
         device: torch device; default CUDA when present.
         overlap: step the env in a worker process while the update runs (``step_async`` ->
-            update -> ``step_wait``). None: on for image observations (where a step costs more
-            than the pipe), off for vectors. The results are the same either way.
+            update -> ``step_wait``); the results are the same either way. Off by default: on
+            this project's 2-vCPU machine it measured no faster (bench/README.md, issue 9), the
+            update slowing beside the env; it pays where the env and the learner get a
+            physical core each.
         validation: a :class:`dqnlib.evaluate.Validation`: greedy episodes on fixed validation
             seeds every ``validation.every`` steps (at the next episode end, and at the end),
             logged to validation.csv; model.pt's 'best' is then the best validated policy.
@@ -129,8 +131,6 @@ def train(
         max_episodes=max_episodes, checkpoint_every=checkpoint_every, save_replay=save_replay,
         log=log, validation=validation,
     )  # fmt: skip
-    if overlap is None:  # worth a process only where a step costs more than the pipe
-        overlap = len(obs_shape) >= 2 and env.observation_space.dtype == np.uint8
     bar = tqdm(total=total_steps, initial=run.step, disable=not progress, unit="step",
                smoothing=0.05)  # fmt: skip
     env = make_stepper(env, overlap)

@@ -126,16 +126,16 @@ def test_overlap_on_and_off_give_the_same_run(tmp_path):
 
 
 def test_overlap_on_carracing_gives_the_same_log(tmp_path):
-    """The image path (uint8 frame stacks, the worker on by default) equals in-process."""
+    """The image path (uint8 frame stacks, CarRacing in the worker) equals in-process."""
     from dqnlib.carracing import make_carracing
 
     env_cfg = {"max_episode_steps": 60, "frame_stack": 2, "resize": 32}
     cfg = small(conv=((4, 8, 4),), hidden=(16,), learning_starts=20, batch_size=8)
-    for overlap in (False, None):  # None: auto, on for images
+    for overlap in (False, True):
         train(make_carracing(**env_cfg), cfg, 45, tmp_path / str(overlap), progress=False,
               overlap=overlap, log=quiet)  # fmt: skip
-    assert rows(tmp_path / "False") == rows(tmp_path / "None")
-    assert len(rows(tmp_path / "None")) == 3  # 45 decisions, 15 (60 frames) per episode
+    assert rows(tmp_path / "False") == rows(tmp_path / "True")
+    assert len(rows(tmp_path / "True")) == 3  # 45 decisions, 15 (60 frames) per episode
 
 
 def test_env_crash_in_worker_keeps_a_resumable_run(tmp_path):

@@ -1,0 +1,165 @@
+"""The throughput section of bench/README.md, generated from the JSON in bench/results/.
+
+Reads ``env_speed.jsonl`` (bench/env_speed.py's output lines), ``learner_update.json``,
+``recipe_throughput.json``, ``torch_compile.json`` and ``train_throughput_issue9.json`` where
+present, and replaces the text between the THROUGHPUT markers of bench/README.md:
+
+    python bench/throughput_tables.py          # rewrite the section
+    python bench/throughput_tables.py --check  # exit 1 if the README is out of date
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+BEGIN, END = "<!-- THROUGHPUT:BEGIN -->", "<!-- THROUGHPUT:END -->"
+
+
+def _load(name: str):
+    p = RESULTS / name
+    if not p.exists():
+        return None
+    if p.suffix == ".jsonl":
+        return [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
+    return json.loads(p.read_text())
+
+
+def env_table() -> list[str]:
+    recs = _load("env_speed.jsonl")
+    if not recs:
+        return ["*env_speed.jsonl: not measured yet.*"]
+    s = recs[-1]
+    lines = [
+        f"**Env frames/s** (`env_speed.jsonl`: {s['summary']}, {s['rounds']} rounds of "
+        f"{s['decisions']} decisions, {s['cpu']}):",
+        "",
+        "| variant | frames/s (median) | x stock |",
+        "|---|---|---|",
+    ]
+    for k, v in s["median_frames_per_s"].items():
+        lines.append(f"| {k} | {v:.0f} | {s['median_ratio_to_stock'][k]:.2f} |")
+    ok = s["median_ratio_to_stock"]["fast+skip"] >= s["goal_fast_skip_vs_stock"]
+    lines += ["", f"Goal fast+skip >= {s['goal_fast_skip_vs_stock']:.0f}x stock: "
+              f"{'met' if ok else 'missed'}."]  # fmt: skip
+    return lines
+
+
+def learner_table() -> list[str]:
+    recs = _load("learner_update.json")
+    if not recs:
+        return ["*learner_update.json: not measured yet.*"]
+    head, s = recs[0], recs[-1]
+    rounds = len({r["round"] for r in recs[1:-1]})
+    lines = [
+        f"**Learner** (`learner_update.json`: Double Dueling update, batch 32, {head['threads']} "
+        f"thread, {rounds} rounds alternated, {head['cpu']}, torch {head['torch']}):",
+        "",
+        "| net | bf16 autocast | layout | update ms | greedy act ms |",
+        "|---|---|---|---|---|",
+    ]
+    for k, v in s.items():
+        if k == "summary":
+            continue
+        net, bf, layout = k.split(" ")
+        lines.append(f"| {net} | {bf.split('=')[1]} | {layout} | {v['update_ms']:.1f} | "
+                     f"{v['act_ms']:.2f} |")  # fmt: skip
+    comp = _load("torch_compile.json")
+    if comp:
+        lines += ["", f"`torch.compile` (`torch_compile.json`): compiling took "
+                  f"{comp['compile_s']} s and the compiled update took "
+                  f"{comp['update_ms_compiled=True']} ms against {comp['update_ms_compiled=False']}"
+                  f" ms eager ({comp.get('note', '')})."]  # fmt: skip
+    return lines
+
+
+def recipe_table() -> list[str]:
+    recs = _load("recipe_throughput.json")
+    if not recs:
+        return ["*recipe_throughput.json: not measured yet.*"]
+    head = recs[0]
+    runs = [r for r in recs if "variant" in r]
+    lines = [
+        f"**End to end** (`recipe_throughput.json`: `train()` on CarRacing, continuous basic5, "
+        f"early stop 25, Double Dueling, {head['args']['steps']} agent steps per run, "
+        f"{head['cpu']}):",
+        "",
+        "| variant | threads | env frames/s | act | update | env wait | other |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    by: dict[str, list[dict]] = {}
+    for r in runs:
+        by.setdefault(r["variant"], []).append(r)
+    for name, rs in by.items():
+        fps = statistics.median(r["frames_per_s"] for r in rs)
+        sh = {k: statistics.median(r["share_of_wall_time"][k] for r in rs)
+              for k in rs[0]["share_of_wall_time"]}  # fmt: skip
+        shares = " | ".join(f"{sh[k]:.0%}" for k in ("act", "update", "env wait", "other"))
+        lines.append(f"| {name} | {rs[0]['threads']} | {fps:.0f} | {shares} |")
+    best = max(statistics.median(r["frames_per_s"] for r in rs) for rs in by.values())
+    lines += ["", f"Goal >= 1,000 env frames/s for the campaign recipe: "
+              f"{'met' if best >= 1000 else 'missed'} (best variant {best:.0f})."]  # fmt: skip
+    return lines
+
+
+def sb3_table() -> list[str]:
+    data = _load("train_throughput_issue9.json")
+    if not data:
+        return ["*train_throughput_issue9.json: not measured yet.*"]
+    recs = data["records"]
+    runs = [r for r in recs if "system" in r and "discarded" not in r]
+    fps: dict[tuple[str, str], list[float]] = {}
+    for r in runs:
+        fps.setdefault((r["system"], r["renderer"]), []).append(r["frames_per_s"])
+    med = {k: statistics.median(v) for k, v in fps.items()}
+    a = recs[0]["args"]
+    lines = [
+        f"**dqnlib vs SB3** (`train_throughput_issue9.json`: Nature DQN, batch 32, train every 4,"
+        f" buffer 50k, {a['steps']} agent steps, {a['threads']} torch threads; 'fast' is "
+        "dqnlib's default env: fast renderer + render skip; dqnlib ran with the env worker on, "
+        "its default when this was measured):",
+        "",
+        "| system | renderer | env frames/s |",
+        "|---|---|---|",
+    ]
+    for (sysname, rend), v in sorted(med.items()):
+        lines.append(f"| {sysname} | {rend} | {v:.1f} |")
+    if ("dqnlib", "fast") in med and ("sb3", "stock") in med:
+        ratio = med[("dqnlib", "fast")] / med[("sb3", "stock")]
+        lines += ["", f"dqnlib default / SB3 stock = {ratio:.2f}x (goal >= 4x: "
+                  f"{'met' if ratio >= 4 else 'missed'})."]  # fmt: skip
+    return lines
+
+
+def section() -> str:
+    parts = [env_table(), learner_table(), recipe_table(), sb3_table()]
+    body = "\n\n".join("\n".join(p) for p in parts)
+    note = "<!-- generated by bench/throughput_tables.py from bench/results/ -->"
+    return f"{BEGIN}\n{note}\n\n{body}\n\n{END}"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--check", action="store_true")
+    a = p.parse_args(argv)
+    readme = HERE / "README.md"
+    text = readme.read_text()
+    new = section()
+    if BEGIN in text:
+        start, end = text.index(BEGIN), text.index(END) + len(END)
+        updated = text[:start] + new + text[end:]
+    else:
+        updated = text.rstrip() + "\n\n## Throughput (issue 9)\n\n" + new + "\n"
+    if a.check:
+        return int(updated != text)
+    readme.write_text(updated)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
