@@ -10,7 +10,7 @@ own). The notebooks and report read those dirs unchanged. Ray only places trials
 scheduler of ours.
 
 Resuming: a run dir is its own checkpoint (``checkpoint.pt``, see :mod:`dqnlib.runs`), so a trial
-that was cut off resumes its run where it stopped. The Tuner's state lives in
+that was cut off resumes its run where it stopped. The Tuner's state lives in (git-ignored)
 ``<campaign>/.ray/<campaign>-<hash of the runs left>``: rerunning with the same runs left
 restores it (``Tuner.can_restore`` / ``Tuner.restore(..., resume_errored=True)``); once some runs
 have finished, the runs left make a new, smaller experiment; with none left, Ray is not started.
@@ -24,6 +24,7 @@ Needs the ``sweep`` extra: ``pip install -e ".[sweep]"`` (``ray[tune]``).
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 from typing import Any
 
@@ -61,7 +62,9 @@ def _trial(config: dict[str, Any]) -> None:
     torch.set_num_threads(config["threads"])
     # Ray has changed the working dir: spec and results are absolute paths.
     campaign = parse_spec(config["spec"], results=config["results"])
-    run = next(r for r in campaign.runs if r.name == config["run"])
+    run = next((r for r in campaign.runs if r.name == config["run"]), None)
+    if run is None:
+        raise ValueError(f"run {config['run']!r} is no longer in {config['spec']}")
     outcome = run_one(campaign, run, log=lambda m: print(m, flush=True))
     state, detail = run_state(campaign, run)
     tune.report({"outcome": outcome, "state": state, "detail": detail})
@@ -116,6 +119,7 @@ def run_ray(
     name = experiment_name(campaign, todo)
     trainable = tune.with_resources(_trial, {"cpu": cpus_per_trial, "gpu": gpus_per_trial})
     if not ray.is_initialized():
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no reports to Ray's servers
         ray.init(address=address, include_dashboard=False)
     path = storage / name
     if tune.Tuner.can_restore(str(path)):
