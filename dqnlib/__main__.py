@@ -336,10 +336,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .worker import EnvWorkerError
+
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, TypeError, OSError) as e:  # OSError: FileNotFoundError, a full disk
+    except (ValueError, TypeError, OSError, EnvWorkerError) as e:  # OSError: a full disk, ...
         print(f"error: {e}", file=sys.stderr)
         return 2
 

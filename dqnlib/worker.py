@@ -29,6 +29,7 @@ from __future__ import annotations
 import enum
 import multiprocessing as mp
 import signal
+import time
 import traceback
 from typing import Any
 
@@ -126,12 +127,28 @@ class EnvWorker:
         except (BrokenPipeError, OSError) as e:
             raise self._fail(f"env worker is gone (exit code {self._proc.exitcode}): {e}") from e
 
+    def _wait(self) -> bool:
+        """Poll in slices of at most 1 s, so a dead worker is noticed within a second, and a
+        pause of the whole process (SIGSTOP, a suspended laptop) counts as one slice, not as
+        its wall time: only ``timeout`` seconds of actual waiting make a timeout."""
+        waited = 0.0
+        while waited < self.timeout:
+            t = time.monotonic()
+            if self._conn.poll(min(1.0, self.timeout - waited)):
+                return True
+            waited += min(time.monotonic() - t, 1.0)
+            if not self._proc.is_alive():
+                return self._conn.poll(0)  # it may have answered just before exiting
+        return False
+
     def _reply(self) -> Any:
         try:
-            ready = self._conn.poll(self.timeout)
+            ready = self._wait()
         except (EOFError, OSError) as e:
             raise self._fail(f"env worker died (exit code {self._proc.exitcode}): {e}") from e
         if not ready:
+            if not self._proc.is_alive():
+                raise self._fail(f"env worker died (exit code {self._proc.exitcode})")
             raise self._fail(f"env worker did not answer within {self.timeout:.0f} s")
         try:
             status, result = self._conn.recv()

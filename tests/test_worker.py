@@ -148,3 +148,36 @@ def test_env_crash_in_worker_keeps_a_resumable_run(tmp_path):
     res = train(gym.make("CartPole-v1"), cfg, 800, tmp_path, resume=True, progress=False,
                 overlap=True, log=quiet)  # fmt: skip
     assert res.stop_reason == "budget" and res.steps == 800
+
+
+class Slow(gym.Wrapper):
+    def step(self, action):
+        import time
+
+        time.sleep(1.5)
+        return self.env.step(action)
+
+
+def test_a_paused_process_is_not_a_timeout(monkeypatch):
+    """The whole process stopped (SIGSTOP, a suspended laptop) while waiting: the wall time of
+    the pause does not count towards the timeout, only the waiting does."""
+    import dqnlib.worker as wk
+
+    clock = iter(range(0, 10**9, 1000))  # each reading 1000 s after the last: a long pause
+    monkeypatch.setattr(wk.time, "monotonic", lambda: float(next(clock)))
+    w = EnvWorker(Slow(gym.make("CartPole-v1")), timeout=5)
+    try:
+        w.reset(seed=0)
+        assert w.step(0)[1] == 1.0  # 1.5 s of real waiting < 5 s, despite the clock jumps
+    finally:
+        w.close()
+
+
+def test_a_hung_worker_times_out():
+    w = EnvWorker(Slow(gym.make("CartPole-v1")), timeout=0.5)
+    try:
+        w.reset(seed=0)
+        with pytest.raises(EnvWorkerError, match="did not answer within"):
+            w.step(0)
+    finally:
+        w.close()
