@@ -139,9 +139,9 @@ def train(
         while run.step < total_steps:
             epsilon = agent.epsilon(run.step)
             action = agent.act(obs, epsilon)
-            env.step_async(action)  # the env works on the other core...
+            env.step_async(action)  # with overlap, the env steps in its worker process...
             if run.should_update(len(replay)):
-                for _ in range(c.gradient_steps):  # ...while we learn
+                for _ in range(c.gradient_steps):  # ...while we learn (else it steps next)
                     if not run.log_loss(agent.update(replay.sample(c.batch_size))):
                         return TrainResult(run.episodes, run.stop_reason, run.step, run.frames,
                                            run.run_dir, agent)  # fmt: skip
