@@ -501,6 +501,8 @@ def part1_data() -> dict:
     }
     d["eval_text"] = eval_sentences(cells)
     d["method_text"] = method_sentences(cells)
+    d["q_text"] = q_gap_sentences(cells)
+    d["has_validation"] = any(validation_rows(r) for r in runs)
     reached = [r.name for r in runs if r.best20() > GOAL]
     d["goal_text"] = (
         f"{len(reached)} of {len(runs)} CarRacing runs reached the brief's bar, a {WINDOW}-episode "
@@ -514,7 +516,7 @@ def part1_data() -> dict:
         + [t for t in d["eval_text"] if "is noisy" not in t]
         + [t for t in d["randomized"] if "larger test set" in t]
     )
-    d["study"] = study_data(study)
+    d["study"] = study_data(study, runs)
     d["hp"] = hp_table(runs + study, image=True)
     d["env_settings"] = env_table(runs + study, DEFAULTS)
     d["n_evaluated"] = sum(1 for r in runs if carracing_evals(r))
@@ -594,7 +596,8 @@ def method_sentences(cells: dict[str, list[Run]]) -> list[str]:
     by_ctx: dict[str, dict[str, list[Run]]] = {}
     for m in cells.values():
         ctx = f"{control_of(m[0])}, {colours_of(m[0])}"
-        by_ctx.setdefault(ctx, {})[METHOD_NAMES[m[0].method]] = m
+        tag = f" [{m[0].campaign}]" if m[0].campaign else ""
+        by_ctx.setdefault(ctx, {})[METHOD_NAMES[m[0].method] + tag] = m
     multi = {ctx: ms for ctx, ms in by_ctx.items() if len(ms) > 1}
     if not multi:
         methods = sorted({METHOD_NAMES[m[0].method] for m in cells.values()})
@@ -616,7 +619,8 @@ def method_sentences(cells: dict[str, list[Run]]) -> list[str]:
     # control modes
     by_mc: dict[str, dict[str, list[Run]]] = {}
     for m in cells.values():
-        by_mc.setdefault(f"{METHOD_NAMES[m[0].method]}, {colours_of(m[0])}", {})[
+        tag = f" [{m[0].campaign}]" if m[0].campaign else ""
+        by_mc.setdefault(f"{METHOD_NAMES[m[0].method]}{tag}, {colours_of(m[0])}", {})[
             control_of(m[0])
         ] = m
     for ctx, ms in by_mc.items():
@@ -638,6 +642,71 @@ def method_sentences(cells: dict[str, list[Run]]) -> list[str]:
                         )
                     )
     return out
+
+
+def validation_rows(run: Run) -> list[dict]:
+    path = run.path / "validation.csv"
+    if not path.is_file():
+        return []
+    from dqnlib.runs import read_episodes as _read
+
+    try:
+        return _read(path)
+    except (ValueError, KeyError):
+        return []
+
+
+def q_gap_sentences(cells: dict[str, list[Run]], last: int = 3) -> list[str]:
+    """Over/underestimation per cell: the online net's max_a Q(s0, a) at validation-episode
+    starts minus the discounted return then obtained, over each seed's last ``last`` validations;
+    cells of one control mode and colours are compared method against method."""
+    gaps: dict[str, list[list[float]]] = {}
+    for cell, members in cells.items():
+        g = []
+        for r in members:
+            rows = [x for x in validation_rows(r) if "q_start" in x and "g_start" in x]
+            if rows:
+                g.append([x["q_start"] - x["g_start"] for x in rows[-last:]])
+        if g:
+            gaps[cell] = g
+    if not gaps:
+        return [
+            "No run logs Q estimates yet (the campaign's runs write them to "
+            + code("validation.csv")
+            + "), so whether DQN overestimates and Double DQN corrects it is not measured here."
+        ]
+    out = []
+    for cell, g in gaps.items():
+        e = estimate(g, f"{cell}|qgap")
+        sign = "over" if e[1] > 0 else ("under" if e[2] < 0 else None)
+        verdict = f"it {sign}estimates" if sign else "no bias is resolved (the interval includes 0)"
+        out.append(
+            esc(
+                f"{cell}: predicted Q(s0) minus the discounted return obtained, last {last} "
+                f"validations: {ci_txt(e, 1)} ({n_txt(g).replace('tracks', 'validations')}); {verdict}."
+            )
+        )
+    names = list(gaps)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            ra, rb = cells[a][0], cells[b][0]
+            same_ctx = control_of(ra) == control_of(rb) and colours_of(ra) == colours_of(rb)
+            if same_ctx and ra.method != rb.method:
+                out.append(esc(compare(a, gaps[a], b, gaps[b], "in Q-estimate bias")))
+    return out
+
+
+def fig_q_estimates(runs: list[Run]) -> str | None:
+    """dqnlib.analysis.plot_q_estimates for the first campaign whose runs log validation."""
+    roots = sorted({r.path.parent for r in runs if r.campaign and validation_rows(r)})
+    if not roots:
+        return None
+    try:
+        from dqnlib.analysis import plot_q_estimates
+    except ImportError:
+        return None
+    fig = plot_q_estimates(roots[0])
+    return savefig(fig, "report_carracing_q_estimates.png")
 
 
 def train_vs_eval(runs: list[Run]) -> list[str]:
@@ -838,7 +907,17 @@ def env_table(runs: list[Run], defaults: dict) -> dict:
     return {"header": ["env setting", "value (runs where they differ)", "meaning"], "rows": rows}
 
 
-def study_data(study: list[Run]) -> dict:
+def flat_config(r: Run) -> dict[str, str]:
+    f = {f"dqn.{k}": show(v) for k, v in r.dqn.items() if k not in ("seed", "extra")}
+    f.update({f"env.{k}": show(v) for k, v in r.env.items()})
+    f["total_steps"] = show(r.budget)
+    return f
+
+
+def study_data(study: list[Run], others: list[Run] | None = None) -> dict:
+    """One factor at a time: the baseline is the most common value of every setting among the
+    study's runs; runs of other campaigns with exactly the baseline settings count as baseline
+    runs (a study may reuse them instead of retraining)."""
     if not study:
         return {
             "text": [
@@ -849,15 +928,14 @@ def study_data(study: list[Run]) -> dict:
             ],
             "table": None,
         }
-    flat = []
-    for r in study:
-        f = {f"dqn.{k}": show(v) for k, v in r.dqn.items() if k not in ("seed", "extra")}
-        f.update({f"env.{k}": show(v) for k, v in r.env.items()})
-        f["total_steps"] = show(r.budget)
-        flat.append(f)
+    flat = [flat_config(r) for r in study]
     keys = sorted({k for f in flat for k in f})
     base = {k: Counter(f.get(k, "default") for f in flat).most_common(1)[0][0] for k in keys}
     groups: dict[tuple[str, str], list[Run]] = {}
+    for r in others or []:
+        f = flat_config(r)
+        if set(f) <= set(keys) and all(f.get(k, "default") == base[k] for k in keys):
+            groups.setdefault(("baseline", ""), []).append(r)
     for r, f in zip(study, flat, strict=True):
         diff = [k for k in keys if f.get(k, "default") != base[k]]
         key = (
@@ -1187,7 +1265,7 @@ def fig_eval(runs: list[Run]) -> str | None:
     ax.axvline(GOAL, color="k", ls="--", lw=0.8)
     ax.set_xlabel("test return per episode: mean and 95 % bootstrap CI (best snapshot)")
     ax.grid(alpha=0.3, axis="x")
-    ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.32), ncol=2)
+    ax.legend(fontsize=6.5, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False)
     return savefig(fig, "report_carracing_eval.png")
 
 
@@ -1416,6 +1494,7 @@ def build_data() -> dict:
             "car_curves": figure(fig_curves(car), "no CarRacing run committed yet"),
             "car_eval": figure(fig_eval(car), "no CarRacing run evaluated yet"),
             "car_eps": figure(fig_epsilon(car), "no CarRacing run committed yet"),
+            "car_q": figure(fig_q_estimates(car), "no run logs Q estimates yet"),
             "rn_network": figure(fig_rn_network(rn), "no robot run committed yet"),
             "rn_scenarios": notebook_figure("robotnav_scenarios.png"),
             "rn_curves": notebook_figure("robotnav_learning_curves.png"),

@@ -99,9 +99,11 @@ clipped by global norm, and $theta'$ is copied from $theta$ every `target_update
 stored once and the stack rebuilt at sample time, never across an episode boundary, which a test
 checks against Gymnasium's `FrameStackObservation`. *Exploration.* $epsilon$-greedy, $epsilon$
 decayed linearly from `eps_start` to `eps_end` over `eps_decay_steps` agent steps
-(@fig:eps). *Snapshots.* Each run saves two policies: *best*, the weights at the highest
-20-episode rolling mean of training returns, and *final*, the last weights. Tables say which one
-they evaluate. *Evaluation.* Greedy actions, full 1000-frame episodes without the early stop, on
+(@fig:eps). *Snapshots.* Each run saves two policies: *best* and *final*, the last weights.
+#if p1.has_validation [For runs that validate (the campaign's), *best* is the snapshot with the
+highest greedy mean return on a fixed set of validation tracks, disjoint from training and test
+tracks; for the others it]#if not p1.has_validation [*Best*] is the snapshot at the highest
+20-episode rolling mean of training returns. Tables say which one they evaluate. *Evaluation.* Greedy actions, full 1000-frame episodes without the early stop, on
 test seeds disjoint from the training seeds: the brief's 5 random tracks with standard colours
 plus 5 with random colours, and, where committed, 50 + 50 more.
 
@@ -171,6 +173,11 @@ returns, so part of its training score is luck.
 
 == Method comparison
 #paras(p1.method_text)
+*Over- and underestimation.* #paras(p1.q_text)
+#if data.fig.car_q.file != none [
+  #fig(data.fig.car_q, [Predicted $max_a Q(s_0, a)$ at validation-episode starts (solid) against
+  the discounted return then obtained (dashed), mean over seeds.], width: 60%) <fig:q>
+]
 Double DQN is expected to help where the max of @eq3 overestimates, and the dueling head where
 many actions have similar values (on a straight, most steering choices are nearly equivalent, so
 learning $V(s)$ once serves them all). Whether that shows in our runs is decided only by the
