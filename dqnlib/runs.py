@@ -198,16 +198,7 @@ def versions() -> dict[str, str]:
 
 def append_episodes(path: str | os.PathLike, rows: Iterable[dict[str, Any]]) -> None:
     """Append rows to ``episodes.csv`` (header written on creation) and flush to disk."""
-    path = Path(path)
-    new = not path.exists() or path.stat().st_size == 0
-    with open(path, "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=EPISODE_FIELDS)
-        if new:
-            w.writeheader()
-        for row in rows:
-            w.writerow({k: row.get(k, "") for k in EPISODE_FIELDS})
-        f.flush()
-        os.fsync(f.fileno())
+    append_rows(path, rows, EPISODE_FIELDS)
 
 
 def append_rows(path: str | os.PathLike, rows: Iterable[dict[str, Any]], fields) -> None:
