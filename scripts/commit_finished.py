@@ -4,7 +4,8 @@ For every run of the spec whose state is 'done' (trained to its budget and evalu
 files are not committed yet: keep only the reported policy in model.pt (``--keep``, default
 'best'; checkpoint.pt, never committed, still holds the final weights for a later resume),
 then ``git commit`` exactly that run's small files (config.json, episodes.csv, validation.csv,
-model.pt, eval*.json), nothing else of the work tree.
+model.pt, eval*.json), and the README results table and report rebuilt from the committed runs
+(``report/build_report.py --committed``), nothing else of the work tree.
 
     python scripts/commit_finished.py experiments/part1_matrix.toml            # once
     python scripts/commit_finished.py experiments/part1_matrix.toml --every 120  # loop
@@ -65,7 +66,28 @@ def once(spec: str, keep: list[str]) -> list[str]:
             time.sleep(3)
         else:
             print(f"could not commit {run.name}: {r.stderr.strip()}", file=sys.stderr)
+    if done:
+        rebuild_report(done)
     return done
+
+
+def rebuild_report(names: list[str]) -> None:
+    """README's results table and the report follow the committed runs (a test checks it)."""
+    r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
+                       capture_output=True, text=True)  # fmt: skip
+    if r.returncode != 0:
+        print(f"report rebuild failed: {r.stderr.strip()[-500:]}", file=sys.stderr)
+        return
+    paths = ["README.md", "report/data.json", "report/report.pdf"]
+    paths += [str(p.relative_to(ROOT)) for p in sorted((ROOT / "report/figures").glob("report_*"))]
+    changed = [p for p in paths if git("status", "--porcelain", "--", p).stdout.strip()]
+    if changed:
+        for _ in range(10):
+            git("add", "--", *changed)
+            if git("commit", "-m", f"report: rebuilt with {', '.join(names)}", "--",
+                   *changed).returncode == 0:  # fmt: skip
+                return
+            time.sleep(3)
 
 
 def main(argv=None) -> int:
