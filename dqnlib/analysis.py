@@ -79,15 +79,19 @@ def campaign_runs(root: str | Path) -> list[dict[str, Any]]:
             "completed": bool(meta.get("completed")), "steps_done": meta.get("steps_done"),
             "total_steps": meta.get("total_steps"), "frames_done": meta.get("frames_done"),
             "eval10": _read_json(d / "eval.json"), "eval100": _read_json(d / "eval_100.json"),
+            "evals": {p.name: _read_json(p) for p in sorted(d.glob("eval*.json"))},
         })  # fmt: skip
     return runs
 
 
 def cell_table(runs: list[dict[str, Any]], key: str = "eval100") -> list[dict[str, Any]]:
     """One row per (method, mode, randomize): seeds done, mean, IQM and 95% CIs of the test
-    returns (``key``: 'eval100' for the 50 + 50 tracks, 'eval10' for the brief's 5 + 5),
+    returns (``key``: 'eval100' for the 50 + 50 tracks, 'eval10' for the brief's 5 + 5, or
+    an evaluation file's name),
     static and random colours separately too. Only completed runs count; the row says how
     many runs were left out as unfinished."""
+    if key.endswith(".json"):  # an evaluation file by name, e.g. eval_2.json
+        runs = [{**r, key: r.get("evals", {}).get(key)} for r in runs]
     cells: dict[tuple, dict[str, Any]] = {}
     for r in runs:
         c = cells.setdefault(

@@ -40,6 +40,10 @@ def test_notebook_01_executes_with_tiny_budget(tmp_path):
         "EVAL_MAX_FRAMES": 100,
         "GIF_STEPS": 5,
         "FIG_DIR": str(figs),
+        "CAMPAIGN_ONLY": ["double_dueling-continuous-s0"],
+        "CAMPAIGN_TRAIN_STEPS": 40,
+        "CAMPAIGN_DQN": {"learning_starts": 32, "buffer_size": 500, "hidden": [32]},
+        "CAMPAIGN_ENV": {"max_episode_steps": 100},
     }
     nb = execute_notebook(NOTEBOOK, overrides, timeout=300)
 
@@ -57,6 +61,11 @@ def test_notebook_01_executes_with_tiny_budget(tmp_path):
         "carracing_best_agent.gif",
     ):
         assert (figs / name).stat().st_size > 0, name
+    crun = runs / "campaign" / "part1" / "double_dueling-continuous-s0"
+    meta = json.loads((crun / "config.json").read_text())
+    assert meta["completed"] and meta["steps_done"] == 40
+    assert (crun / "validation.csv").is_file() and (crun / "eval_2.json").is_file()
+    assert (figs / "carracing_campaign_curves.png").stat().st_size > 0
     errors = [o for c in nb.cells for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors
 
