@@ -60,12 +60,6 @@ def _run_worker(conn, parent_end, env: gym.Env) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     parent_end.close()
-    try:
-        import cv2  # the resize wrapper's OpenCV: its thread pool did not survive the fork
-
-        cv2.setNumThreads(1)
-    except ImportError:  # pragma: no cover - opencv is a dependency
-        pass
     while True:
         try:
             cmd, data = conn.recv()
@@ -107,6 +101,15 @@ class EnvWorker:
         self.observation_space = env.observation_space
         self.action_space = env.action_space
         self.timeout = float(timeout)
+        # OpenCV (the resize wrapper) keeps a thread pool whose threads a forked child does not
+        # inherit: a child that resizes, or that even resets the pool, can deadlock on its
+        # copied locks. One OpenCV thread, set here before the fork, means no pool at all.
+        try:
+            import cv2
+
+            cv2.setNumThreads(1)
+        except ImportError:  # pragma: no cover - opencv is a dependency
+            pass
         ctx = mp.get_context("fork")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
