@@ -227,9 +227,10 @@ class RobotNavEnv(gym.Env):
     - 1: forward while turning left, `(1.0, 1.5)`
     - 2: forward while turning right, `(1.0, -1.5)`
 
-    Pass `actions=[...]` to use your own list, e.g. add a rotation on the spot `(0.0, 2.0)`
-    or a reverse `(-0.5, 0.0)`. Every pair must be reachable by the wheels:
-    `|v| + |omega| * WHEEL_BASE / 2 <= MAX_WHEEL_SPEED` (1.5 m/s).
+    Named sets: `actions="default"` (the three above), `"rotate"` (plus turning on the spot,
+    `(0, +3)` and `(0, -3)`) and `"creep"` (plus slow tight turns `(0.25, +-2.5)`, radius
+    0.1 m). Pass `actions=[...]` to use your own list, e.g. a reverse `(-0.5, 0.0)`. Every pair
+    must be reachable by the wheels: `|v| + |omega| * WHEEL_BASE / 2 <= MAX_WHEEL_SPEED`.
 
     ## Observation Space
 
@@ -249,7 +250,9 @@ class RobotNavEnv(gym.Env):
       (map_size, map_size)))`, both float32.
 
     The distance itself is not observed (only the direction); at zero distance the direction
-    is `(0, 0)`.
+    is `(0, 0)`. With `frame="robot"` entries 0-1 are the goal direction relative to the
+    heading (ahead, left) and the local map is :meth:`local_map_robot` (rotated with the
+    robot); the default `frame="world"` is the layout described here.
 
     The local map is a `map_size x map_size` occupancy grid (1 = occupied, 0 = free) of cells
     of `map_resolution` metres, centred on the robot: the centre cell `(c, c)`, `c =
@@ -264,8 +267,9 @@ class RobotNavEnv(gym.Env):
 
     ## Rewards
 
-    - every step: `-distance_scale * ||d||` (default `distance_scale` = 0.01 per metre),
-      `||d||` measured after the step;
+    - every step: `-distance_scale * ||d|| + progress_scale * (||d_prev|| - ||d||) -
+      time_penalty` (defaults 0.01, 0 and 0: the brief's `-0.01 * distance`), `||d||`
+      measured after the step;
     - the step in which the robot collides: exactly `collision_reward` (default -100);
     - the step in which the goal is reached (`||d|| < goal_radius`): exactly `goal_reward`
       (default +100).
@@ -283,7 +287,12 @@ class RobotNavEnv(gym.Env):
     or `options={"random": True}`; values given explicitly in `options` are kept), with a start
     heading uniform in `[-pi, pi)` and `||goal - start|| >= min_start_goal_distance`. Start and
     goal must lie in the world with at least `ROBOT_RADIUS + CLEARANCE_MARGIN` (0.3 m) to any
-    wall or obstacle, otherwise a ValueError is raised.
+    wall or obstacle, otherwise a ValueError is raised. With `check_winnable=True` (default)
+    every pair is winnable (:mod:`robotnav_env.winnable`): a sampled heading from which every
+    action sequence collides is redrawn, and so is a goal outside the start's free-space
+    component; an explicit pair that fails the check raises a ValueError unless
+    `options={"allow_unwinnable": True}`. :meth:`teleport` places the robot anywhere (for
+    searches).
 
     ## Episode End
 
@@ -313,7 +322,8 @@ class RobotNavEnv(gym.Env):
     - `random_start_goal` (bool, default `False`): sample start and goal at every reset.
     - `min_start_goal_distance` (m, default 3.0), `goal_radius` (m, default 0.4).
     - `distance_scale` (default 0.01), `collision_reward` (default -100.0),
-      `goal_reward` (default 100.0).
+      `goal_reward` (default 100.0), `progress_scale` (default 0), `time_penalty` (default 0).
+    - `check_winnable` (bool, default `True`), `frame` (`"world"` or `"robot"`).
     - `map_size` (odd int, default 11), `map_resolution` (m per cell, default 0.25).
     - `render_mode` (`None` or `"rgb_array"`), `render_size` (pixels of the longer image side,
       default 480), `render_local_map` (bool, default `False`: shade the local-map window).
@@ -323,7 +333,9 @@ class RobotNavEnv(gym.Env):
 
     ## Version History
 
-    - v0: initial version.
+    - v0: initial version; winnable sampling, named action sets, progress reward, time
+      penalty, robot frame (all optional except the winnability check, which only removes
+      pairs no policy can win).
 
     ## Example
 

@@ -409,8 +409,10 @@ def write() -> list[dict]:
                 "full-grid array tests (same cells, checked against a brute-force reference)",
                 "why": "keep PoseOnly >= 20k and local-map >= 10k steps/s on one core while "
                 "adding the winnability check to every sampled reset",
-                "before": "steps/s, random actions: " + sp(m["speed_old"]),
-                "after": "steps/s, random actions: " + sp(m["speed_new"]),
+                "before": "steps/s, random actions, one core: " + sp(m["speed_old"]),
+                "after": "steps/s, random actions, one core: "
+                + sp(m["speed_new"])
+                + (f" ({m['speed_note']})" if "speed_note" in m else ""),
             }
         )
     ch.append(
