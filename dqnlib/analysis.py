@@ -165,13 +165,18 @@ def _curves(runs, file: str, x: str, y: str, smooth: int = 1):
     return out
 
 
-def plot_campaign_curves(root: str | Path, randomize: bool = False, goal: float = 200.0):
+def plot_campaign_curves(
+    root: str | Path, randomize: bool = False, goal: float = 200.0, completed_only: bool = False
+):
     """Learning curves, one panel per mode, one colour per method: the mean over seeds with a
     min-max band, of the training return (rolling 20) and of the validation return (dashed).
-    Unfinished runs are drawn too, to where they stopped; the legend gives seeds done/total."""
+    Unfinished runs are drawn too, to where they stopped (unless ``completed_only``); the
+    legend gives seeds done/total."""
     import matplotlib.pyplot as plt
 
     runs = [r for r in campaign_runs(root) if r["randomize"] == randomize]
+    if completed_only:
+        runs = [r for r in runs if r["completed"]]
     modes = sorted({r["mode"] for r in runs})
     fig, axes = plt.subplots(1, max(len(modes), 1), figsize=(6 * max(len(modes), 1), 4),
                              squeeze=False, sharey=True)  # fmt: skip
@@ -204,13 +209,15 @@ def plot_campaign_curves(root: str | Path, randomize: bool = False, goal: float 
     return fig
 
 
-def plot_q_estimates(root: str | Path, randomize: bool = False):
+def plot_q_estimates(root: str | Path, randomize: bool = False, completed_only: bool = False):
     """Over- and underestimation: the online net's max_a Q(s0, a) at the validation episodes'
     starts (solid) against the discounted return the greedy policy then obtained (dashed), per
     method, mean over seeds. DQN's overestimation shows as solid far above dashed."""
     import matplotlib.pyplot as plt
 
     runs = [r for r in campaign_runs(root) if r["randomize"] == randomize]
+    if completed_only:
+        runs = [r for r in runs if r["completed"]]
     modes = sorted({r["mode"] for r in runs})
     fig, axes = plt.subplots(1, max(len(modes), 1), figsize=(6 * max(len(modes), 1), 4),
                              squeeze=False)  # fmt: skip
