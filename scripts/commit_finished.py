@@ -4,8 +4,8 @@ For every run of the spec whose state is 'done' (trained to its budget and evalu
 files are not committed yet: keep only the reported policy in model.pt (``--keep``, default
 'best'; checkpoint.pt, never committed, still holds the final weights for a later resume),
 then ``git commit`` exactly that run's small files (config.json, episodes.csv, validation.csv,
-model.pt, eval*.json), and the README results table and report rebuilt from the committed runs
-(``report/build_report.py --committed``), nothing else of the work tree.
+model.pt, eval*.json) with the README results table and report rebuilt from the committed runs
+(``report/build_report.py --committed``) in one commit, nothing else of the work tree.
 
     python scripts/commit_finished.py experiments/part1_matrix.toml            # once
     python scripts/commit_finished.py experiments/part1_matrix.toml --every 120  # loop
@@ -42,52 +42,43 @@ def git(*args: str) -> subprocess.CompletedProcess:
 
 
 def once(spec: str, keep: list[str]) -> list[str]:
+    """Commit every finished, uncommitted run with the README table and report rebuilt from
+    the committed runs, all in ONE commit: a stop between two commits could otherwise leave a
+    committed run with a stale README table (which a test checks)."""
     campaign = parse_spec(ROOT / spec, results=ROOT / "results")
-    done = []
+    done, rel = [], []
     for run in campaign.runs:
         if run_state(campaign, run)[0] != "done":
             continue
         d = campaign.root / run.name
         paths = [d / f for f in FILES if (d / f).exists()] + sorted(d.glob("eval*.json"))
-        rel = [str(p.relative_to(ROOT)) for p in paths]
-        status = git("status", "--porcelain", "--", *rel).stdout.strip()
-        if not status:
+        files = [str(p.relative_to(ROOT)) for p in paths]
+        if not git("status", "--porcelain", "--", *files).stdout.strip():
             continue  # committed already
         slim_model(d / "model.pt", keep)
-        ev = json.loads((d / "eval.json").read_text()) if (d / "eval.json").exists() else {}
-        msg = f"results: {campaign.name}/{run.name} (completed; 10-scenario mean "
-        msg += f"{ev.get('mean', float('nan')):.1f})"
-        for _ in range(10):  # another developer's commit may hold the index lock
-            git("add", "--", *rel)
-            r = git("commit", "-m", msg, "--", *rel)
-            if r.returncode == 0:
-                done.append(run.name)
-                break
-            time.sleep(3)
-        else:
-            print(f"could not commit {run.name}: {r.stderr.strip()}", file=sys.stderr)
-    if done:
-        rebuild_report(done)
-    return done
-
-
-def rebuild_report(names: list[str]) -> None:
-    """README's results table and the report follow the committed runs (a test checks it)."""
+        done.append(run.name)
+        rel += files
+    if not done:
+        return []
+    git("add", "--", *rel)  # staged runs count as committed for build_report --committed
     r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
                        capture_output=True, text=True)  # fmt: skip
     if r.returncode != 0:
-        print(f"report rebuild failed: {r.stderr.strip()[-500:]}", file=sys.stderr)
-        return
-    paths = ["README.md", "report/data.json", "report/report.pdf"]
-    paths += [str(p.relative_to(ROOT)) for p in sorted((ROOT / "report/figures").glob("report_*"))]
-    changed = [p for p in paths if git("status", "--porcelain", "--", p).stdout.strip()]
-    if changed:
-        for _ in range(10):
-            git("add", "--", *changed)
-            if git("commit", "-m", f"report: rebuilt with {', '.join(names)}", "--",
-                   *changed).returncode == 0:  # fmt: skip
-                return
-            time.sleep(3)
+        git("reset", "-q", "--", *rel)
+        print(f"report rebuild failed, nothing committed: {r.stderr.strip()[-500:]}",
+              file=sys.stderr)  # fmt: skip
+        return []
+    report = ["README.md", "report/data.json", "report/report.pdf"]
+    report += [str(p.relative_to(ROOT)) for p in sorted((ROOT / "report/figures").glob("report_*"))]
+    report = [p for p in report if git("status", "--porcelain", "--", p).stdout.strip()]
+    msg = f"results: {campaign.name}/{', '.join(done)} (completed), README table and report"
+    for _ in range(10):  # another developer's commit may hold the index lock
+        git("add", "--", *rel, *report)
+        if git("commit", "-m", msg, "--", *rel, *report).returncode == 0:
+            return done
+        time.sleep(3)
+    print(f"could not commit {done}", file=sys.stderr)
+    return []
 
 
 def main(argv=None) -> int:
