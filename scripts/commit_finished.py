@@ -14,7 +14,6 @@ model.pt, eval*.json) with the README results table and report rebuilt from the 
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import time
