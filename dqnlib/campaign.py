@@ -124,6 +124,7 @@ class Campaign:
     runs: list[RunSpec]
     validation: dict[str, Any] = field(default_factory=dict)
     test_per_kind: list[int] = field(default_factory=lambda: [5])
+    test_pairs: int | None = None  # robotnav: held-out start/goal pairs of eval.json
     checkpoint_every: int = 10_000
     spec_path: Path | None = None
     baseline: str | None = None  # the campaign whose dir holds the main (baseline) runs
@@ -132,6 +133,12 @@ class Campaign:
     def run_dir(self, run: RunSpec) -> Path:
         """The run's directory (a reused baseline's lives in its own campaign)."""
         return (run.root if run.root is not None else self.root) / run.name
+
+    def eval_files(self) -> list[str]:
+        """The test evaluation files every finished run has."""
+        if self.test_pairs is not None:
+            return ["eval.json"]
+        return [eval_file(n) for n in self.test_per_kind]
 
     def trains(self, run: RunSpec) -> bool:
         """False for a baseline run that another campaign trains."""
@@ -192,7 +199,10 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
         raise ValueError(f"{where}: modes must be a table of tables, e.g. [modes.discrete]")
     shared_dqn = dict(spec.get("dqn", {}))
     shared_env = dict(spec.get("env_settings", {}))
+    # The main group (top-level methods and seeds, every mode); a spec of extras only has none.
+    has_main = "methods" in spec or "seeds" in spec or not spec.get("extra")
     groups = [{"name": None, **{k: spec[k] for k in ("methods", "seeds") if k in spec}}]
+    groups = groups if has_main else []
     for i, extra in enumerate(spec.get("extra", [])):
         bad = sorted(set(extra) - EXTRA_KEYS)
         if bad or "name" not in extra:
@@ -242,17 +252,39 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise ValueError(f"{where}: two runs share a name; give each extra its own name")
-    per_kind = spec.get("test", {}).get("per_kind", [5])
+    test = spec.get("test", {})
+    allowed_test = {"pairs"} if env_name == "robotnav" else {"per_kind"}
+    if not isinstance(test, dict) or set(test) - allowed_test:
+        bad = sorted(set(test) - allowed_test) if isinstance(test, dict) else test
+        raise ValueError(
+            f"{where} [test]: {bad!r} not allowed; the keys are {sorted(allowed_test)}"
+            " (per_kind: tracks per colour kind; pairs: robot start/goal pairs)"
+        )
+    per_kind = test.get("per_kind", [5])
     if isinstance(per_kind, int):
         per_kind = [per_kind]
     _int_list({"per_kind": per_kind}, "per_kind", f"{where} [test]")
+    pairs = None
+    if env_name == "robotnav":
+        pairs = test.get("pairs", 500)
+        if not (isinstance(pairs, int) and not isinstance(pairs, bool) and pairs >= 1):
+            raise ValueError(f"{where} [test]: pairs={pairs!r} must be an integer >= 1")
+        per_kind = []
+    validation = dict(spec.get("validation", {}))
+    allowed_val = {"every", "pairs" if env_name == "robotnav" else "tracks"}
+    if set(validation) - allowed_val:
+        raise ValueError(
+            f"{where} [validation]: {sorted(set(validation) - allowed_val)} not "
+            f"allowed; the keys are {sorted(allowed_val)}"
+        )
     part = spec.get("part", "carracing" if env_name == "carracing" else env_name)
     campaign = Campaign(
         name=name,
         root=Path(results) / part / name,
         runs=runs,
-        validation=dict(spec.get("validation", {})),
+        validation=validation,
         test_per_kind=per_kind,
+        test_pairs=pairs,
         checkpoint_every=int(spec.get("checkpoint_every", 10_000)),
         spec_path=path,
         factors=factors,
@@ -458,6 +490,7 @@ def _use_baseline(campaign: Campaign, baseline: Any, results: str | Path, where:
     for key, mine, their in (
         ("validation", campaign.validation, other.validation),
         ("test.per_kind", campaign.test_per_kind, other.test_per_kind),
+        ("test.pairs", campaign.test_pairs, other.test_pairs),
     ):
         if mine != their:
             raise ValueError(
@@ -547,7 +580,7 @@ def _own_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
     except (OSError, ValueError):
         return "resume", "config.json unreadable"
     if meta.get("completed") and meta.get("steps_done", 0) >= run.steps:
-        missing = [f for f in map(eval_file, campaign.test_per_kind) if not (d / f).exists()]
+        missing = [f for f in campaign.eval_files() if not (d / f).exists()]
         if missing:
             return "evaluate", f"missing {', '.join(missing)}"
         return "done", f"{meta.get('steps_done', '?')} steps"
@@ -588,6 +621,12 @@ def _validation(campaign: Campaign, run: RunSpec, gamma: float):
         return Validation(lambda: make_carracing(**cfg), validation_seeds(tracks), every, gamma)
     from .envs import make_env
 
+    if run.env["name"] == "robotnav":  # random start/goal pairs from the validation seeds
+        from .robotnav_eval import held_out_env_config
+
+        cfg = held_out_env_config(run.env)
+        return Validation(lambda: make_env(cfg), validation_seeds(v.get("pairs", 100)), every,
+                          gamma)  # fmt: skip
     return Validation(lambda: make_env(run.env), validation_seeds(tracks), every, gamma)
 
 
@@ -598,6 +637,17 @@ def evaluate_run(campaign: Campaign, run: RunSpec, log=print) -> None:
 
     d = campaign.run_dir(run)
     meta = load_json(d / "config.json")
+    chosen = "validation" if campaign.validation else "rolling training mean"
+    done = {"completed": bool(meta.get("completed")), "steps_done": meta.get("steps_done"),
+            "total_steps": meta.get("total_steps")}  # fmt: skip
+    if campaign.test_pairs is not None:  # robotnav: success/collision/timeout, hard cases
+        from .robotnav_eval import evaluate_run as evaluate_robot
+
+        if not (d / "eval.json").exists():
+            log(f"{run.name}: test evaluation on {campaign.test_pairs} start/goal pairs")
+            res = evaluate_robot(d, n=campaign.test_pairs, save=False, device=None)
+            save_json(d / "eval.json", res | {"chosen_by": chosen} | done)
+        return
     policy = load_policy(d, "best")
     offset = 0
     for n in campaign.test_per_kind:
@@ -613,14 +663,7 @@ def evaluate_run(campaign: Campaign, run: RunSpec, log=print) -> None:
                 from .envs import make_env
 
                 res = evaluate(policy, lambda: make_env(run.env), eval_seeds(2 * n, offset))
-            chosen = "validation" if campaign.validation else "rolling training mean"
-            res |= {
-                "policy": "best",
-                "chosen_by": chosen,
-                "completed": bool(meta.get("completed")),
-                "steps_done": meta.get("steps_done"),
-                "total_steps": meta.get("total_steps"),
-            }
+            res |= {"policy": "best", "chosen_by": chosen} | done
             save_json(out, res)
         # The 10-scenario seeds (offset 0) and the larger set's seeds never overlap.
         offset += 2 * n
@@ -636,8 +679,8 @@ def train_run(campaign: Campaign, run: RunSpec, progress: bool = False, log=prin
     d = campaign.run_dir(run)
     cfg = preset(run.method, **run.dqn)
     resume = (d / "config.json").exists()
-    for n in campaign.test_per_kind:  # evaluations of an earlier, shorter budget are stale
-        (d / eval_file(n)).unlink(missing_ok=True)
+    for name in campaign.eval_files():  # evaluations of an earlier, shorter budget are stale
+        (d / name).unlink(missing_ok=True)
     env = make_env(run.env)
     try:
         res = train(

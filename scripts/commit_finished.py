@@ -1,14 +1,17 @@
 """Commit each finished run of a campaign as soon as it is done (run it in a loop beside one).
 
-For every run of the spec whose state is 'done' (trained to its budget and evaluated) and whose
-files are not committed yet: keep only the reported policy in model.pt (``--keep``, default
-'best'; checkpoint.pt, never committed, still holds the final weights for a later resume),
+For every run of the specs whose state is 'done' (trained to its budget and evaluated) and whose
+files are not committed yet: keep only the reported policy in a model.pt of more than 1 MB
+(``--keep``, default 'best'; checkpoint.pt, never committed, still holds the final weights for
+a later resume; a small model.pt, e.g. a robot's MLP, keeps both of its policies),
 then ``git commit`` exactly that run's small files (config.json, episodes.csv, validation.csv,
 model.pt, eval*.json) with the README results table and report rebuilt from the committed runs
 (``report/build_report.py --committed``) in one commit, nothing else of the work tree.
 
     python scripts/commit_finished.py experiments/part1_matrix.toml            # once
     python scripts/commit_finished.py experiments/part1_matrix.toml --every 120  # loop
+    python scripts/commit_finished.py experiments/part1_matrix.toml experiments/part2.toml \
+        --every 120  # several specs
 """
 
 from __future__ import annotations
@@ -26,9 +29,13 @@ from dqnlib.campaign import parse_spec, run_state  # noqa: E402
 from dqnlib.runs import atomic_torch_save, safe_load  # noqa: E402
 
 FILES = ("config.json", "episodes.csv", "validation.csv", "model.pt")
+SLIM_ABOVE = 1_000_000
+"""Bytes: a model.pt larger than this keeps only the ``--keep`` policies."""
 
 
 def slim_model(path: Path, keep: list[str]) -> None:
+    if path.stat().st_size <= SLIM_ABOVE:
+        return
     blob = safe_load(path)
     if set(blob["weights"]) <= set(keep):
         return
@@ -82,14 +89,15 @@ def once(spec: str, keep: list[str]) -> list[str]:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("spec")
+    p.add_argument("spec", nargs="+", help="campaign spec files")
     p.add_argument("--keep", default="best", help="policies kept in model.pt, comma-separated")
     p.add_argument("--every", type=float, default=0, help="seconds between passes (0: once)")
     a = p.parse_args(argv)
     keep = a.keep.split(",")
     while True:
-        for name in once(a.spec, keep):
-            print(f"committed {name}", flush=True)
+        for spec in a.spec:
+            for name in once(spec, keep):
+                print(f"committed {name}", flush=True)
         if not a.every:
             return 0
         time.sleep(a.every)

@@ -1,0 +1,111 @@
+"""The campaign runner on the robot env: validation on start/goal pairs, eval.json of rates."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from dqnlib.campaign import parse_spec, run_campaign, run_state
+from dqnlib.envs import make_env
+from dqnlib.evaluate import eval_seeds, validation_seeds
+from dqnlib.runs import load_json, load_policy
+
+SPEC = """
+name = "tiny"
+env = "robotnav"
+part = "robotnav"
+steps = 300
+checkpoint_every = 100
+[dqn]
+learning_starts = 64
+batch_size = 16
+hidden = [16]
+[env_settings]
+random_start_goal = false
+[modes.pose]
+mode = "PoseOnly"
+[modes.map]
+mode = "PoseAndLocalMapInline"
+[validation]
+every = 150
+pairs = 3
+[test]
+pairs = 4
+[[extra]]
+name = "empty"
+methods = ["double_dueling"]
+modes = ["pose"]
+seeds = [0]
+env_settings = { scenario = "empty" }
+[[extra]]
+name = "obstacles"
+methods = ["dqn"]
+modes = ["map"]
+seeds = [1]
+steps = 200
+env_settings = { scenario = "obstacles", actions = "creep" }
+"""
+
+
+def write(tmp_path, text=SPEC):
+    p = tmp_path / "spec.toml"
+    p.write_text(text)
+    return p
+
+
+def test_a_spec_of_extras_only_has_no_main_runs(tmp_path):
+    c = parse_spec(write(tmp_path), results=tmp_path / "results")
+    assert [r.name for r in c.runs] == ["empty-double_dueling-pose-s0", "obstacles-dqn-map-s1"]
+    assert c.root == tmp_path / "results" / "robotnav" / "tiny"
+    assert c.eval_files() == ["eval.json"] and c.test_pairs == 4
+    assert c.runs[1].steps == 200 and c.runs[1].env["actions"] == "creep"
+
+
+def test_spec_errors_for_robot_tests_and_validation(tmp_path):
+    with pytest.raises(ValueError, match=r"\[test\]: \['per_kind'\] not allowed.*\['pairs'\]"):
+        parse_spec(write(tmp_path, SPEC.replace("pairs = 4", "per_kind = [4]")))
+    with pytest.raises(ValueError, match="pairs=0 must be an integer >= 1"):
+        parse_spec(write(tmp_path, SPEC.replace("pairs = 4", "pairs = 0")))
+    with pytest.raises(ValueError, match=r"\[validation\]: \['tracks'\] not allowed"):
+        parse_spec(write(tmp_path, SPEC.replace("pairs = 3", "tracks = 3")))
+    car = SPEC.replace('env = "robotnav"', 'env = "CartPole-v1"').replace("pairs = 3", "tracks = 3")
+    with pytest.raises(ValueError, match=r"\[test\]: \['pairs'\] not allowed.*\['per_kind'\]"):
+        parse_spec(write(tmp_path, car))
+
+
+def test_robot_campaign_validates_on_pairs_and_tests_on_held_out_pairs(tmp_path):
+    c = parse_spec(write(tmp_path), results=tmp_path / "results")
+    assert run_campaign(c, log=lambda m: None) == 0
+    assert [run_state(c, r)[0] for r in c.runs] == ["done", "done"]
+    for run in c.runs:
+        d = c.run_dir(run)
+        ev = load_json(d / "eval.json")
+        assert ev["n"] == 4 and ev["seeds"] == eval_seeds(4)
+        assert ev["chosen_by"] == "validation" and ev["completed"] is True
+        assert ev["steps_done"] == run.steps
+        for which in ("best", "final"):
+            held = ev[which]["held_out"]
+            assert len(held["outcomes"]) == 4
+            assert set(held["outcomes"]) <= {"success", "collision", "timeout"}
+        assert "hard_cases" in ev["best"]
+        rows = list(csv.DictReader(open(d / "validation.csv")))
+        assert len(rows) == 2  # every 150 steps (at an episode end) and the final policy
+        # The kept 'best' is the best validated policy: replaying it greedily on the validation
+        # pairs (random start/goal although the spec says random_start_goal = false) gives the
+        # best mean of validation.csv.
+        policy = load_policy(d, "best")
+        env = make_env({**run.env, "random_start_goal": True})
+        returns, starts = [], []
+        for seed in validation_seeds(3):
+            obs, info = env.reset(seed=seed)
+            starts.append(tuple(np.round(info["pose"][:2], 6)))
+            total, done = 0.0, False
+            while not done:
+                obs, r, term, trunc, _ = env.step(policy(obs))
+                total += float(r)
+                done = term or trunc
+            returns.append(total)
+        assert np.mean(returns) == pytest.approx(max(float(r["mean"]) for r in rows), abs=1e-6)
+        assert len(set(starts)) == 3  # three different random starts, not the default one
