@@ -91,7 +91,7 @@ class DQNAgent:
 
     def _build(self) -> torch.nn.Module:
         c = self.config
-        return build_qnet(self.obs_shape, self.n_actions, c.conv, c.hidden, c.dueling)
+        return build_qnet(self.obs_shape, self.n_actions, c.conv, c.hidden, c.dueling, c.map_conv)
 
     def _autocast(self):
         """bfloat16 autocast when the config asks for it (conv nets; a no-op context else)."""

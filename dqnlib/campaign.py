@@ -13,6 +13,7 @@ A spec (TOML or JSON) holds the shared settings and the grid::
     steps = 125_000                 # budget per run, in agent steps
     methods = ["dqn", "double", "dueling", "double_dueling"]
     seeds = [0, 1, 2]
+    # main_modes = ["discrete"]     # optional: the main runs' modes (default: all of them)
     [dqn]                           # DQNConfig fields shared by every run
     lr = 2e-4
     [env_settings]                  # make_carracing settings shared by every run (training)
@@ -73,8 +74,8 @@ from typing import Any
 from .config import PRESETS, DQNConfig, preset
 
 SPEC_KEYS = {"name", "env", "steps", "methods", "seeds", "dqn", "env_settings", "modes",
-             "validation", "test", "extra", "part", "checkpoint_every", "description",
-             "baseline", "vary"}  # fmt: skip
+             "main_modes", "validation", "test", "extra", "part", "checkpoint_every",
+             "description", "baseline", "vary"}  # fmt: skip
 EXTRA_KEYS = {"name", "methods", "modes", "seeds", "dqn", "env_settings", "steps"}
 VARY_KEYS = {"factor", "dqn", "env_settings", "steps", "labels"}
 LABEL_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._+-")
@@ -201,7 +202,12 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
     shared_env = dict(spec.get("env_settings", {}))
     # The main group (top-level methods and seeds, every mode); a spec of extras only has none.
     has_main = "methods" in spec or "seeds" in spec or not spec.get("extra")
-    groups = [{"name": None, **{k: spec[k] for k in ("methods", "seeds") if k in spec}}]
+    main = {"name": None, **{k: spec[k] for k in ("methods", "seeds") if k in spec}}
+    if "main_modes" in spec:  # the main runs use only these modes (extras may use the others)
+        main["modes"] = spec["main_modes"]
+        if not (isinstance(main["modes"], list) and main["modes"]):
+            raise ValueError(f"{where}: main_modes={main['modes']!r} must be a non-empty list")
+    groups = [main]
     groups = groups if has_main else []
     for i, extra in enumerate(spec.get("extra", [])):
         bad = sorted(set(extra) - EXTRA_KEYS)
@@ -410,14 +416,17 @@ def _setting_of(run: RunSpec, keys: list[str]) -> dict[str, Any]:
 
 
 def _env_default(env_name: str, key: str) -> Any:
-    if env_name != "carracing":
-        return None
+    """The default of an env setting the spec leaves out (None where it is not known)."""
     import inspect
 
-    from .carracing import make_carracing
-
-    p = inspect.signature(make_carracing).parameters.get(key)
-    return None if p is None else p.default
+    if env_name == "carracing":
+        from .carracing import make_carracing as make
+    elif env_name == "robotnav":
+        from robotnav_env.env import RobotNavEnv as make
+    else:
+        return None
+    p = inspect.signature(make).parameters.get(key)
+    return None if p is None or p.default is inspect.Parameter.empty else p.default
 
 
 def _varied(base: RunSpec, factor: Factor, j: int, where: str) -> RunSpec:

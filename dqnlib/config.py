@@ -73,6 +73,11 @@ class DQNConfig:
     """Conv trunk for image observations: (out_channels, kernel, stride) per layer."""
     hidden: tuple[int, ...] = (512,)
     """Hidden layer sizes of the MLP head (images) or of the whole MLP (vectors)."""
+    map_conv: tuple[tuple[int, int, int], ...] = ()
+    """Conv layers over the local map of a vector observation that is 3 pose values followed by a
+    flattened square map (the robot's ``PoseAndLocalMapInline``): (out_channels, kernel, stride)
+    per layer, 'same' padding; their features and the pose then go through ``hidden``. Empty
+    (the default): the whole vector goes through the MLP."""
     bf16: bool = False
     """Run the conv net's forward and backward passes under bfloat16 autocast on CPUs that
     have bf16 units (weights, optimizer state and the TD target stay float32)."""
@@ -161,6 +166,17 @@ class DQNConfig:
         conv = tuple(tuple(int(x) for x in layer) for layer in self.conv)
         if any(min(layer) < 1 for layer in conv):
             raise bad("conv", "each layer must be (out_channels, kernel, stride), all >= 1")
+        map_ok = isinstance(self.map_conv, list | tuple) and all(
+            isinstance(layer, list | tuple) and len(layer) == 3 and all(map(is_int, layer))
+            and min(layer) >= 1
+            for layer in self.map_conv
+        )  # fmt: skip
+        if not map_ok:
+            raise ValueError(
+                f"map_conv={self.map_conv!r} is not allowed: a list of [out_channels, kernel, "
+                "stride] triples of integers >= 1, or [] for none"
+            )
+        object.__setattr__(self, "map_conv", tuple(tuple(map(int, x)) for x in self.map_conv))
         if not (isinstance(self.hidden, list | tuple) and all(map(is_int, self.hidden))):
             raise ValueError(
                 f"hidden={self.hidden!r} is not allowed: a list of integer layer sizes, "

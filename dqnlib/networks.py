@@ -126,25 +126,79 @@ class ConvQNet(nn.Module):
         return self.head(self.trunk(obs))
 
 
+class PoseMapQNet(nn.Module):
+    """Q-net for a pose followed by a flattened square local map (``PoseAndLocalMapInline``):
+    conv layers over the map (as a 1-channel image, 'same' padding), their features
+    concatenated with the pose, then an MLP or dueling head. Replay keeps the flat vector.
+
+    >>> net = PoseMapQNet(3 + 11 * 11, 5, conv=((8, 3, 1), (8, 3, 2)), hidden=(16,))
+    >>> net.map_size, net.n_features, net(torch.zeros(2, 124)).shape
+    (11, 291, torch.Size([2, 5]))
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        n_actions: int,
+        conv: Sequence[Sequence[int]],
+        hidden: Sequence[int] = (128, 128),
+        dueling: bool = False,
+        pose_dim: int = 3,
+    ):
+        super().__init__()
+        n = round((obs_dim - pose_dim) ** 0.5) if obs_dim > pose_dim else 0
+        if n < 1 or n * n != obs_dim - pose_dim:
+            raise ValueError(
+                f"map_conv needs an observation of {pose_dim} pose values and a square map "
+                f"(3 + n*n entries, e.g. 124 for n = 11), got {obs_dim} entries"
+            )
+        self.pose_dim, self.map_size = pose_dim, n
+        layers: list[nn.Module] = []
+        c_in = 1
+        for c_out, kernel, stride in conv:
+            layers += [nn.Conv2d(c_in, c_out, kernel, stride, padding=kernel // 2), nn.ReLU()]
+            c_in = c_out
+        layers.append(nn.Flatten())
+        self.trunk = nn.Sequential(*layers)
+        with torch.no_grad():
+            n_map = self.trunk(torch.zeros(1, 1, n, n)).shape[1]
+        self.n_features = pose_dim + n_map
+        self.head = _head(self.n_features, n_actions, hidden, dueling)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        obs = obs.float().flatten(1)
+        pose, grid = obs[:, : self.pose_dim], obs[:, self.pose_dim :]
+        grid = grid.reshape(-1, 1, self.map_size, self.map_size)  # row-major, as the env flattens
+        return self.head(torch.cat([pose, self.trunk(grid)], dim=1))
+
+
 def build_qnet(
     obs_shape: Sequence[int],
     n_actions: int,
     conv: Sequence[Sequence[int]],
     hidden: Sequence[int],
     dueling: bool,
+    map_conv: Sequence[Sequence[int]] = (),
 ) -> nn.Module:
-    """A ConvQNet for image stacks ((C, H, W) or (S, H, W, 3)), else an MLPQNet on the flattened
-    observation (a 2-D observation is treated as a vector, not as one image).
+    """A ConvQNet for image stacks ((C, H, W) or (S, H, W, 3)); for vectors a PoseMapQNet if
+    ``map_conv`` is given, else an MLPQNet on the flattened observation (a 2-D observation is
+    treated as a vector, not as one image).
 
     >>> type(build_qnet((3,), 2, (), (8,), False)).__name__
     'MLPQNet'
+    >>> type(build_qnet((12,), 2, (), (8,), False, map_conv=((4, 3, 1),))).__name__
+    'PoseMapQNet'
     """
     obs_shape = tuple(obs_shape)
     if len(obs_shape) >= 3:
+        if map_conv:
+            raise ValueError(f"map_conv is for pose + local map vectors, not images {obs_shape}")
         return ConvQNet(obs_shape, n_actions, conv, hidden, dueling)
     dim = 1
     for d in obs_shape:
         dim *= d
+    if map_conv:
+        return PoseMapQNet(dim, n_actions, map_conv, hidden, dueling)
     return MLPQNet(dim, n_actions, hidden, dueling)
 
 

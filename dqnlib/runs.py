@@ -340,7 +340,8 @@ def net_shapes(
     """
     try:
         with torch.device("meta"):
-            net = build_qnet(obs_shape, n_actions, config.conv, config.hidden, config.dueling)
+            net = build_qnet(obs_shape, n_actions, config.conv, config.hidden, config.dueling,
+                             config.map_conv)  # fmt: skip
     except (RuntimeError, ValueError) as e:
         raise CheckpointError(
             f"{where}: its config gives no network for observations of shape {obs_shape} ({e})"
@@ -434,7 +435,7 @@ def load_policy(
             f"(mismatched: {wrong[:4]})"
         )
     dev = torch.device(device) if device is not None else default_device()
-    net = build_qnet(shape, n, cfg.conv, cfg.hidden, cfg.dueling)
+    net = build_qnet(shape, n, cfg.conv, cfg.hidden, cfg.dueling, cfg.map_conv)
     state = {k: v.float() for k, v in weights.items()}
     load_into(net, state, path)
     return GreedyPolicy(net.to(dev), n, dev)

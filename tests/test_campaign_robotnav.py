@@ -109,3 +109,20 @@ def test_robot_campaign_validates_on_pairs_and_tests_on_held_out_pairs(tmp_path)
             returns.append(total)
         assert np.mean(returns) == pytest.approx(max(float(r["mean"]) for r in rows), abs=1e-6)
         assert len(set(starts)) == 3  # three different random starts, not the default one
+
+
+def test_main_modes_and_a_robot_study_reads_the_env_defaults(tmp_path):
+    spec = SPEC.replace('part = "robotnav"', 'part = "robotnav"\nmethods = ["dqn"]\nseeds = [2]\n'
+                        'main_modes = ["map"]')  # fmt: skip
+    c = parse_spec(write(tmp_path, spec), results=tmp_path / "results")
+    assert [r.name for r in c.runs][0] == "dqn-map-s2"  # the main runs use only main_modes
+    assert [r.mode for r in c.runs if r.group == "main"] == ["map"]
+    bad = spec.replace('main_modes = ["map"]', "main_modes = []")
+    with pytest.raises(ValueError, match=r"main_modes=\[\] must be a non-empty list"):
+        parse_spec(write(tmp_path, bad))
+    study = spec + '[[vary]]\nfactor = "map_size"\nenv_settings = { map_size = [7] }\n'
+    c = parse_spec(write(tmp_path, study), results=tmp_path / "results")
+    (f,) = c.factors
+    # RobotNavEnv's own default map size (11), not None: the baseline is labelled by its value.
+    assert f.baseline_setting == {"env.map_size": 11} and f.baseline_label == "11"
+    assert "map_size=7-dqn-map-s2" in [r.name for r in c.runs]
