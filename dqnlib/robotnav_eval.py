@@ -240,9 +240,10 @@ def evaluate_run(
     The held-out seeds are :func:`dqnlib.evaluate.eval_seeds` (disjoint from training seeds),
     the same for every run. Returns (and writes into ``run_dir/eval.json`` if ``save``)
     ``{"env", "n", "seeds", "best": {"held_out", "default", "hard_cases"}, "final": {...}}``:
-    one entry per policy of ``model.pt`` ('best': highest 20-episode training mean, 'final':
-    the last weights), each part holding the :func:`evaluate_rates` fields (``hard_cases``:
-    :func:`hard_case_results`, with ``names`` and ``poses``, if ``hard_cases``).
+    one entry per policy of ``model.pt`` ('best': the best validated policy where the run
+    validated, else the highest 20-episode training mean; 'final': the last weights), each
+    part holding the :func:`evaluate_rates` fields (``hard_cases``: :func:`hard_case_results`,
+    with ``names`` and ``poses``, if ``hard_cases``).
     """
     from .runs import load_json, load_policy, save_json
 
@@ -308,6 +309,57 @@ def rates_table(
             }
         )
     return rows
+
+
+def config_name(run_name: str) -> str:
+    """A run's configuration: its name without the seed suffix.
+
+    >>> config_name("map_size=15-double_dueling-obstacles_map-s1")
+    'map_size=15-double_dueling-obstacles_map'
+    """
+    head, sep, tail = run_name.rpartition("-s")
+    return head if sep and tail.isdigit() else run_name
+
+
+def config_rates(
+    run_dirs: Iterable[str | os.PathLike], which: str = "best", part: str = "held_out"
+) -> list[dict[str, Any]]:
+    """One row per configuration (runs whose names differ only in the seed): each seed's
+    success rate, then the outcomes pooled over the seeds with Wilson 95 % intervals.
+
+    Only runs trained to their budget (``completed`` in config.json) with an ``eval.json``
+    count; ``left_out`` names the others (unfinished, or not evaluated yet), so a table never
+    shows a partial run as a finished one. Rows come in the order of ``run_dirs``.
+    """
+    from .runs import load_json
+
+    rows: dict[str, dict[str, Any]] = {}
+    for d in map(Path, run_dirs):
+        row = rows.setdefault(config_name(d.name), {
+            "config": config_name(d.name), "runs": [], "seeds": [], "per_seed": [],
+            "counts": dict.fromkeys(OUTCOMES, 0), "n": 0, "left_out": [],
+        })  # fmt: skip
+        meta = load_json(d / "config.json") if (d / "config.json").exists() else {}
+        ev = load_json(d / "eval.json") if (d / "eval.json").exists() else None
+        if not (meta.get("completed") and ev and which in ev and part in ev[which]):
+            row["left_out"].append(d.name)
+            continue
+        oc = ev[which][part]["outcomes"]
+        row["runs"].append(d.name)
+        row["seeds"].append(meta.get("seed"))
+        row["per_seed"].append(oc.count("success") / len(oc))
+        row["n"] += len(oc)
+        for kind in OUTCOMES:
+            row["counts"][kind] += oc.count(kind)
+    out = []
+    for row in rows.values():
+        n = row["n"]
+        for kind in OUTCOMES:
+            k = row["counts"][kind]
+            row[kind] = k / n if n else float("nan")
+            row[f"{kind}_ci"] = list(wilson(k, n)) if n else [float("nan")] * 2
+        out.append(row)
+    return out
 
 
 def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:

@@ -393,7 +393,8 @@ def load_policy(
 
     Args:
         path: a ``model.pt`` file or its run directory.
-        which: 'best' (highest rolling mean during training) or 'final'.
+        which: 'best' (the best validated policy, or without validation the highest rolling
+            mean of training returns) or 'final'.
         device: where to run it; default CUDA when present.
         obs_shape, n_actions: those of the env the policy is for (e.g.
             ``env.observation_space.shape``, ``env.action_space.n``); given, a model made for

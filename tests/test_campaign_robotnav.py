@@ -126,3 +126,37 @@ def test_main_modes_and_a_robot_study_reads_the_env_defaults(tmp_path):
     # RobotNavEnv's own default map size (11), not None: the baseline is labelled by its value.
     assert f.baseline_setting == {"env.map_size": 11} and f.baseline_label == "11"
     assert "map_size=7-dqn-map-s2" in [r.name for r in c.runs]
+
+
+def _fake_run(root, name, seed, outcomes, completed=True):
+    from dqnlib.runs import save_json
+
+    d = root / name
+    d.mkdir(parents=True)
+    save_json(d / "config.json", {"seed": seed, "completed": completed})
+    held = {"outcomes": outcomes}
+    save_json(d / "eval.json", {"best": {"held_out": held}, "final": {"held_out": held}})
+    return d
+
+
+def test_config_rates_pool_seeds_and_leave_out_unfinished_runs(tmp_path):
+    from dqnlib.robotnav_eval import config_rates
+
+    dirs = [
+        _fake_run(tmp_path, "a-map-s0", 0, ["success"] * 9 + ["collision"]),
+        _fake_run(tmp_path, "a-map-s1", 1, ["success"] * 7 + ["timeout"] * 3),
+        _fake_run(tmp_path, "a-map-s2", 2, ["success"] * 10, completed=False),
+        _fake_run(tmp_path, "b-map-s0", 0, ["collision"] * 4),
+    ]
+    a, b = config_rates(dirs)
+    assert a["config"] == "a-map" and a["runs"] == ["a-map-s0", "a-map-s1"]
+    assert a["left_out"] == ["a-map-s2"] and a["seeds"] == [0, 1]
+    assert a["per_seed"] == [0.9, 0.7] and a["n"] == 20
+    assert (a["success"], a["collision"], a["timeout"]) == (0.8, 0.05, 0.15)
+    # Wilson 95 % for 16 of 20, worked by hand: centre (0.8 + 1.92/20) / 1.192,
+    # half 1.96 * sqrt(0.16/20 + 3.84/1600) / 1.192.
+    z = 1.959964
+    centre = (0.8 + z * z / 40) / (1 + z * z / 20)
+    half = z * np.sqrt(0.8 * 0.2 / 20 + z * z / 1600) / (1 + z * z / 20)
+    assert a["success_ci"] == pytest.approx([centre - half, centre + half])
+    assert b["success"] == 0.0 and b["collision"] == 1.0
