@@ -96,7 +96,14 @@ def main(argv=None) -> int:
     keep = a.keep.split(",")
     while True:
         for spec in a.spec:
-            for name in once(spec, keep):
+            try:
+                names = once(spec, keep)
+            except (OSError, ValueError) as e:  # a spec being edited: say so, try again later
+                if not a.every:
+                    raise
+                print(f"{spec}: {e}; retrying in {a.every:g} s", file=sys.stderr, flush=True)
+                names = []
+            for name in names:
                 print(f"committed {name}", flush=True)
         if not a.every:
             return 0
