@@ -54,9 +54,9 @@ def once(spec: str, keep: list[str]) -> list[str]:
     campaign = parse_spec(ROOT / spec, results=ROOT / "results")
     done, rel = [], []
     for run in campaign.runs:
-        if run_state(campaign, run)[0] != "done":
-            continue
-        d = campaign.root / run.name
+        if not campaign.trains(run) or run_state(campaign, run)[0] != "done":
+            continue  # a study's baseline run is its own campaign's to commit
+        d = campaign.run_dir(run)
         paths = [d / f for f in FILES if (d / f).exists()] + sorted(d.glob("eval*.json"))
         files = [str(p.relative_to(ROOT)) for p in paths]
         if not git("status", "--porcelain", "--", *files).stdout.strip():
