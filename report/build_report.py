@@ -833,9 +833,12 @@ def values_txt(values: list[tuple[str, object]]) -> str:
 SKIP_DQN = {"extra", "double", "dueling", "seed"}
 
 
-def hp_table(runs: list[Run], image: bool) -> dict:
+def hp_table(runs: list[Run], image: bool, label=None) -> dict:
+    """Agent settings, one value per setting or the runs (``label(run)``) where they differ."""
     if not runs:
         return {"header": [], "rows": []}
+    if label is not None:
+        runs = [RunLabel(r, label(r)) for r in runs]
     docs = field_docs()
     keys = [k for k in dict.fromkeys(k for r in runs for k in r.dqn) if k not in SKIP_DQN]
     rows = []
@@ -982,6 +985,20 @@ def study_data(study: list[Run], others: list[Run] | None = None) -> dict:
 
 
 # ----------------------------------------------------------------------------- Part II
+RN_GOALS = {("empty", "PoseOnly"): 0.99, ("obstacles", "PoseAndLocalMapInline"): 0.95}
+"""Issue 15's success goals per (scenario, observation mode) on held-out pairs."""
+
+
+class RunLabel:
+    """A run seen under another name (its configuration) by the settings tables."""
+
+    def __init__(self, run: Run, name: str):
+        self._run, self.name = run, name
+
+    def __getattr__(self, attr):
+        return getattr(self._run, attr)
+
+
 def rn_tests(ev: dict) -> dict[str, dict]:
     """policy -> test set name -> result dict (held_out, default, and any named test set)."""
     out = {}
@@ -992,88 +1009,158 @@ def rn_tests(ev: dict) -> dict[str, dict]:
     return out
 
 
+def rn_config(run: Run) -> str:
+    """A robot run's configuration: its name without the seed (seeds of one config pool)."""
+    from dqnlib.robotnav_eval import config_name
+
+    return config_name(run.name)
+
+
+def rn_configs(runs: list[Run]) -> dict[str, list[Run]]:
+    out: dict[str, list[Run]] = {}
+    for r in runs:
+        out.setdefault(rn_config(r), []).append(r)
+    return out
+
+
+def rn_planned(members: list[Run]) -> int:
+    """How many seeds the configuration's campaign plans (its frozen spec beside the runs),
+    or the runs on disk where there is no spec."""
+    from dqnlib.campaign import parse_spec
+    from dqnlib.robotnav_eval import config_name
+
+    d = members[0].path.parent
+    spec = next((p for p in (d / "spec.toml", d / "spec.json") if p.exists()), None)
+    if spec is None:
+        return len(members)
+    try:
+        c = parse_spec(spec, results=RESULTS)
+    except (OSError, ValueError):
+        return len(members)
+    mine = config_name(members[0].path.name)
+    return max(len(members), sum(config_name(r.name) == mine and c.trains(r) for r in c.runs))
+
+
+def rn_pooled(members: list[Run], pol: str = "best", part: str = "held_out") -> dict:
+    """Outcomes of a configuration's evaluated runs, pooled; the others listed. A campaign's
+    run (its dir has the frozen spec.toml beside it) counts only once it is complete, since it
+    may still be training; an ablation run that stopped early counts and is marked
+    (``stopped``: the runs that stopped before their budget)."""
+    done, left, per_seed, oc = [], [], [], []
+    for r in members:
+        t = (rn_tests(r.evals.get("eval.json") or {}).get(pol) or {}).get(part)
+        managed = (r.path.parent / "spec.toml").exists() or (r.path.parent / "spec.json").exists()
+        if t and (r.completed or not managed):
+            done.append(r)
+            per_seed.append(t["outcomes"].count("success") / len(t["outcomes"]))
+            oc += t["outcomes"]
+        else:
+            left.append(r)
+    stopped = [r for r in done if not r.completed]
+    return {"done": done, "left": left, "per_seed": per_seed, "outcomes": oc, "stopped": stopped}
+
+
+def rn_rate_txt(oc: list[str]) -> str:
+    s = wilson(oc.count("success"), len(oc))
+    return f"{pct(s[0])} [{pct(s[1])}, {pct(s[2])}]"
+
+
+def rn_group(run: Run) -> str:
+    return {"part2": "main", "part2_levers": "lever"}.get(run.campaign, run.campaign or "other")
+
+
 def part2_data() -> dict:
     runs = discover("robotnav")
-    d: dict = {"n_runs": len(runs)}
+    configs = rn_configs(runs)
+    d: dict = {"n_runs": len(runs), "n_configs": len(configs)}
     rows = []
-    for r in runs:
+    for cfg, members in configs.items():
+        r0 = members[0]
+        done = [r for r in members if r.completed]
+        budget = "; ".join(dict.fromkeys(budget_txt(r) for r in members))
         rows.append(
             [
-                r.name,
-                str(r.env.get("scenario")),
-                str(r.env.get("mode")),
-                str(r.seed),
-                budget_txt(r),
-                str(len(r.episodes)),
-                f"{r.wall_s() / 60:.1f}",
-                fmt(r.best20()),
-                fmt(r.last20()),
+                cfg,
+                str(r0.env.get("scenario")),
+                str(r0.env.get("mode")),
+                ", ".join(str(r.seed) for r in members),
+                budget
+                if len(members) == 1
+                else f"{len(done)} of {len(members)} complete: {budget}",
+                str(sum(len(r.episodes) for r in members)),
+                f"{sum(r.wall_s() for r in members) / 60:.0f}",
+                fmt(float(np.mean([r.best20() for r in members]))),
+                fmt(float(np.mean([r.last20() for r in members]))),
             ]
         )
     d["runs"] = {
-        "header": [
-            "run",
-            "scenario",
-            "observation",
-            "seed",
-            "agent steps of budget",
-            "episodes",
-            "wall min",
-            f"best {WINDOW}-ep",
-            f"last {WINDOW}-ep",
-        ],
+        "header": ["configuration", "scenario", "observation", "seeds", "agent steps of budget",
+                   "episodes", "wall min (sum)", f"best {WINDOW}-ep", f"last {WINDOW}-ep"],
         "rows": rows,
-    }
+    }  # fmt: skip
     rows = []
-    for r in runs:
-        ev = r.evals.get("eval.json") or next(iter(r.evals.values()), None)
-        if not ev:
-            continue
-        for pol, sets in rn_tests(ev).items():
-            for name, t in sets.items():
-                oc = t["outcomes"]
-                n = len(oc)
-                s = wilson(oc.count("success"), n)
-                rows.append(
-                    [
-                        r.name,
-                        pol,
-                        name.replace("_", "-"),
-                        str(n),
-                        f"{pct(s[0])} [{pct(s[1])}, {pct(s[2])}]" if n > 1 else oc[0],
-                        pct(oc.count("collision") / n),
-                        pct(oc.count("timeout") / n),
-                        fmt(float(np.mean(t["lengths"]))),
-                    ]
-                )
+    for cfg, members in configs.items():
+        for pol in ("best", "final"):
+            p = rn_pooled(members, pol)
+            oc = p["outcomes"]
+            if not oc:
+                continue
+            dflt = [
+                (rn_tests(r.evals["eval.json"]).get(pol) or {}).get("default") for r in p["done"]
+            ]
+            n = len(oc)
+            rows.append(
+                [
+                    cfg,
+                    pol,
+                    f"{len(p['done'])} of {rn_planned(members)}"
+                    + (f" ({len(p['stopped'])} stopped early)" if p["stopped"] else ""),
+                    ", ".join(pct(x) for x in p["per_seed"]),
+                    str(n),
+                    rn_rate_txt(oc),
+                    pct(oc.count("collision") / n),
+                    pct(oc.count("timeout") / n),
+                    " ".join(t["outcomes"][0][0].upper() for t in dflt if t) or "–",
+                ]
+            )
     d["tests"] = {
-        "header": [
-            "run",
-            "policy",
-            "test set",
-            "n",
-            "success [Wilson 95 % CI]",
-            "collision",
-            "timeout",
-            "mean steps",
-        ],
+        "header": ["configuration", "policy", "seeds done", "success per seed", "n pairs",
+                   "success pooled [Wilson 95 %]", "collision", "timeout", "default pair"],
         "rows": rows,
-    }
-    d["text"] = part2_sentences(runs)
-    d["hp"] = hp_table(runs, image=False)
+    }  # fmt: skip
+    rows = []
+    for cfg, members in configs.items():
+        if rn_group(members[0]) != "main":
+            continue
+        p = rn_pooled(members, "best")
+        cases: dict[str, list[str]] = {}
+        for r in p["done"]:
+            hc = (r.evals["eval.json"].get("best") or {}).get("hard_cases")
+            for name, out in zip(hc["names"], hc["outcomes"], strict=True) if hc else ():
+                cases.setdefault(name, []).append(out[0].upper())
+        for name, outs in cases.items():
+            rows.append([cfg, name.replace("_", " "), " ".join(outs)])
+    d["hard"] = {"header": ["configuration", "named case", "outcome per seed (best policy)"],
+                 "rows": rows}  # fmt: skip
+    d["text"] = part2_sentences(configs)
+    n_main = sum(rn_group(m[0]) == "main" for m in configs.values())
+    d["summary"] = d["text"][: max(1, n_main)]  # the headline configurations, for the conclusion
+    firsts = [m[0] for m in configs.values()]
+    d["hp"] = hp_table(firsts, image=False, label=rn_config)
     env_rows = []
-    for r in runs:
+    for cfg, members in configs.items():
+        r = members[0]
         extra = {k: v for k, v in r.env.items() if k not in ("name", "scenario", "mode")}
         env_rows.append(
             [
-                r.name,
+                cfg,
                 str(r.env.get("scenario")),
                 str(r.env.get("mode")),
                 ", ".join(f"{k}={show(v)}" for k, v in extra.items()) or "defaults",
             ]
         )
     d["env_settings"] = {
-        "header": ["run", "scenario", "observation", "other env settings"],
+        "header": ["configuration", "scenario", "observation", "other env settings"],
         "rows": env_rows,
     }
     changes = load(RESULTS / "robotnav" / "env_changes.json")
@@ -1092,54 +1179,64 @@ def part2_data() -> dict:
     return d
 
 
-def part2_sentences(runs: list[Run]) -> list[str]:
-    """Per scenario and observation mode the run with the most held-out successes; the modes of
-    one scenario compared (one sentence per pair), then each of those runs' rate."""
-    best: dict[tuple[str, str], tuple[str, list[str]]] = {}
-    n_eval = 0
-    for r in runs:
-        ev = r.evals.get("eval.json") or next(iter(r.evals.values()), None)
-        held = (rn_tests(ev or {}).get("best") or {}).get("held_out")
-        if not held:
+def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
+    """The headline configurations against their goals, the two obstacle observations against
+    each other, and each lever against the runs it varies (the same seeds), all pooled over
+    seeds with intervals, from the finished, evaluated runs only."""
+    out: list[str] = []
+    main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
+    if not main:
+        return ["No Part II campaign run (experiments/part2.toml) is committed yet."]
+    pooled = {c: rn_pooled(m) for c, m in main.items()}
+    for cfg, p in pooled.items():
+        r0 = main[cfg][0]
+        key = (str(r0.env.get("scenario")), str(r0.env.get("mode")))
+        n_all, n_done = rn_planned(main[cfg]), len(p["done"])
+        if not p["outcomes"]:
+            out.append(esc(f"{cfg}: no finished, evaluated run yet ({n_all} planned)."))
             continue
-        n_eval += 1
-        key = (str(r.env.get("scenario")), str(r.env.get("mode")))
-        oc = held["outcomes"]
-        rate = oc.count("success") / len(oc)
-        if key not in best or rate > best[key][1].count("success") / len(best[key][1]):
-            best[key] = (r.name, oc)
-    if not best:
-        return ["No robot run has a held-out evaluation yet."]
-    out = [
-        f"{n_eval} evaluated robot runs; per scenario and observation mode the one with the "
-        "highest held-out success rate (best snapshot) is compared here, @tab:tests lists all."
-    ]
-    keys = sorted(best)
-    for i, a in enumerate(keys):
-        for b in keys[i + 1 :]:
-            if a[0] == b[0]:
-                (na, oa), (nb, ob) = best[a], best[b]
-                out.append(
-                    esc(
-                        compare_rates(
-                            f"{na} ({a[1]})",
-                            oa,
-                            f"{nb} ({b[1]})",
-                            ob,
-                            f"on held-out pairs of the {a[0]} scenario",
-                        )
-                    )
-                )
-    for key in keys:
-        name, oc = best[key]
-        s = wilson(oc.count("success"), len(oc))
-        out.append(
-            esc(
-                f"{name} ({key[0]}, {key[1]}): {pct(s[0])} success on {len(oc)} held-out pairs "
-                f"(Wilson 95 % CI {pct(s[1])} to {pct(s[2])}), "
-                f"{pct(oc.count('collision') / len(oc))} collisions."
-            )
+        oc = p["outcomes"]
+        rate, (lo, hi) = oc.count("success") / len(oc), wilson(oc.count("success"), len(oc))[1:]
+        txt = (
+            f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds finished): best policies "
+            f"reach the goal on {pct(rate)} of {len(oc)} held-out pairs pooled (Wilson 95 % "
+            f"{pct(lo)} to {pct(hi)}; per seed {', '.join(pct(x) for x in p['per_seed'])}), "
+            f"{pct(oc.count('collision') / len(oc))} collisions"
         )
+        goal = RN_GOALS.get(key)
+        if goal is not None:
+            if lo >= goal:
+                verdict = f"the goal of {pct(goal)} is met, with the whole interval above it"
+            elif rate >= goal:
+                verdict = (
+                    f"the goal of {pct(goal)} is met by the point estimate, not by the interval"
+                )
+            else:
+                verdict = f"the goal of {pct(goal)} is not met"
+            if n_done < 3:
+                verdict += f" (only {n_done} seed(s); the goal asks for 3)"
+            txt += f"; {verdict}"
+        out.append(esc(txt + "."))
+    by_key = {}
+    for cfg, m in main.items():
+        by_key[(str(m[0].env.get("scenario")), str(m[0].env.get("mode")))] = cfg
+    a, b = by_key.get(("obstacles", "PoseAndLocalMapInline")), by_key.get(("obstacles", "PoseOnly"))
+    if a and b and pooled[a]["outcomes"] and pooled[b]["outcomes"]:
+        out.append(esc(compare_rates(a, pooled[a]["outcomes"], b, pooled[b]["outcomes"],
+                                     "among obstacles (seeds pooled)")))  # fmt: skip
+    levers = {c: m for c, m in configs.items() if rn_group(m[0]) == "lever"}
+    for cfg, members in levers.items():
+        p = rn_pooled(members)
+        base_cfg = cfg.split("-", 1)[1] if "=" in cfg.split("-", 1)[0] else None
+        base_cfg = f"part2/{base_cfg}" if base_cfg else None
+        if not p["outcomes"] or base_cfg not in configs:
+            continue
+        seeds = {r.seed for r in p["done"]}
+        base = rn_pooled([r for r in configs[base_cfg] if r.seed in seeds])
+        if len(base["done"]) != len(seeds):
+            continue
+        out.append(esc(compare_rates(cfg, p["outcomes"], base_cfg, base["outcomes"],
+                                     f"on the same seeds ({len(seeds)})")))  # fmt: skip
     return out
 
 
@@ -1446,17 +1543,24 @@ def readme_table() -> str:
             f"| I | `{r.name}` | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
             f"{budget_txt(r)} | {fmt(r.best20())} | {res} | {r.wall_s() / 60:.0f} |"
         )
-    for r in discover("robotnav"):
-        ev = r.evals.get("eval.json") or {}
-        held = (rn_tests(ev).get("best") or {}).get("held_out")
+    for cfg, members in rn_configs(discover("robotnav")).items():
+        r = members[0]
+        p = rn_pooled(members)
         res = "not evaluated"
-        if held:
-            oc = held["outcomes"]
-            s = wilson(oc.count("success"), len(oc))
-            res = f"{pct(s[0])} success [{pct(s[1])}, {pct(s[2])}] on {len(oc)} start/goal pairs"
+        if p["outcomes"]:
+            res = f"{rn_rate_txt(p['outcomes'])} success on {len(p['outcomes'])} start/goal pairs"
+            if p["stopped"]:
+                res += " (a run that stopped early)"
+        done = [m for m in members if m.completed]
+        if rn_planned(members) == 1:
+            steps, name = budget_txt(r), f"`{r.name}`"
+        else:
+            name = f"`{cfg}-s*` ({len(done)} of {rn_planned(members)} seeds done)"
+            steps = "; ".join(dict.fromkeys(budget_txt(m) for m in members))
         lines.append(
-            f"| II | `{r.name}` | {METHOD_NAMES[r.method]}, {r.env.get('scenario')}, {r.env.get('mode')} | "
-            f"{budget_txt(r)} | {fmt(r.best20())} | {res} | {r.wall_s() / 60:.1f} |"
+            f"| II | {name} | {METHOD_NAMES[r.method]}, {r.env.get('scenario')}, {r.env.get('mode')} | "
+            f"{steps} | {fmt(float(np.mean([m.best20() for m in members])))} | {res} | "
+            f"{sum(m.wall_s() for m in members) / 60:.1f} |"
         )
     lines += ["", training_speed_line()]
     return "\n".join(lines).replace("−", "-")

@@ -225,44 +225,54 @@ description; its defaults follow the brief. Changes against those defaults used 
   early stop are wrappers, and the faster renderer is a subclass whose frames are tested to be
   byte-identical to the stock environment's.
 ]
-#figure(tbl(p2.env_settings, size: 6.5pt), caption: [Environment settings of the robot runs that differ from the defaults.]) <tab:rn-env>
+#figure(tbl(p2.env_settings, size: 6.5pt), caption: [Environment settings per configuration (runs that differ only in the seed) that differ from the defaults.]) <tab:rn-env>
 
 == Network architecture
 The robot agents use Double Dueling DQN (@eq5 and @eq7), the method of Part I, on vectors: an MLP
-trunk of the `hidden` sizes in @tab:hp-rn followed by the dueling head (@fig:rnnet).
+trunk of the `hidden` sizes in @tab:hp-rn followed by the dueling head (@fig:rnnet). One lever
+(`map_net=conv`) replaces the MLP's view of the flattened map by two convolutions over the map as
+an image (`map_conv`, 'same' padding), whose features join the three pose values before the head.
 
 #fig(data.fig.rn_network, [Q-networks of the robot runs, one per distinct input size and hidden
 layout.], width: 85%) <fig:rnnet>
 
 == Training
-#figure(tbl(p2.runs, size: 6.5pt), caption: [Robot training runs (returns are training returns).]) <tab:rn-runs>
-#figure(tbl(p2.hp, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the robot runs.]) <tab:hp-rn>
-#fig(data.fig.rn_curves, [Training return of the robot runs, 20-episode rolling mean.], width: 80%) <fig:rncurves>
+The headline configurations are one campaign (`experiments/part2.toml`): obstacles with the local
+map, three seeds of 150k agent steps; borders only and obstacles with `PoseOnly`, three seeds of
+40k. Every run checks its greedy policy every 10k steps on 100 fixed validation pairs (seeds
+$2 dot 10^9$ on) and keeps the best as its reported policy ("best"); "final" is the last weights.
+The levers (`experiments/part2_levers.toml`) change one setting of the obstacle-map runs at a time
+(map size, map resolution, a conv over the map, learning rate) on seeds 0 and 1, against those
+seeds' runs of the campaign. `ablation/` holds the single-seed runs behind @tab:changes.
+
+#figure(tbl(p2.runs, size: 6.5pt), caption: [Robot training per configuration (returns are training returns, means over seeds).]) <tab:rn-runs>
+#figure(tbl(p2.hp, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the robot configurations.]) <tab:hp-rn>
+#fig(data.fig.rn_curves, [Training return of the headline configurations: mean of the seeds with their range, 20-episode rolling mean, and the validation return.], width: 80%) <fig:rncurves>
 
 == Tests with different start and goal positions, in both modes
-Every run is tested with both snapshots on held-out random start/goal pairs (seeds disjoint from
-training) and on the scenario's default pair (@tab:tests); @fig:traj draws greedy trajectories.
+Each finished run is tested with both policies on 500 held-out random start/goal pairs (seeds
+$10^9$ on, never used for training or for choosing the policy), on the scenario's default pair,
+and on named hard cases (@tab:hard). Seeds of one configuration are pooled in @tab:tests;
+@fig:traj draws greedy trajectories.
 
-#figure(tbl(p2.tests, size: 6.5pt), caption: [Outcomes per run, snapshot and test set: success
-rate with its Wilson 95 % interval, collision and timeout rates.]) <tab:tests>
+#figure(tbl(p2.tests, size: 6.5pt), caption: [Outcomes per configuration and policy on the held-out pairs: success per seed, pooled success with its Wilson 95 % interval, collision and timeout rates; the default pair's outcome per seed (S success, C collision, T timeout).]) <tab:tests>
+#figure(tbl(p2.hard, size: 6.5pt), caption: [Named hard cases per headline configuration: outcome per seed, best policy.]) <tab:hard>
 #fig(data.fig.rn_traj, [Greedy trajectories from held-out start/goal pairs and the default pair
 (S success, C collision, T timeout).]) <fig:traj>
 
 == Discussion
 #paras(p2.text)
-With border walls only, the pose observation contains all the agent needs: the goal direction and
-the heading determine the turn. Among obstacles, a `PoseOnly` agent cannot see what lies ahead; it
-can at best remember one fixed layout, and it does not know its own position. The local map gives
-it that information. Two properties of the default environment limit every policy: all actions
-move forward, so the tightest turn has a fixed radius and some random starts facing a nearby wall
-cannot avoid a collision; and the reward is the raw negative distance, which pays little for
-progress. Changes that should help are a turn-in-place or slow action with a small time penalty, a
-reward for the decrease in distance, a curriculum from near to far goals, and more seeds and steps;
-each is to be measured before it is kept#if p2.changes != none [ (@tab:changes lists those that were)].
+With border walls only, the pose observation holds all the agent needs: the goal direction and
+the heading determine the turn. Among obstacles, a `PoseOnly` agent cannot see what lies ahead and
+does not know its own position, so it can only head for the goal and collide whenever an obstacle
+is in the way; what it achieves measures how often the straight-ish path is free. The local map
+gives it that information. The environment changes of @tab:changes were each
+measured before they were kept: winnable starts, the creeping turn, the robot frame and the
+progress reward with a small time penalty.
 
 = Conclusion
 #paras(p1.conclusion)
-#paras(p2.text.slice(calc.min(1, p2.text.len())))
+#paras(p2.summary)
 The library, the notebooks and this report are generated from one set of committed runs; the
 sections that say data is missing fill themselves when the method × mode campaign, the
 hyperparameter study and further robot runs are committed.

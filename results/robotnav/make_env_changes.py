@@ -232,8 +232,15 @@ def _both(names: list[str]) -> str:
     return f"best {_pooled(names, 'best')} / final {_pooled(names, 'final')}"
 
 
-def _seeds(name: str) -> list[str]:
-    return [name, f"seeds/{name}_s1", f"seeds/{name}_s2"]
+def _seeds(config: str) -> list[str]:
+    """The part2 campaign's runs of one configuration, finished ones only (config.json says
+    completed), so a pooled number never includes a run still training."""
+    out = []
+    for d in sorted((HERE / "part2").glob(f"{config}-s[0-9]*")):
+        meta = json.loads((d / "config.json").read_text()) if (d / "config.json").exists() else {}
+        if meta.get("completed"):
+            out.append(f"part2/{d.name}")
+    return out
 
 
 def write() -> list[dict]:
@@ -289,7 +296,7 @@ def write() -> list[dict]:
         "rotate": ("empty_pose", "ablation/empty_pose_default_actions_s0"),
         "frame": ("ablation/obstacles_map_robot_100k", "ablation/obstacles_map_world_93k"),
     }
-    creep = ("obstacles_map", "ablation/obstacles_map_robot_100k")
+    creep = ("ablation/obstacles_map_creep_91k", "ablation/obstacles_map_robot_100k")
     if all(_held_out(HERE / r) for r in creep):
         new_r, old_r = creep
         ch.append(
@@ -372,8 +379,9 @@ def write() -> list[dict]:
             {
                 "change": "Previous committed runs (empty_pose, obstacles_pose, obstacles_map: "
                 "brief's actions and reward, world frame, old sampler, one seed) replaced by "
-                "runs of the new settings (results/robotnav/<run>/ is seed 0, "
-                "results/robotnav/seeds/ holds seeds 1 and 2)",
+                "runs of the new settings, three seeds each, on the campaign runner "
+                "(experiments/part2.toml, results/robotnav/part2/; the policy reported is the "
+                "best validated one)",
                 "why": "they were trained on pairs that could not be won, with 100 evaluation "
                 "pairs and one seed",
                 "before": "; ".join(
@@ -387,11 +395,11 @@ def write() -> list[dict]:
                     for r in runs
                 )
                 + "; new runs, held-out success pooled over seeds: empty PoseOnly "
-                + _both(_seeds("empty_pose"))
+                + _both(_seeds("40k-double_dueling-empty_pose"))
                 + "; obstacles PoseAndLocalMapInline "
-                + _both(_seeds("obstacles_map"))
+                + _both(_seeds("double_dueling-obstacles_map"))
                 + "; obstacles PoseOnly "
-                + _both(_seeds("obstacles_pose")),
+                + _both(_seeds("40k-double_dueling-obstacles_pose")),
             }
         )
 
