@@ -68,8 +68,13 @@ def ci_txt(est: tuple[float, float, float], digits: int = 0) -> str:
     return f"{fmt(m, digits)} [{fmt(lo, digits)}, {fmt(hi, digits)}]"
 
 
-def pct(x: float) -> str:
-    return f"{100 * x:.0f} %"
+def pct(x: float, digits: int = 0) -> str:
+    return f"{100 * x:.{digits}f} %"
+
+
+def pct1(x: float) -> str:
+    """A percentage with one decimal: Part II's goals (99 %, 95 %) need it."""
+    return pct(x, 1)
 
 
 def load(path: Path):
@@ -503,12 +508,17 @@ def part1_data() -> dict:
     d["method_text"] = method_sentences(cells)
     d["q_text"] = q_gap_sentences(cells)
     d["has_validation"] = any(validation_rows(r) for r in runs)
-    reached = [r.name for r in runs if r.best20() > GOAL]
+    reached = [r for r in runs if r.last20() > GOAL]
+    stopped = [r for r in reached if not r.completed]
     d["goal_text"] = (
-        f"{len(reached)} of {len(runs)} CarRacing runs reached the brief's bar, a {WINDOW}-episode "
-        f"training mean above {GOAL:.0f}"
-        + (": " + ", ".join(code(n) for n in reached) + "." if reached else ".")
-    )
+        f"{len(reached)} of {len(runs)} CarRacing runs meet the brief's bar, a mean training "
+        f"return above {GOAL:.0f} over their last {WINDOW} episodes"
+        + (": " + ", ".join(code(r.name) + (" (stopped early)" if not r.completed else "")
+                            for r in reached) if reached else "")
+        + (f"; {len(stopped)} of them stopped before their budget, so theirs are the last "
+           f"{WINDOW} episodes so far" if stopped else "")
+        + "."
+    )  # fmt: skip
     d["train_vs_eval"] = train_vs_eval(runs)
     d["randomized"] = randomized_sentences(cells)
     d["conclusion"] = (
@@ -1062,7 +1072,7 @@ def rn_pooled(members: list[Run], pol: str = "best", part: str = "held_out") -> 
 
 def rn_rate_txt(oc: list[str]) -> str:
     s = wilson(oc.count("success"), len(oc))
-    return f"{pct(s[0])} [{pct(s[1])}, {pct(s[2])}]"
+    return f"{pct1(s[0])} [{pct1(s[1])}, {pct1(s[2])}]"
 
 
 def rn_group(run: Run) -> str:
@@ -1115,11 +1125,11 @@ def part2_data() -> dict:
                     pol,
                     f"{len(p['done'])} of {rn_planned(members)}"
                     + (f" ({len(p['stopped'])} stopped early)" if p["stopped"] else ""),
-                    ", ".join(pct(x) for x in p["per_seed"]),
+                    ", ".join(pct1(x) for x in p["per_seed"]),
                     str(n),
                     rn_rate_txt(oc),
-                    pct(oc.count("collision") / n),
-                    pct(oc.count("timeout") / n),
+                    pct1(oc.count("collision") / n),
+                    pct1(oc.count("timeout") / n),
                     " ".join(t["outcomes"][0][0].upper() for t in dflt if t) or "–",
                 ]
             )
@@ -1199,9 +1209,9 @@ def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
         rate, (lo, hi) = oc.count("success") / len(oc), wilson(oc.count("success"), len(oc))[1:]
         txt = (
             f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds finished): best policies "
-            f"reach the goal on {pct(rate)} of {len(oc)} held-out pairs pooled (Wilson 95 % "
-            f"{pct(lo)} to {pct(hi)}; per seed {', '.join(pct(x) for x in p['per_seed'])}), "
-            f"{pct(oc.count('collision') / len(oc))} collisions"
+            f"reach the goal on {pct1(rate)} of {len(oc)} held-out pairs pooled (Wilson 95 % "
+            f"{pct1(lo)} to {pct1(hi)}; per seed {', '.join(pct1(x) for x in p['per_seed'])}), "
+            f"{pct1(oc.count('collision') / len(oc))} collisions"
         )
         goal = RN_GOALS.get(key)
         if goal is not None:

@@ -66,11 +66,16 @@ def test_readme_results_table_is_current():
 
 
 def test_runs_that_stopped_early_are_labelled(data):
-    runs = build_report.discover("carracing") + build_report.discover("robotnav")
-    rows = data["p1"]["runs"]["rows"] + data["p2"]["runs"]["rows"]
-    for run in runs:
+    rows = data["p1"]["runs"]["rows"]
+    for run in build_report.discover("carracing"):
         row = next(r for r in rows if r[0] == run.name)
         assert ("stopped at" in " ".join(row)) == (not run.completed), run.name
+    # Part II: one row per configuration (its seeds); it says "stopped at" iff a seed did.
+    rows = data["p2"]["runs"]["rows"]
+    configs = build_report.rn_configs(build_report.discover("robotnav"))
+    assert [r[0] for r in rows] == list(configs)
+    for row, members in zip(rows, configs.values(), strict=True):
+        assert ("stopped at" in " ".join(row)) == any(not m.completed for m in members), row[0]
 
 
 def test_compare_picks_the_verb_from_the_interval():
@@ -104,3 +109,38 @@ def test_env_changes_file_becomes_a_table(monkeypatch, tmp_path):
     d = build_report.part2_data()
     assert d["changes"]["rows"] == [["turn in place", "w", "1 %", "2 %"]]
     assert d["runs"]["rows"] == []  # no runs there: the sections say so, nothing breaks
+
+
+def _robot_run(root, name, scenario, mode, seed, successes, n=500):
+    import json
+
+    d = root / "robotnav" / "part2" / name
+    d.mkdir(parents=True)
+    env = {"name": "robotnav", "scenario": scenario, "mode": mode}
+    meta = {"env": env, "dqn": {"double": True, "dueling": True}, "seed": seed,
+            "total_steps": 100, "completed": True}  # fmt: skip
+    (d / "config.json").write_text(json.dumps(meta))
+    (d / "episodes.csv").write_text(
+        "episode,steps,frames,return,length,epsilon,wall_time\\n0,100,100,1.0,100,0.1,1.0\\n"
+    )
+    held = {"outcomes": ["success"] * successes + ["collision"] * (n - successes)}
+    ev = {"best": {"held_out": held}, "final": {"held_out": held}}
+    (d / "eval.json").write_text(json.dumps(ev))
+
+
+def test_part2_goal_sentences_follow_the_pooled_interval(monkeypatch, tmp_path):
+    # Borders only: 1497 of 1500 pooled, Wilson 95 % [0.9942, 0.9993]: above 99 % entirely.
+    # Obstacles: 3 x 470 of 500 = 94 %, below the 95 % goal.
+    for seed, k in enumerate((498, 499, 500)):
+        _robot_run(tmp_path, f"e-empty_pose-s{seed}", "empty", "PoseOnly", seed, k)
+    for seed in range(3):
+        _robot_run(tmp_path, f"o-obstacles_map-s{seed}", "obstacles", "PoseAndLocalMapInline",
+                   seed, 470)  # fmt: skip
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    d = build_report.part2_data()
+    empty = next(t for t in d["text"] if "e-empty" in t)
+    obst = next(t for t in d["text"] if "o-obstacles" in t)
+    assert "99.8 %" in empty and "the goal of 99 % is met, with the whole interval above" in empty
+    assert "3 of 3 seeds" in empty and "per seed 99.6 %, 99.8 %, 100.0 %" in empty
+    assert "94.0 %" in obst and "the goal of 95 % is not met" in obst
+    assert d["summary"] == d["text"][:2]
