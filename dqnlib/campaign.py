@@ -55,6 +55,7 @@ A study varies one factor at a time around a baseline, the spec's main runs::
     factor = "frame_stack"
     env_settings = { frame_stack = [1, 2] }
     # steps = [..] may vary too (per value), e.g. to hold env frames fixed
+    # seeds = [0, 1]                # optional: this factor's runs on some of the main seeds only
 
 A baseline in another campaign must have the same settings (DQNConfig, env, steps,
 validation and test), checked against that campaign's frozen spec when it exists and against
@@ -77,7 +78,7 @@ SPEC_KEYS = {"name", "env", "steps", "methods", "seeds", "dqn", "env_settings", 
              "main_modes", "validation", "test", "extra", "part", "checkpoint_every",
              "description", "baseline", "vary"}  # fmt: skip
 EXTRA_KEYS = {"name", "methods", "modes", "seeds", "dqn", "env_settings", "steps"}
-VARY_KEYS = {"factor", "dqn", "env_settings", "steps", "labels"}
+VARY_KEYS = {"factor", "dqn", "env_settings", "steps", "labels", "seeds"}
 LABEL_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._+-")
 
 
@@ -324,7 +325,7 @@ def _parse_vary(
     if vary and not main:
         raise ValueError(f"{where}: [[vary]] needs the main runs (methods, seeds): the baseline")
     factors: list[Factor] = []
-    per_setting: list[tuple[Factor, int]] = []
+    per_setting: list[tuple[Factor, int, set[int]]] = []
     ref = main[0] if main else None
     for i, v in enumerate(vary):
         vwhere = f"{where} vary[{i}]"
@@ -389,11 +390,25 @@ def _parse_vary(
             base_label = "baseline"
         factor = Factor(fname, labels, settings, base_label, base)
         factors.append(factor)
-        per_setting += [(factor, j) for j in range(n)]
+        main_seeds = sorted({r.seed for r in main})
+        f_seeds = v.get("seeds", main_seeds)
+        if not (
+            isinstance(f_seeds, list)
+            and f_seeds
+            and set(f_seeds) <= set(main_seeds)
+            and all(isinstance(x, int) and not isinstance(x, bool) for x in f_seeds)
+        ):
+            raise ValueError(
+                f"{vwhere}: seeds={f_seeds!r} must be a non-empty list of the main runs' seeds "
+                f"{main_seeds} (each value is compared on its seeds)"
+            )
+        per_setting += [(factor, j, set(f_seeds)) for j in range(n)]
     runs: list[RunSpec] = []
     seeds = sorted({r.seed for r in main}, key=[r.seed for r in main].index)
     for seed in seeds:
-        for factor, j in per_setting:
+        for factor, j, f_seeds in per_setting:
+            if seed not in f_seeds:
+                continue
             for b in (r for r in main if r.seed == seed):
                 runs.append(_varied(b, factor, j, where))
     return factors, runs

@@ -252,3 +252,19 @@ def test_study_table_and_figures_from_run_dirs(tmp_path):
         ValueError, match=r"unknown factor 'gama'; the study has \['gamma', 'net'\]"
     ):
         plot_factor(study, "gama", rows)
+
+
+def test_a_factor_may_run_on_some_of_the_seeds_only(tmp_path):
+    text = BASE.replace('"base"', '"st"') + VARY.replace(
+        "dqn = { gamma = [0.9, 0.95] }", "dqn = { gamma = [0.9, 0.95] }\nseeds = [1]"
+    )
+    c = parse_spec(write(tmp_path, text), results=tmp_path)
+    assert [r.name for r in c.runs] == [
+        "dqn-plain-s0", "dqn-plain-s1",
+        "net=wide-dqn-plain-s0", "net=deep-dqn-plain-s0",
+        "gamma=0.9-dqn-plain-s1", "gamma=0.95-dqn-plain-s1",
+        "net=wide-dqn-plain-s1", "net=deep-dqn-plain-s1",
+    ]  # fmt: skip
+    bad = text.replace("seeds = [1]", "seeds = [5]")
+    with pytest.raises(ValueError, match=r"seeds=\[5\] must be a non-empty list of the main"):
+        parse_spec(write(tmp_path, bad), results=tmp_path)
