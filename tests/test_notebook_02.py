@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -63,18 +64,58 @@ def test_outcome_and_summarize():
     assert s["mean_steps"] == 3.0
 
 
+def _snapshot(results: Path) -> tuple[dict[Path, int], set[Path]]:
+    """Every file's mtime under ``results``, and the run dirs a campaign is training now (their
+    lock held by another process): those change during the test whatever the notebook does."""
+    from dqnlib.runs import run_dir_is_locked
+
+    busy = {p.parent for p in results.rglob(".lock") if run_dir_is_locked(p.parent)}
+    files = {}
+    for p in results.rglob("*"):
+        try:
+            if p.is_file():
+                files[p] = p.stat().st_mtime_ns
+        except FileNotFoundError:  # a temporary file of a run in progress
+            pass
+    return files, busy
+
+
+def _changes(before, after) -> list[str]:
+    """Files added, removed or modified between two snapshots, outside the busy run dirs."""
+    (fa, busy_a), (fb, busy_b) = before, after
+    busy = busy_a | busy_b
+    return sorted(
+        str(p)
+        for p in set(fa) | set(fb)
+        if fa.get(p) != fb.get(p) and not any(d in p.parents for d in busy)
+    )
+
+
 def test_notebook_runs_with_tiny_budgets(tmp_path):
     pytest.importorskip("nbclient")
     pytest.importorskip("ipykernel")
+    from dqnlib.campaign import parse_spec
     from dqnlib.notebook import execute_notebook
 
     results = ROOT / "results" / "robotnav"
-    before = {p: p.stat().st_mtime_ns for p in results.rglob("*") if p.is_file()}
+    before = _snapshot(results)
+    # One PoseOnly run, the main (local map) run of seed 0 and one lever run on top of it.
+    only = [
+        "40k-double_dueling-empty_pose-s0",
+        "double_dueling-obstacles_map-s0",
+        "map_net=conv-double_dueling-obstacles_map-s0",
+    ]
     overrides = {
         "TRAIN": True,
-        "STEPS": {"empty_pose": 300, "obstacles_pose": 300, "obstacles_map": 300},
-        "TRAIN_SET": {"learning_starts": 100, "batch_size": 32, "eps_decay_steps": 200},
-        "N_EVAL": 3,
+        "TRAIN_STEPS": 300,
+        "TRAIN_DQN": {
+            "learning_starts": 100,
+            "batch_size": 32,
+            "buffer_size": 1_000,
+            "eps_decay_steps": 200,
+        },
+        "TRAIN_PAIRS": 3,
+        "TRAIN_ONLY": only,
         "N_TRAJ": 2,
         "SCRATCH_DIR": str(tmp_path / "runs"),
         "FIG_DIR": str(tmp_path / "figures"),
@@ -90,9 +131,32 @@ def test_notebook_runs_with_tiny_budgets(tmp_path):
     ]
     assert not errors
     figs = sorted(p.name for p in (tmp_path / "figures").iterdir())
-    assert "robotnav_episode.gif" in figs and "robotnav_trajectories.png" in figs
+    pngs = (
+        "scenarios local_map learning_curves rates trajectories hard_cases hard_cases_final levers"
+    )
+    for name in pngs.split():
+        assert f"robotnav_{name}.png" in figs, name
+    assert "robotnav_episode.gif" in figs
     assert all(name.startswith("robotnav_") for name in figs)
-    for name in ("empty_pose", "obstacles_pose", "obstacles_map"):
-        assert (tmp_path / "runs" / name / "eval.json").exists()
-    after = {p: p.stat().st_mtime_ns for p in results.rglob("*") if p.is_file()}
-    assert after == before, "the notebook in TRAIN mode must not touch results/"
+    runs = tmp_path / "runs"
+    for name in only[:2]:
+        assert (runs / "part2" / name / "eval.json").exists()
+        assert (runs / "part2" / name / "validation.csv").exists()
+    assert (runs / "part2_levers" / only[2] / "eval.json").exists()
+    ev = json.loads((runs / "part2" / only[1] / "eval.json").read_text())
+    assert ev["n"] == 3 and ev["steps_done"] == 300
+    # Only the chosen runs are trained.
+    assert sorted(p.name for p in (runs / "part2").iterdir() if p.is_dir()) == sorted(only[:2])
+    text = "\n".join(
+        o.get("text", "") + str(o.get("data", {}).get("text/markdown", ""))
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
+    )
+    part2 = parse_spec(ROOT / "experiments" / "part2.toml")
+    levers = parse_spec(ROOT / "experiments" / "part2_levers.toml")
+    n_levers = sum(levers.trains(r) for r in levers.runs)
+    assert f"2 of {len(part2.runs)} headline runs" in text
+    assert f"1 of {n_levers} lever runs" in text
+    changed = _changes(before, _snapshot(results))
+    assert not changed, f"the notebook in TRAIN mode must not touch results/: {changed}"
