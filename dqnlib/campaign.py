@@ -278,7 +278,12 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
             raise ValueError(f"{where} [test]: pairs={pairs!r} must be an integer >= 1")
         per_kind = []
     validation = dict(spec.get("validation", {}))
-    allowed_val = {"every", "pairs" if env_name == "robotnav" else "tracks"}
+    allowed_val = {"every", "select", "pairs" if env_name == "robotnav" else "tracks"}
+    if validation.get("select", "return") not in ("return", "success"):
+        raise ValueError(
+            f"{where} [validation]: select={validation['select']!r} is not allowed: 'return' "
+            "(the best mean return) or 'success' (the most goals reached, then the return)"
+        )
     if set(validation) - allowed_val:
         raise ValueError(
             f"{where} [validation]: {sorted(set(validation) - allowed_val)} not "
@@ -642,7 +647,8 @@ def _validation(campaign: Campaign, run: RunSpec, gamma: float):
         from .carracing import eval_env_config, make_carracing
 
         cfg = eval_env_config(env_cfg, randomize=bool(env_cfg.get("randomize", False)))
-        return Validation(lambda: make_carracing(**cfg), validation_seeds(tracks), every, gamma)
+        return Validation(lambda: make_carracing(**cfg), validation_seeds(tracks), every, gamma,
+                          select=v.get("select", "return"))  # fmt: skip
     from .envs import make_env
 
     if run.env["name"] == "robotnav":  # random start/goal pairs from the validation seeds
@@ -650,8 +656,14 @@ def _validation(campaign: Campaign, run: RunSpec, gamma: float):
 
         cfg = held_out_env_config(run.env)
         return Validation(lambda: make_env(cfg), validation_seeds(v.get("pairs", 100)), every,
-                          gamma)  # fmt: skip
-    return Validation(lambda: make_env(run.env), validation_seeds(tracks), every, gamma)
+                          gamma, select=v.get("select", "return"))  # fmt: skip
+    return Validation(
+        lambda: make_env(run.env),
+        validation_seeds(tracks),
+        every,
+        gamma,
+        select=v.get("select", "return"),
+    )
 
 
 def evaluate_run(campaign: Campaign, run: RunSpec, log=print) -> None:

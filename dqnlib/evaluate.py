@@ -109,18 +109,27 @@ class Validation:
         seeds: one greedy episode per seed each time (see :func:`validation_seeds`).
         every: agent steps between validations (run at the next episode end).
         gamma: the discount of the discounted return (the agent's gamma).
+        select: what makes a validated policy the best so far (its ``score``): ``"return"``,
+            the mean return; ``"success"``, the share of episodes that end with
+            ``info["is_success"]`` (the robot's goal), ties broken by the mean return.
     """
 
     FIELDS = ("steps", "frames", "mean", "min", "max", "q_start", "g_start", "mean_max_q",
               "wall_time")  # fmt: skip
+    SELECT = ("return", "success")
 
     def __init__(self, env_fn: Callable[[], gym.Env], seeds: Sequence[int], every: int,
-                 gamma: float):  # fmt: skip
+                 gamma: float, select: str = "return"):  # fmt: skip
         if not (isinstance(every, int) and every >= 1):
             raise ValueError(f"validation every={every!r} must be an integer >= 1")
         if not seeds:
             raise ValueError("validation needs at least one seed")
+        if select not in self.SELECT:
+            raise ValueError(f"validation select={select!r} is not allowed: use {self.SELECT}")
         self.env_fn, self.seeds, self.every, self.gamma = env_fn, list(seeds), every, gamma
+        self.select = select
+        if select == "success":  # its own column (the files of 'return' runs keep their layout)
+            self.FIELDS = (*Validation.FIELDS[:-1], "success", "wall_time")
         self._env: gym.Env | None = None
 
     def __call__(self, q_values: Callable[[Any], np.ndarray]) -> dict[str, Any]:
@@ -128,25 +137,31 @@ class Validation:
         if self._env is None:
             self._env = self.env_fn()
         env = self._env
-        returns, q_start, g_start, max_q = [], [], [], []
+        returns, q_start, g_start, max_q, wins = [], [], [], [], []
         for seed in self.seeds:
-            obs, _ = env.reset(seed=int(seed))
+            obs, info = env.reset(seed=int(seed))
             total, disc, k, done = 0.0, 0.0, 0, False
             while not done:
                 q = q_values(obs)
                 if k == 0:
                     q_start.append(float(np.max(q)))
                 max_q.append(float(np.max(q)))
-                obs, reward, terminated, truncated, _ = env.step(int(np.argmax(q)))
+                obs, reward, terminated, truncated, info = env.step(int(np.argmax(q)))
                 total += float(reward)
                 disc += self.gamma**k * float(reward)
                 k += 1
                 done = terminated or truncated
             returns.append(total)
             g_start.append(disc)
+            wins.append(bool(info.get("is_success", False)))
+        mean, success = float(np.mean(returns)), float(np.mean(wins))
+        # 'success': the share of goals first; a return (bounded far below 1e6) breaks ties.
+        score = mean if self.select == "return" else success * 1e6 + mean
         return {
             "returns": returns,
-            "mean": float(np.mean(returns)),
+            "score": score,
+            "success": success,
+            "mean": mean,
             "min": float(np.min(returns)),
             "max": float(np.max(returns)),
             "q_start": float(np.mean(q_start)),

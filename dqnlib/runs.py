@@ -900,14 +900,16 @@ class TrainingRun:
         res = self.validation(self.agent.q_values)
         self.last_val = self.step
         row = {"steps": self.step, "frames": self.frames, "wall_time": round(self.wall_time(), 3)}
-        row |= {k: res[k] for k in ("mean", "min", "max", "q_start", "g_start", "mean_max_q")}
+        row |= {k: res[k] for k in self.validation.FIELDS if k in res}
         if self.run_dir is not None:
             append_rows(self.run_dir / "validation.csv", [row], self.validation.FIELDS)
-        if res["mean"] > self.best_val:
-            self.best_val, self.best_val_weights = res["mean"], half_state(self.agent.online)
-        self.log(
-            f"validation at step {self.step}: mean {res['mean']:.1f} (best {self.best_val:.1f})"
-        )
+        score = res.get("score", res["mean"])
+        if score > self.best_val:
+            self.best_val, self.best_val_weights = score, half_state(self.agent.online)
+        what = f"mean {res['mean']:.1f}"
+        if getattr(self.validation, "select", "return") == "success":
+            what = f"success {res['success']:.1%}, {what}"
+        self.log(f"validation at step {self.step}: {what} (best score {self.best_val:.1f})")
         return row
 
     # ------------------------------------------------------------------ the loop's calls

@@ -365,6 +365,39 @@ def eval_groups(runs: list[Run], proto: str, policy: str, kind: str = "all") -> 
     return groups
 
 
+def action_set_pilot() -> dict | None:
+    """The action-set pilot (experiments/action_set_pilot.py): a scripted driver per set."""
+    pilot = load(RESULTS / "carracing" / "action_set_pilot.json")
+    if not isinstance(pilot, dict) or "summary" not in pilot:
+        return None
+    shared = pilot["summary"]["shared"]
+    rows = []
+    for name, v in shared.items():
+        diff = v.get("paired_diff_from_best")
+        rows.append(
+            [
+                name,
+                ci_txt((v["mean_return"], *v["ci95"])),
+                v["laps_completed_text"],
+                fmt(v["mean_tiles_fraction"] * 100, 1) + " %",
+                "best"
+                if diff is None
+                else ci_txt((-diff["mean"], *(-x for x in diff["ci95"][::-1]))),
+            ]
+        )
+    best = max(shared, key=lambda k: shared[k]["mean_return"])
+    return {
+        "table": {
+            "header": ["action set", "mean return [95 % CI]", "laps", "tiles",
+                       f"minus {best}, same tracks [95 % CI]"],
+            "rows": rows,
+        },
+        "n": shared[best]["tracks"],
+        "best": best,
+        "conclusion": pilot.get("conclusion", ""),
+    }  # fmt: skip
+
+
 def group_cells(runs: list[Run]) -> dict[str, list[Run]]:
     cells: dict[str, list[Run]] = {}
     for r in runs:
@@ -406,6 +439,7 @@ def part1_data() -> dict:
         "header": ["mode / set", "index", "name", "steer", "gas", "brake"],
         "rows": rows,
     }
+    d["pilot"] = action_set_pilot()
 
     # runs table
     rows = []
@@ -1613,6 +1647,7 @@ def build_data() -> dict:
             "rn_scenarios": notebook_figure("robotnav_scenarios.png"),
             "rn_curves": notebook_figure("robotnav_learning_curves.png"),
             "rn_traj": notebook_figure("robotnav_trajectories.png"),
+            "rn_levers": notebook_figure("robotnav_levers.png"),
         },
     }
     return data

@@ -124,6 +124,20 @@ early episodes; evaluation never cuts.
 discrete env's actions are fixed vectors inside the env (its gas is weak); the continuous sets are
 ours.]) <tab:actions>
 
+#if p1.pilot != none [
+  *Choosing the continuous action set.* Before the campaign's continuous runs, a pilot without
+  learning (`experiments/action_set_pilot.py`) drove #p1.pilot.n tracks (seeds disjoint from
+  training, validation and test) with a scripted pure-pursuit driver that reads the car's pose
+  and the track's centre line, its command mapped to the nearest action of each set, one
+  parameter set tuned on three other tracks (@tab:pilot). Its best set, `#p1.pilot.best`, is the
+  campaign's continuous mode. Full gas is not what the driver needed: full gas with a hard steer
+  spins the car, and the sets with half gas and a little gas while steering scored higher; a
+  learned policy may rank them differently.
+  #figure(tbl(p1.pilot.table, size: 6.5pt), caption: [Action-set pilot: the scripted driver's
+  return per set with a bootstrap 95 % CI over tracks, laps the env counted as finished, share of
+  tiles visited, and the difference to the best set on the same tracks.]) <tab:pilot>
+]
+
 == Network architectures
 All CarRacing agents share one convolutional trunk (@fig:net; layers in @tab:hp-car, `conv`:
 output channels, kernel, stride per layer, each followed by a ReLU) that maps the frame stack,
@@ -182,8 +196,8 @@ Double DQN is expected to help where the max of @eq3 overestimates, and the duel
 many actions have similar values (on a straight, most steering choices are nearly equivalent, so
 learning $V(s)$ once serves them all). Whether that shows in our runs is decided only by the
 comparisons above, each stated as a difference only when its interval excludes zero. Between the
-control modes, the discrete mode's fixed actions are weak (@tab:actions: gas 0.2), while a
-continuous action set can give full gas and graded steering; the mode comparison above shows what
+control modes, the discrete mode's fixed actions are weak (@tab:actions: gas 0.2), while the
+continuous set gives more gas and steering with a little gas; the mode comparison above shows what
 that choice did in our runs.
 
 == Effects of the hyperparameters
@@ -259,6 +273,10 @@ and on named hard cases (@tab:hard). Seeds of one configuration are pooled in @t
 #figure(tbl(p2.hard, size: 6.5pt), caption: [Named hard cases per headline configuration: outcome per seed, best policy.]) <tab:hard>
 #fig(data.fig.rn_traj, [Greedy trajectories from held-out start/goal pairs and the default pair
 (S success, C collision, T timeout).]) <fig:traj>
+
+#fig(data.fig.rn_levers, [Levers of the obstacle-map configuration: held-out success of the best
+policy per seed (dots) and pooled over the seeds with its Wilson 95 % interval, against the same
+seeds of the headline runs.], width: 70%) <fig:levers>
 
 == Discussion
 #paras(p2.text)

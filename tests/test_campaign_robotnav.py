@@ -160,3 +160,59 @@ def test_config_rates_pool_seeds_and_leave_out_unfinished_runs(tmp_path):
     half = z * np.sqrt(0.8 * 0.2 / 20 + z * z / 1600) / (1 + z * z / 20)
     assert a["success_ci"] == pytest.approx([centre - half, centre + half])
     assert b["success"] == 0.0 and b["collision"] == 1.0
+
+
+class _TwoDoors(__import__("gymnasium").Env):
+    """Action 0 reaches the goal (reward 0); action 1 fails but pays 10: one step each."""
+
+    observation_space = __import__("gymnasium").spaces.Box(0, 1, (1,))
+    action_space = __import__("gymnasium").spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        win = int(action) == 0
+        return np.zeros(1, np.float32), 0.0 if win else 10.0, True, False, {"is_success": win}
+
+
+def test_validation_can_select_by_success_then_return():
+    from dqnlib.evaluate import Validation
+
+    goal = lambda obs: np.array([1.0, 0.0])  # noqa: E731  (picks action 0: the goal)
+    money = lambda obs: np.array([0.0, 1.0])  # noqa: E731  (picks action 1: 10 reward)
+    by_return = Validation(_TwoDoors, [1, 2], every=1, gamma=0.9)
+    by_success = Validation(_TwoDoors, [1, 2], every=1, gamma=0.9, select="success")
+    assert by_return(money)["score"] > by_return(goal)["score"]
+    assert by_success(goal)["score"] > by_success(money)["score"]
+    r = by_success(goal)
+    assert (r["success"], r["mean"]) == (1.0, 0.0)
+    assert "success" in by_success.FIELDS and "success" not in by_return.FIELDS
+    with pytest.raises(ValueError, match="select='goals' is not allowed"):
+        Validation(_TwoDoors, [1], every=1, gamma=0.9, select="goals")
+
+
+def test_robot_campaign_keeps_the_policy_with_most_validation_goals(tmp_path):
+    spec = SPEC.replace("pairs = 3\n", 'pairs = 3\nselect = "success"\n')
+    c = parse_spec(write(tmp_path, spec), results=tmp_path / "results")
+    run = c.runs[0]
+    assert run_campaign(c, log=lambda m: None, only=[run.name]) == 0
+    d = c.run_dir(run)
+    rows = list(csv.DictReader(open(d / "validation.csv")))
+    assert "success" in rows[0]
+    best = max(rows, key=lambda r: (float(r["success"]), float(r["mean"])))
+    policy = load_policy(d, "best")
+    env = make_env({**run.env, "random_start_goal": True})
+    wins = []
+    for seed in validation_seeds(3):
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(policy(obs))
+            done = term or trunc
+        wins.append(bool(info["is_success"]))
+    assert np.mean(wins) == pytest.approx(float(best["success"]))
+    bad = spec.replace('select = "success"', 'select = "goals"')
+    with pytest.raises(ValueError, match=r"select='goals' is not allowed: 'return'"):
+        parse_spec(write(tmp_path, bad))
