@@ -1110,7 +1110,8 @@ def rn_rate_txt(oc: list[str]) -> str:
 
 
 def rn_group(run: Run) -> str:
-    return {"part2": "main", "part2_levers": "lever"}.get(run.campaign, run.campaign or "other")
+    groups = {"part2": "main", "part2_select": "main", "part2_levers": "lever"}
+    return groups.get(run.campaign, run.campaign or "other")
 
 
 def part2_data() -> dict:
