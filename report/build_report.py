@@ -877,8 +877,9 @@ def values_txt(values: list[tuple[str, object]]) -> str:
 SKIP_DQN = {"extra", "double", "dueling", "seed"}
 
 
-def hp_table(runs: list[Run], image: bool, label=None) -> dict:
-    """Agent settings, one value per setting or the runs (``label(run)``) where they differ."""
+def hp_table(runs: list[Run], image: bool, label=None, budgets: bool = True) -> dict:
+    """Agent settings, one value per setting or the runs (``label(run)``) where they differ;
+    ``budgets``: also the step budget and the steps run."""
     if not runs:
         return {"header": [], "rows": []}
     if label is not None:
@@ -901,20 +902,21 @@ def hp_table(runs: list[Run], image: bool, label=None) -> dict:
         ]
     )
     rows.append(["seed", values_txt([(r.name, r.seed) for r in runs]), "one training run per seed"])
-    rows.append(
-        [
-            "step budget",
-            values_txt([(r.name, r.budget) for r in runs]),
-            "agent steps (decisions) per run",
-        ]
-    )
-    rows.append(
-        [
-            "steps run",
-            values_txt([(r.name, r.steps) for r in runs]),
-            "last logged episode end; see the run tables",
-        ]
-    )
+    if budgets:
+        rows.append(
+            [
+                "step budget",
+                values_txt([(r.name, r.budget) for r in runs]),
+                "agent steps (decisions) per run",
+            ]
+        )
+        rows.append(
+            [
+                "steps run",
+                values_txt([(r.name, r.steps) for r in runs]),
+                "last logged episode end; see the run tables",
+            ]
+        )
     if vector and not image:
         rows.append(
             [
@@ -1145,7 +1147,8 @@ def part2_data() -> dict:
     }  # fmt: skip
     rows = []
     for cfg, members in configs.items():
-        for pol in ("best", "final"):
+        pols = ("best", "final") if rn_group(members[0]) == "main" else ("best",)
+        for pol in pols:
             p = rn_pooled(members, pol)
             oc = p["outcomes"]
             if not oc:
@@ -1183,31 +1186,40 @@ def part2_data() -> dict:
             hc = (r.evals["eval.json"].get("best") or {}).get("hard_cases")
             for name, out in zip(hc["names"], hc["outcomes"], strict=True) if hc else ():
                 cases.setdefault(name, []).append(out[0].upper())
-        for name, outs in cases.items():
-            rows.append([cfg, name.replace("_", " "), " ".join(outs)])
-    d["hard"] = {"header": ["configuration", "named case", "outcome per seed (best policy)"],
+        if cases:
+            rows.append([cfg, "; ".join(f"{n.replace('_', ' ')}: {''.join(o)}"
+                                        for n, o in cases.items())])  # fmt: skip
+    d["hard"] = {"header": ["configuration", "named case: outcome per seed (best policy)"],
                  "rows": rows}  # fmt: skip
     d["text"] = part2_sentences(configs)
     n_main = sum(rn_group(m[0]) == "main" for m in configs.values())
-    d["summary"] = d["text"][: max(1, n_main)]  # the headline configurations, for the conclusion
+    # for the conclusion: the headline configurations, and levers with three seeds
+    d["summary"] = d["text"][: max(1, n_main)] + rn_lever_sentences(configs, goals_only=True)
     firsts = [m[0] for m in configs.values()]
-    d["hp"] = hp_table(firsts, image=False, label=rn_config)
+    d["hp"] = hp_table(firsts, image=False, label=rn_config, budgets=False)
     env_rows = []
-    for cfg, members in configs.items():
+    extras = [
+        {k: v for k, v in m[0].env.items() if k not in ("name", "scenario", "mode")}
+        for m in configs.values()
+    ]
+    common = {k: v for k, v in (extras[0] if extras else {}).items()
+              if all(e.get(k, object()) == v for e in extras)}  # fmt: skip
+    for (cfg, members), extra in zip(configs.items(), extras, strict=True):
         r = members[0]
-        extra = {k: v for k, v in r.env.items() if k not in ("name", "scenario", "mode")}
+        own = {k: v for k, v in extra.items() if k not in common}
         env_rows.append(
             [
                 cfg,
                 str(r.env.get("scenario")),
                 str(r.env.get("mode")),
-                ", ".join(f"{k}={show(v)}" for k, v in extra.items()) or "defaults",
+                ", ".join(f"{k}={show(v)}" for k, v in own.items()) or "–",
             ]
         )
     d["env_settings"] = {
-        "header": ["configuration", "scenario", "observation", "other env settings"],
+        "header": ["configuration", "scenario", "observation", "its own env settings"],
         "rows": env_rows,
     }
+    d["env_common"] = ", ".join(f"{k}={show(v)}" for k, v in common.items()) or "none"
     changes = load(RESULTS / "robotnav" / "env_changes.json")
     if isinstance(changes, list) and changes:
         d["changes"] = {
@@ -1224,51 +1236,60 @@ def part2_data() -> dict:
     return d
 
 
+def rn_goal_sentence(cfg: str, members: list[Run], p: dict) -> str:
+    """One configuration's pooled held-out success with its interval, checked against its goal."""
+    r0 = members[0]
+    key = (str(r0.env.get("scenario")), str(r0.env.get("mode")))
+    n_all, n_done = rn_planned(members), len(p["done"])
+    if not p["outcomes"]:
+        return esc(f"{cfg}: no finished, evaluated run yet ({n_all} planned).")
+    oc = p["outcomes"]
+    rate, (lo, hi) = oc.count("success") / len(oc), wilson(oc.count("success"), len(oc))[1:]
+    txt = (
+        f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds finished): best policies "
+        f"reach the goal on {pct1(rate)} of {len(oc)} held-out pairs pooled (Wilson 95 % "
+        f"{pct1(lo)} to {pct1(hi)}; per seed {', '.join(pct1(x) for x in p['per_seed'])}), "
+        f"{pct1(oc.count('collision') / len(oc))} collisions"
+    )
+    goal = RN_GOALS.get(key)
+    if goal is not None:
+        if lo >= goal:
+            verdict = f"the goal of {pct(goal)} is met, with the whole interval above it"
+        elif rate >= goal:
+            verdict = f"the goal of {pct(goal)} is met by the point estimate, not by the interval"
+        else:
+            verdict = f"the goal of {pct(goal)} is not met"
+        if n_done < 3:
+            verdict += f" (only {n_done} seed(s); the goal asks for 3)"
+        txt += f"; {verdict}"
+    return esc(txt + ".")
+
+
 def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
     """The headline configurations against their goals, the two obstacle observations against
     each other, and each lever against the runs it varies (the same seeds), all pooled over
-    seeds with intervals, from the finished, evaluated runs only."""
+    seeds with intervals, from the finished, evaluated runs only; a lever with three finished
+    seeds is checked against the goal too."""
     out: list[str] = []
     main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
     if not main:
         return ["No Part II campaign run (experiments/part2.toml) is committed yet."]
     pooled = {c: rn_pooled(m) for c, m in main.items()}
-    for cfg, p in pooled.items():
-        r0 = main[cfg][0]
-        key = (str(r0.env.get("scenario")), str(r0.env.get("mode")))
-        n_all, n_done = rn_planned(main[cfg]), len(p["done"])
-        if not p["outcomes"]:
-            out.append(esc(f"{cfg}: no finished, evaluated run yet ({n_all} planned)."))
-            continue
-        oc = p["outcomes"]
-        rate, (lo, hi) = oc.count("success") / len(oc), wilson(oc.count("success"), len(oc))[1:]
-        txt = (
-            f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds finished): best policies "
-            f"reach the goal on {pct1(rate)} of {len(oc)} held-out pairs pooled (Wilson 95 % "
-            f"{pct1(lo)} to {pct1(hi)}; per seed {', '.join(pct1(x) for x in p['per_seed'])}), "
-            f"{pct1(oc.count('collision') / len(oc))} collisions"
-        )
-        goal = RN_GOALS.get(key)
-        if goal is not None:
-            if lo >= goal:
-                verdict = f"the goal of {pct(goal)} is met, with the whole interval above it"
-            elif rate >= goal:
-                verdict = (
-                    f"the goal of {pct(goal)} is met by the point estimate, not by the interval"
-                )
-            else:
-                verdict = f"the goal of {pct(goal)} is not met"
-            if n_done < 3:
-                verdict += f" (only {n_done} seed(s); the goal asks for 3)"
-            txt += f"; {verdict}"
-        out.append(esc(txt + "."))
+    out += [rn_goal_sentence(cfg, main[cfg], p) for cfg, p in pooled.items()]
     by_key = {}
     for cfg, m in main.items():
-        by_key[(str(m[0].env.get("scenario")), str(m[0].env.get("mode")))] = cfg
+        by_key.setdefault((str(m[0].env.get("scenario")), str(m[0].env.get("mode"))), cfg)
     a, b = by_key.get(("obstacles", "PoseAndLocalMapInline")), by_key.get(("obstacles", "PoseOnly"))
     if a and b and pooled[a]["outcomes"] and pooled[b]["outcomes"]:
         out.append(esc(compare_rates(a, pooled[a]["outcomes"], b, pooled[b]["outcomes"],
                                      "among obstacles (seeds pooled)")))  # fmt: skip
+    out += rn_lever_sentences(configs)
+    return out
+
+
+def rn_lever_sentences(configs: dict[str, list[Run]], goals_only: bool = False) -> list[str]:
+    """Each lever against the main runs of the same seeds; with 3 seeds, against the goal."""
+    out = []
     levers = {c: m for c, m in configs.items() if rn_group(m[0]) == "lever"}
     for cfg, members in levers.items():
         p = rn_pooled(members)
@@ -1280,8 +1301,11 @@ def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
         base = rn_pooled([r for r in configs[base_cfg] if r.seed in seeds])
         if len(base["done"]) != len(seeds):
             continue
-        out.append(esc(compare_rates(cfg, p["outcomes"], base_cfg, base["outcomes"],
-                                     f"on the same seeds ({len(seeds)})")))  # fmt: skip
+        if not goals_only:
+            out.append(esc(compare_rates(cfg, p["outcomes"], base_cfg, base["outcomes"],
+                                         f"on the same seeds ({len(seeds)})")))  # fmt: skip
+        if len(p["done"]) >= 3:
+            out.append(rn_goal_sentence(cfg, members, p))
     return out
 
 

@@ -239,7 +239,7 @@ description; its defaults follow the brief. Changes against those defaults used 
   early stop are wrappers, and the faster renderer is a subclass whose frames are tested to be
   byte-identical to the stock environment's.
 ]
-#figure(tbl(p2.env_settings, size: 6.5pt), caption: [Environment settings per configuration (runs that differ only in the seed) that differ from the defaults.]) <tab:rn-env>
+#figure(tbl(p2.env_settings, size: 6.5pt, cols: (auto, auto, auto, 1fr)), caption: [Environment settings per configuration (runs that differ only in the seed). All of them also set #raw(p2.env_common).]) <tab:rn-env>
 
 == Network architecture
 The robot agents use Double Dueling DQN (@eq5 and @eq7), the method of Part I, on vectors: an MLP
@@ -248,7 +248,7 @@ trunk of the `hidden` sizes in @tab:hp-rn followed by the dueling head (@fig:rnn
 an image (`map_conv`, 'same' padding), whose features join the three pose values before the head.
 
 #fig(data.fig.rn_network, [Q-networks of the robot runs, one per distinct input size and hidden
-layout.], width: 85%) <fig:rnnet>
+layout.], width: 55%) <fig:rnnet>
 
 == Training
 The headline configurations are one campaign (`experiments/part2.toml`): obstacles with the local
@@ -269,8 +269,8 @@ $10^9$ on, never used for training or for choosing the policy), on the scenario'
 and on named hard cases (@tab:hard). Seeds of one configuration are pooled in @tab:tests;
 @fig:traj draws greedy trajectories.
 
-#figure(tbl(p2.tests, size: 6.5pt), caption: [Outcomes per configuration and policy on the held-out pairs: success per seed, pooled success with its Wilson 95 % interval, collision and timeout rates; the default pair's outcome per seed (S success, C collision, T timeout).]) <tab:tests>
-#figure(tbl(p2.hard, size: 6.5pt), caption: [Named hard cases per headline configuration: outcome per seed, best policy.]) <tab:hard>
+#figure(tbl(p2.tests, size: 6.5pt), caption: [Outcomes per configuration and policy (the final policy for the headline configurations only) on the held-out pairs: success per seed, pooled success with its Wilson 95 % interval, collision and timeout rates; the default pair's outcome per seed (S success, C collision, T timeout).]) <tab:tests>
+#figure(tbl(p2.hard, size: 6.5pt, cols: (auto, 1fr)), caption: [Named hard cases per headline configuration: outcome per seed (S success, C collision, T timeout), best policy.]) <tab:hard>
 #fig(data.fig.rn_traj, [Greedy trajectories from held-out start/goal pairs and the default pair
 (S success, C collision, T timeout).]) <fig:traj>
 
