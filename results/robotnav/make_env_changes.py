@@ -228,6 +228,16 @@ def _pooled(names: list[str], which: str = "best") -> str:
     return f"{ci(k, n)}, {runs} seed(s)" if n else "not run"
 
 
+def _lever_runs(value: str) -> list[str]:
+    """part2_levers' finished runs of one value, e.g. 'map_size=15' (config.json: completed)."""
+    out = []
+    for d in sorted((HERE / "part2_levers").glob(f"{value}-double_dueling-obstacles_map-s*")):
+        meta = json.loads((d / "config.json").read_text()) if (d / "config.json").exists() else {}
+        if meta.get("completed") and (d / "eval.json").exists():
+            out.append(f"part2_levers/{d.name}")
+    return out
+
+
 def _both(names: list[str]) -> str:
     return f"best {_pooled(names, 'best')} / final {_pooled(names, 'final')}"
 
@@ -408,6 +418,36 @@ def write() -> list[dict]:
             f"{r['mode']}/{r['scenario']} {r['steps_per_s'] / 1000:.1f}k" for r in rows
         )
 
+    for value, change, why in (
+        (
+            "map_size=15",
+            "Local map of 15 x 15 cells (a 3.75 m window) instead of the default 11 "
+            "x 11 (2.75 m), tried (the default and the main runs keep 11 x 11)",
+            "to see obstacles earlier",
+        ),
+        (
+            "map_resolution=0.4",
+            "Local map cells of 0.4 m (a 4.4 m window, coarser) instead of "
+            "the default 0.25 m, tried (the default and the main runs keep 0.25 m)",
+            "to see further with the same 121 inputs",
+        ),
+    ):
+        lever = _lever_runs(value)
+        if not lever:
+            continue
+        seeds = sorted(int(n.rsplit("-s", 1)[1]) for n in lever)
+        base = [f"part2/double_dueling-obstacles_map-s{k}" for k in seeds]
+        if not all(_held_out(HERE / b) for b in base):
+            continue
+        ch.append(
+            {
+                "change": change,
+                "why": why,
+                "before": "obstacles, PoseAndLocalMapInline, default map (part2, seeds "
+                f"{', '.join(map(str, seeds))}): held-out success {_both(base)}",
+                "after": f"{value} (part2_levers, same seeds): held-out success {_both(lever)}",
+            }
+        )
     if "speed_old" in m:
         ch.append(
             {
