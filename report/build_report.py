@@ -555,9 +555,9 @@ def part1_data() -> dict:
     )  # fmt: skip
     d["train_vs_eval"] = train_vs_eval(runs)
     d["randomized"] = randomized_sentences(cells)
-    d["conclusion"] = (
+    d["conclusion"] = (  # the pairwise comparisons stay in the body (page limit)
         [d["goal_text"]]
-        + [t for t in d["eval_text"] if "is noisy" not in t]
+        + [t for t in d["eval_text"] if "is noisy" not in t][:1]
         + [t for t in d["randomized"] if "larger test set" in t]
     )
     d["study"] = study_data(study, runs)
@@ -1193,8 +1193,10 @@ def part2_data() -> dict:
                  "rows": rows}  # fmt: skip
     d["text"] = part2_sentences(configs)
     n_main = sum(rn_group(m[0]) == "main" for m in configs.values())
-    # for the conclusion: the headline configurations, and levers with three seeds
-    d["summary"] = d["text"][: max(1, n_main)] + rn_lever_sentences(configs, goals_only=True)
+    # for the conclusion (page limit): the headline sentences that check a goal
+    d["summary"] = [t for t in d["text"][: max(1, n_main)] if "the goal of" in t][:2] or d["text"][
+        :1
+    ]
     firsts = [m[0] for m in configs.values()]
     d["hp"] = hp_table(firsts, image=False, label=rn_config, budgets=False)
     env_rows = []

@@ -9,8 +9,8 @@
 #let paras(list) = for s in list [#md(s) #parbreak()]
 
 #set document(title: "Deep Q-learning from pixels and for a mobile robot", date: none)
-#set page(paper: "a4", margin: (x: 1.8cm, y: 1.7cm), numbering: "1")
-#set text(font: "New Computer Modern", size: 10pt)
+#set page(paper: "a4", margin: (x: 1.7cm, y: 1.5cm), numbering: "1")
+#set text(font: "New Computer Modern", size: 9.5pt)
 #set par(justify: true)
 #set heading(numbering: "1.1")
 #set math.equation(numbering: "(1)")
@@ -272,11 +272,11 @@ and on named hard cases (@tab:hard). Seeds of one configuration are pooled in @t
 #figure(tbl(p2.tests, size: 6.5pt), caption: [Outcomes per configuration and policy (the final policy for the headline configurations only) on the held-out pairs: success per seed, pooled success with its Wilson 95 % interval, collision and timeout rates; the default pair's outcome per seed (S success, C collision, T timeout).]) <tab:tests>
 #figure(tbl(p2.hard, size: 6.5pt, cols: (auto, 1fr)), caption: [Named hard cases per headline configuration: outcome per seed (S success, C collision, T timeout), best policy.]) <tab:hard>
 #fig(data.fig.rn_traj, [Greedy trajectories from held-out start/goal pairs and the default pair
-(S success, C collision, T timeout).]) <fig:traj>
+(S success, C collision, T timeout).], width: 75%) <fig:traj>
 
 #fig(data.fig.rn_levers, [Levers of the obstacle-map configuration: held-out success of the best
 policy per seed (dots) and pooled over the seeds with its Wilson 95 % interval, against the same
-seeds of the headline runs.], width: 70%) <fig:levers>
+seeds of the headline runs.], width: 50%) <fig:levers>
 
 == Discussion
 #paras(p2.text)

@@ -143,4 +143,4 @@ def test_part2_goal_sentences_follow_the_pooled_interval(monkeypatch, tmp_path):
     assert "99.8 %" in empty and "the goal of 99 % is met, with the whole interval above" in empty
     assert "3 of 3 seeds" in empty and "per seed 99.6 %, 99.8 %, 100.0 %" in empty
     assert "94.0 %" in obst and "the goal of 95 % is not met" in obst
-    assert d["summary"] == d["text"][:2]
+    assert d["summary"] == [empty, obst]
