@@ -236,7 +236,7 @@ def cmd_campaign(a: argparse.Namespace) -> int:
                        gpus_per_trial=a.gpus_per_trial, threads=a.threads,
                        address=a.ray_address, log=lambda m: print(m, flush=True))  # fmt: skip
     return run_campaign(campaign, only=only, jobs=a.jobs, progress=a.progress,
-                        log=lambda m: print(m, flush=True))  # fmt: skip
+                        save_replay=a.save_replay, log=lambda m: print(m, flush=True))  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -323,6 +323,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--results", default="results", help="root of the results tree")
     c.add_argument("--threads", type=positive_int, default=1, help="torch threads per run")
     c.add_argument("--progress", action="store_true", help="tqdm bar per run")
+    c.add_argument("--save-replay", action="store_true",
+                   help="save the replay with each checkpoint, so a run killed or stopped "
+                   "half-way resumes exactly (CarRacing: ~0.7 GiB per run on disk, removed "
+                   "when the run finishes)")  # fmt: skip
     c.add_argument("--engine", choices=["local", "ray"], default="local",
                    help="local: this process (default); ray: each run a Ray Tune trial "
                    "(pip install -e '.[sweep]')")  # fmt: skip

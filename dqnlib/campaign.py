@@ -705,8 +705,10 @@ def evaluate_run(campaign: Campaign, run: RunSpec, log=print) -> None:
         offset += 2 * n
 
 
-def train_run(campaign: Campaign, run: RunSpec, progress: bool = False, log=print) -> str:
-    """Train (or resume) one run to its budget; returns the stop reason."""
+def train_run(campaign: Campaign, run: RunSpec, progress: bool = False, log=print,
+              save_replay: bool = False) -> str:  # fmt: skip
+    """Train (or resume) one run to its budget; returns the stop reason. ``save_replay``: the
+    replay goes with each checkpoint (see ``train``), so a kill or Ctrl-C resumes exactly."""
     from .envs import make_env
     from .train import train
 
@@ -727,6 +729,7 @@ def train_run(campaign: Campaign, run: RunSpec, progress: bool = False, log=prin
             resume=resume,
             env_config=run.env,
             checkpoint_every=campaign.checkpoint_every,
+            save_replay=save_replay,
             progress=progress,
             validation=_validation(campaign, run, cfg.gamma),
             log=lambda m: log(f"{run.name}: {m}"),
@@ -756,7 +759,17 @@ def prepare(campaign: Campaign) -> None:
         )
 
 
-def run_one(campaign: Campaign, run: RunSpec, progress: bool = False, log=print) -> str:
+def remove_replays(run_dir: Path) -> list[str]:
+    """Delete a finished run's replay files (GBs for CarRacing; only a resume needs them)."""
+    gone = []
+    for p in sorted(run_dir.glob("replay*.pt")):
+        p.unlink()
+        gone.append(p.name)
+    return gone
+
+
+def run_one(campaign: Campaign, run: RunSpec, progress: bool = False, log=print,
+            save_replay: bool = False) -> str:  # fmt: skip
     """Bring one run as far as it goes now: 'skipped' (done, or not this process's),
     'done', 'interrupted', or 'stopped' (before its budget; it resumes next time)."""
     state, detail = run_state(campaign, run)
@@ -764,13 +777,16 @@ def run_one(campaign: Campaign, run: RunSpec, progress: bool = False, log=print)
         return "skipped"
     if state in ("new", "resume"):
         log(f"{run.name}: {'start' if state == 'new' else 'resume: ' + detail}")
-        reason = train_run(campaign, run, progress=progress, log=log)
+        reason = train_run(campaign, run, progress=progress, log=log, save_replay=save_replay)
         if reason == "interrupted":
             log(f"{run.name}: interrupted; rerun the same command to continue")
             return "interrupted"
         if run_state(campaign, run)[0] != "evaluate":
             log(f"{run.name}: stopped before its budget ({reason}); it will resume")
             return "stopped"
+        gone = remove_replays(campaign.run_dir(run))
+        if gone:
+            log(f"{run.name}: trained; removed {', '.join(gone)}")
     evaluate_run(campaign, run, log=log)
     log(f"{run.name}: done")
     return "done"
@@ -782,22 +798,25 @@ def run_campaign(
     only: list[str] | None = None,
     jobs: int = 1,
     progress: bool = False,
+    save_replay: bool = False,
     log=print,
 ) -> int:
-    """Bring every run of the campaign to 'done'; returns 0, or 1 if a run was interrupted."""
+    """Bring every run of the campaign to 'done'; returns 0, or 1 if a run was interrupted.
+    ``save_replay``: checkpoints carry the replay (exact resume after a kill; see ``train``)."""
     runs = select_runs(campaign, only)
     prepare(campaign)
     log(summary(campaign))
     if jobs > 1:
-        return _run_parallel(campaign, runs, jobs, log)
+        return _run_parallel(campaign, runs, jobs, log, save_replay)
     for run in runs:
-        if run_one(campaign, run, progress=progress, log=log) == "interrupted":
+        if run_one(campaign, run, progress, log, save_replay) == "interrupted":
             return 1
     log(summary(campaign))
     return 0
 
 
-def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log) -> int:
+def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log,
+                  save_replay: bool = False) -> int:  # fmt: skip
     """One subprocess per run (``--only NAME``), at most ``jobs`` at a time."""
     from concurrent.futures import ThreadPoolExecutor
 
@@ -807,6 +826,7 @@ def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log) -> in
     def one(run: RunSpec) -> int:
         cmd = [sys.executable, "-m", "dqnlib", "campaign", spec, "--only", run.name,
                "--results", str(campaign.root.parents[1])]  # fmt: skip
+        cmd += ["--save-replay"] if save_replay else []
         return subprocess.run(cmd, check=False).returncode
 
     with ThreadPoolExecutor(max_workers=jobs) as pool:

@@ -691,6 +691,8 @@ class TrainingRun:
         self.episodes: list[dict[str, float]] = []
         self.stop_reason = "budget"
         self.mid_episode = False  # replay's last transition neither terminated nor truncated
+        self.ckpt_replay: str | None = None  # the replay file the current checkpoint.pt names
+        self.ckpt_frames = 0
         self._new_episode()
         self._lock: int | None = None
         self._short_replay_logged = False
@@ -747,6 +749,8 @@ class TrainingRun:
             self.episodes = read_episodes(run_dir) if self.episode else []
             truncate_rows(run_dir / "validation.csv", lambda r: int(r["steps"]) <= self.step)
         self._remove_replays(keep=keep_replay)
+        self.ckpt_replay = keep_replay  # the replay file checkpoint.pt names (None: none)
+        self.ckpt_frames = self.frames
         save_json(run_dir / "config.json", meta)
 
     CHECKPOINT_KEYS = ("agent", "step", "frames", "episode", "wall_time", "best_mean", "rng")
@@ -878,6 +882,7 @@ class TrainingRun:
             self.ckpt_path,
         )
         self._remove_replays(keep=replay_file)
+        self.ckpt_replay, self.ckpt_frames = replay_file, self.frames
         final = half_state(agent.online)
         save_model(
             self.run_dir / "model.pt",
@@ -1003,25 +1008,28 @@ class TrainingRun:
             return None
         return row
 
-    def _mark_completion(self) -> None:
-        """config.json says whether the run reached its budget, and if not, why."""
+    def _mark_completion(self, step: int | None = None, frames: int | None = None) -> None:
+        """config.json says whether the run reached its budget, and if not, why (``step`` and
+        ``frames``: what the kept checkpoint holds, by default the current counters)."""
         if self.run_dir is None:
             return
+        step = self.step if step is None else step
         path = self.run_dir / "config.json"
         meta = load_json(path)
-        done = self.step >= meta.get("total_steps", self.total_steps)
+        done = step >= meta.get("total_steps", self.total_steps)
         meta["completed"] = bool(done)
         meta["stop_reason"] = self.stop_reason
-        meta["steps_done"] = self.step
-        meta["frames_done"] = self.frames
+        meta["steps_done"] = step
+        meta["frames_done"] = self.frames if frames is None else frames
         save_json(path, meta)
 
     def interrupted(self) -> None:
         self.stop_reason = "interrupted"
-        self.log(
-            f"interrupted at step {self.step}: saving a checkpoint (the unfinished episode is "
-            "dropped)"
-        )
+        if not (self.save_replay and self.ckpt_replay is not None):
+            self.log(
+                f"interrupted at step {self.step}: saving a checkpoint (the unfinished episode "
+                "is dropped)"
+            )
 
     def failed(self) -> None:
         if self.ckpt_path is not None and self.last_ckpt > 0:
@@ -1032,9 +1040,21 @@ class TrainingRun:
         """The closing checkpoint. Replay is saved only at an episode boundary: a resumed run
         starts a new episode, which a buffer holding half an episode (budget or Ctrl-C
         mid-episode) would refuse to chain onto."""
-        with_replay = (
-            self.save_replay and not self.mid_episode and self.stop_reason != "interrupted"
-        )
+        interrupted = self.stop_reason == "interrupted"
+        if interrupted and self.save_replay and self.ckpt_replay is not None:
+            # Keep the last checkpoint and the replay it names rather than a closing checkpoint
+            # without replay: resume then redoes the steps since it, as if never stopped.
+            self.log(
+                f"interrupted at step {self.step}: kept the checkpoint of step "
+                f"{self.last_ckpt} with its replay; resume redoes the "
+                f"{self.step - self.last_ckpt} steps since, exactly"
+            )
+            try:
+                self._mark_completion(self.last_ckpt, self.ckpt_frames)
+            finally:
+                self.close()
+            return
+        with_replay = self.save_replay and not self.mid_episode and not interrupted
         if self.save_replay and not with_replay:
             self.log(
                 "replay not saved: the run stopped mid-episode or was interrupted (resume "

@@ -98,3 +98,59 @@ def test_campaign_runs_once_resumes_and_skips(tmp_path):
     assert run_campaign(c, log=quiet) == 0  # nothing left: nothing retrains
     assert (c.root / first.name / "episodes.csv").stat().st_mtime_ns == stamp
     assert "done: 2" in summary(c)
+
+
+def _rows(path, keys=("episode", "steps", "return", "length", "epsilon", "mean_loss")):
+    with open(path) as f:
+        return [tuple(r[k] for k in keys) for r in csv.DictReader(f)]
+
+
+def test_save_replay_resumes_an_interrupted_run_exactly_and_cleans_up(tmp_path, monkeypatch):
+    import gymnasium as gym
+
+    import dqnlib.envs
+
+    class CtrlC(gym.Wrapper):  # Ctrl-C (or SIGTERM, which the CLI turns into it) at step 250
+        n = 0
+
+        def step(self, action):
+            CtrlC.n += 1
+            if CtrlC.n == 250:
+                raise KeyboardInterrupt
+            return self.env.step(action)
+
+    ref = parse_spec(write(tmp_path), results=tmp_path / "ref")
+    assert run_campaign(ref, log=quiet, save_replay=True) == 0
+    make_env, built = dqnlib.envs.make_env, []
+
+    def first_env_interrupts(cfg):  # the training env of the first run only
+        env = make_env(cfg)
+        built.append(env)
+        return CtrlC(env) if len(built) == 1 else env
+
+    c = parse_spec(write(tmp_path), results=tmp_path / "cut")
+    monkeypatch.setattr(dqnlib.envs, "make_env", first_env_interrupts)
+    logs: list[str] = []
+    assert run_campaign(c, log=logs.append, save_replay=True) == 1
+    d = c.root / c.runs[0].name
+    ck = torch_load(d / "checkpoint.pt")
+    assert 100 <= ck["step"] < 250 and ck["replay_file"] and (d / ck["replay_file"]).exists()
+    assert any(f"kept the checkpoint of step {ck['step']} with its replay" in m for m in logs)
+    meta = load_json(d / "config.json")
+    assert meta["completed"] is False and meta["steps_done"] == ck["step"]
+    monkeypatch.setattr(dqnlib.envs, "make_env", make_env)
+    assert run_campaign(c, log=logs.append, save_replay=True) == 0
+    assert any("replay restored" in m for m in logs)
+    for r in c.runs:  # as if never interrupted, and no replay left once trained
+        for name in ("episodes.csv", "validation.csv"):
+            keys = ("steps", "mean", "q_start") if name == "validation.csv" else None
+            got = _rows(c.root / r.name / name, *([keys] if keys else []))
+            assert got == _rows(ref.root / r.name / name, *([keys] if keys else []))
+        assert not list((c.root / r.name).glob("replay*.pt"))
+        assert not list((ref.root / r.name).glob("replay*.pt"))
+
+
+def torch_load(path):
+    from dqnlib.runs import safe_load
+
+    return safe_load(path)
