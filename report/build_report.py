@@ -158,6 +158,14 @@ def n_txt(groups: list[list[float]]) -> str:
     return f"n = {k} seed{'s' if k != 1 else ''} × {per} tracks"
 
 
+def difference(a: str, ga: list[list[float]], b: str, gb: list[list[float]], what: str):
+    """(mean a, mean b, 95 % bootstrap CI low, high of a - b), seeds then tracks resampled."""
+    ma, mb = np.mean([np.mean(g) for g in ga]), np.mean([np.mean(g) for g in gb])
+    d = boot_means(ga, a + "|" + what) - boot_means(gb, b + "|" + what)
+    lo, hi = np.percentile(d, [2.5, 97.5])
+    return float(ma), float(mb), float(lo), float(hi)
+
+
 def compare(
     a: str, ga: list[list[float]], b: str, gb: list[list[float]], what: str, unit: str = ""
 ) -> str:
@@ -169,9 +177,7 @@ def compare(
     >>> "cannot be told apart" in compare("A", [[0, 10]], "B", [[1, 9]], "here")
     True
     """
-    ma, mb = np.mean([np.mean(g) for g in ga]), np.mean([np.mean(g) for g in gb])
-    d = boot_means(ga, a + "|" + what) - boot_means(gb, b + "|" + what)
-    lo, hi = np.percentile(d, [2.5, 97.5])
+    ma, mb, lo, hi = difference(a, ga, b, gb, what)
     diff = f"difference {fmt(ma - mb)}{unit}, 95 % CI [{fmt(lo)}, {fmt(hi)}]"
     sizes = f"{n_txt(ga)} vs {n_txt(gb)}"
     if lo > 0 or hi < 0:
@@ -183,13 +189,23 @@ def compare(
     )
 
 
+def signed(x: float) -> str:
+    """A whole number with its sign, never '-0'.
+
+    >>> signed(-0.3), signed(2.6), signed(-1.5)
+    ('+0', '+3', '-2')
+    """
+    return f"{int(round(x)) + 0:+d}"
+
+
 def compare_rates(a: str, oa: list[str], b: str, ob: list[str], what: str) -> str:
     """Success rates of two runs (outcome lists), compared by a bootstrap CI of the difference."""
     xa = np.array([o == "success" for o in oa], dtype=float)
     xb = np.array([o == "success" for o in ob], dtype=float)
     d = boot_means([xa], a + "|" + what) - boot_means([xb], b + "|" + what)
     lo, hi = np.percentile(d, [2.5, 97.5])
-    diff = f"difference {100 * (xa.mean() - xb.mean()):+.0f} points, 95 % CI [{100 * lo:+.0f}, {100 * hi:+.0f}]"
+    diff = (f"difference {signed(100 * (xa.mean() - xb.mean()))} points, 95 % CI "
+            f"[{signed(100 * lo)}, {signed(100 * hi)}]")  # fmt: skip
     sizes = f"n = {len(xa)} and {len(xb)} start/goal pairs"
     if lo > 0 or hi < 0:
         verb = "more" if lo > 0 else "fewer"
@@ -540,7 +556,9 @@ def part1_data() -> dict:
     }
     d["eval_text"] = eval_sentences(cells)
     d["method_text"] = method_sentences(cells)
+    d["method_table"] = method_table(cells)
     d["q_text"] = q_gap_sentences(cells)
+    d["q_table"] = q_gap_table(cells)
     d["has_validation"] = any(validation_rows(r) for r in runs)
     reached = [r for r in runs if r.last20() > GOAL]
     stopped = [r for r in reached if not r.completed]
@@ -604,14 +622,13 @@ def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
     )
     out = []
     est = estimate(scored[best], f"{best}|best|{proto}|all")
+    stopped = [r for r in cells[best] if not r.completed]
+    label = (f" ({len(stopped)} of {len(cells[best])} run(s) stopped before the budget: "
+             + ", ".join(code(r.name) for r in stopped) + ")") if stopped else ""  # fmt: skip
     out.append(
-        f"On {tracks}, the highest mean return is that of *{esc(best)}*: {ci_txt(est)} (95 % bootstrap CI, {n_txt(scored[best])})."
+        f"On {tracks}, the highest mean return is that of *{esc(best)}*{label}: {ci_txt(est)} (95 % bootstrap CI, {n_txt(scored[best])})."
     )
-    for c, m in cells.items():
-        if c != best:
-            pr, ga, gb = common(cells[best], m)
-            if pr:
-                out.append(esc(compare(best, ga, c, gb, f"on {PROTO_TXT[pr]}")))
+    # pairwise differences on equal terms: @tab:methods (method_table)
     # the 10-scenario numbers are noisy: say how wide their intervals are
     widths = []
     for c, m in cells.items():
@@ -633,59 +650,82 @@ def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
     return out
 
 
-def method_sentences(cells: dict[str, list[Run]]) -> list[str]:
-    """Methods compared within one control mode and training colours; then the two modes."""
-    out = []
-    # method comparison: cells with the same control and colours, different methods
-    by_ctx: dict[str, dict[str, list[Run]]] = {}
+def method_pairs(cells: dict[str, list[Run]]) -> list[tuple[str, str, str, list, list]]:
+    """The comparisons on equal terms: within one campaign (one recipe, one budget), the
+    methods of one control mode and training colours pairwise, then each method's two modes.
+    Returns (context, a, b, runs of a, runs of b)."""
+    by_ctx: dict[tuple, dict[str, list[Run]]] = {}
+    by_mc: dict[tuple, dict[str, list[Run]]] = {}
     for m in cells.values():
-        ctx = f"{control_of(m[0])}, {colours_of(m[0])}"
-        tag = f" [{m[0].campaign}]" if m[0].campaign else ""
-        by_ctx.setdefault(ctx, {})[METHOD_NAMES[m[0].method] + tag] = m
-    multi = {ctx: ms for ctx, ms in by_ctx.items() if len(ms) > 1}
-    if not multi:
+        camp = m[0].campaign
+        if not camp:  # a single run outside a campaign has no equal-terms partner
+            continue
+        ctx = (camp, f"{control_of(m[0])}, {colours_of(m[0])}")
+        by_ctx.setdefault(ctx, {})[METHOD_NAMES[m[0].method]] = m
+        mc = (camp, f"{METHOD_NAMES[m[0].method]}, {colours_of(m[0])}")
+        by_mc.setdefault(mc, {})[control_of(m[0])] = m
+    out = []
+    order = list(METHOD_NAMES.values())
+    by_ctx = {k: dict(sorted(v.items(), key=lambda kv: order.index(kv[0])))
+              for k, v in by_ctx.items()}  # fmt: skip
+    for groups in (by_ctx, by_mc):
+        for (camp, ctx), ms in groups.items():
+            names = list(ms)
+            for i, a in enumerate(names):
+                out += [(f"{camp}: {ctx}", a, b, ms[a], ms[b]) for b in names[i + 1 :]]
+    return out
+
+
+def method_table(cells: dict[str, list[Run]]) -> dict | None:
+    """Each pair of method_pairs on the largest test set both have: means, the difference
+    with its 95 % bootstrap CI (seeds, then tracks), and the verdict that CI allows."""
+    rows = []
+    for ctx, a, b, ma, mb in method_pairs(cells):
+        pr, ga, gb = common(ma, mb)
+        if not pr:
+            continue
+        xa, xb, lo, hi = difference(a, ga, b, gb, f"in {ctx} mode, on {PROTO_TXT[pr]}")
+        verdict = "A higher" if lo > 0 else "A lower" if hi < 0 else "not told apart"
+        rows.append([ctx, a, b, "100 tracks" if pr == "large" else "10 scenarios",
+                     f"{len(ga)} / {len(gb)}", fmt(xa), fmt(xb),
+                     f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]", verdict])  # fmt: skip
+    if not rows:
+        return None
+    return {"header": ["campaign: context", "A", "B", "test set", "seeds A / B", "mean A",
+                       "mean B", "A - B [95 % CI]", "verdict"], "rows": rows}  # fmt: skip
+
+
+def method_sentences(cells: dict[str, list[Run]]) -> list[str]:
+    """What the method table holds, in words: how many differences exclude zero, and which."""
+    table = method_table(cells)
+    if table is None:
         methods = sorted({METHOD_NAMES[m[0].method] for m in cells.values()})
-        out.append(
+        return [
             "Only "
             + ", ".join(methods)
             + " has committed runs, so no two methods can be compared on equal terms yet "
             "(the four-method × two-mode campaign will add them under "
             + code("results/carracing/<campaign>/")
             + "; this section then fills itself)."
+        ]
+    rows = table["rows"]
+    sure = [r for r in rows if r[-1] != "not told apart"]
+    txt = (
+        f"@tab:methods compares the cells of one campaign pairwise (same recipe and budget): "
+        f"{len(sure)} of {len(rows)} differences have a 95 % interval that excludes zero"
+    )
+    if sure:
+        txt += ": " + "; ".join(
+            esc(
+                f"{r[1]} {'above' if r[-1] == 'A higher' else 'below'} {r[2]} "
+                f"({r[0].split(': ', 1)[-1]})"
+            )  # fmt: skip
+            for r in sure
         )
-    for ctx, ms in multi.items():
-        names = list(ms)
-        for i, a in enumerate(names):
-            for b in names[i + 1 :]:
-                pr, ga, gb = common(ms[a], ms[b])
-                if pr:
-                    out.append(esc(compare(a, ga, b, gb, f"in {ctx} mode, on {PROTO_TXT[pr]}")))
-    # control modes
-    by_mc: dict[str, dict[str, list[Run]]] = {}
-    for m in cells.values():
-        tag = f" [{m[0].campaign}]" if m[0].campaign else ""
-        by_mc.setdefault(f"{METHOD_NAMES[m[0].method]}{tag}, {colours_of(m[0])}", {})[
-            control_of(m[0])
-        ] = m
-    for ctx, ms in by_mc.items():
-        names = list(ms)
-        for i, a in enumerate(names):
-            for b in names[i + 1 :]:
-                pr, ga, gb = common(ms[a], ms[b])
-                if pr:
-                    meth, colours = ctx.split(", ", 1)
-                    out.append(
-                        esc(
-                            compare(
-                                f"{meth} in {a} mode",
-                                ga,
-                                f"in {b} mode",
-                                gb,
-                                f"({colours} training) on {PROTO_TXT[pr]}",
-                            )
-                        )
-                    )
-    return out
+    seeds = max(max(map(int, r[4].split(" / "))) for r in rows)
+    if seeds < 3:
+        txt += f" (at most {seeds} seed(s) per cell so far: the intervals cover tracks, not seeds)"
+    return [txt + "."]
 
 
 def validation_rows(run: Run) -> list[dict]:
@@ -700,10 +740,9 @@ def validation_rows(run: Run) -> list[dict]:
         return []
 
 
-def q_gap_sentences(cells: dict[str, list[Run]], last: int = 3) -> list[str]:
-    """Over/underestimation per cell: the online net's max_a Q(s0, a) at validation-episode
-    starts minus the discounted return then obtained, over each seed's last ``last`` validations;
-    cells of one control mode and colours are compared method against method."""
+def q_gaps(cells: dict[str, list[Run]], last: int = 3) -> dict[str, list[list[float]]]:
+    """Per cell and seed: the online net's max_a Q(s0, a) at validation-episode starts minus the
+    discounted return then obtained, over the seed's last ``last`` validations."""
     gaps: dict[str, list[list[float]]] = {}
     for cell, members in cells.items():
         g = []
@@ -713,31 +752,59 @@ def q_gap_sentences(cells: dict[str, list[Run]], last: int = 3) -> list[str]:
                 g.append([x["q_start"] - x["g_start"] for x in rows[-last:]])
         if g:
             gaps[cell] = g
+    return gaps
+
+
+PLURAL = {"overestimates": "overestimate", "underestimates": "underestimate"}
+
+
+def q_gap_table(cells: dict[str, list[Run]], last: int = 3) -> dict | None:
+    """One row per cell that logs Q estimates: the bias with its 95 % CI and its sign."""
+    rows = []
+    for cell, g in q_gaps(cells, last).items():
+        e = estimate(g, f"{cell}|qgap")
+        sign = "over" if e[1] > 0 else ("under" if e[2] < 0 else None)
+        rows.append([cell, str(len(g)), ci_txt(e, 1),
+                     f"{sign}estimates" if sign else "not resolved (CI includes 0)"])  # fmt: skip
+    if not rows:
+        return None
+    return {"header": ["cell", "seeds", f"Q(s0) - discounted return, last {last} validations "
+                       "[95 % CI]", "bias"], "rows": rows}  # fmt: skip
+
+
+def q_gap_sentences(cells: dict[str, list[Run]], last: int = 3) -> list[str]:
+    """The Q-estimate bias in words: where the table's rows sit, and which of the equal-terms
+    pairs of method_pairs differ in it (95 % bootstrap CI of the difference)."""
+    gaps = q_gaps(cells, last)
     if not gaps:
         return [
             "No run logs Q estimates yet (the campaign's runs write them to "
             + code("validation.csv")
             + "), so whether DQN overestimates and Double DQN corrects it is not measured here."
         ]
-    out = []
-    for cell, g in gaps.items():
-        e = estimate(g, f"{cell}|qgap")
-        sign = "over" if e[1] > 0 else ("under" if e[2] < 0 else None)
-        verdict = f"it {sign}estimates" if sign else "no bias is resolved (the interval includes 0)"
-        out.append(
-            esc(
-                f"{cell}: predicted Q(s0) minus the discounted return obtained, last {last} "
-                f"validations: {ci_txt(e, 1)} ({n_txt(g).replace('tracks', 'validations')}); {verdict}."
-            )
-        )
-    names = list(gaps)
-    for i, a in enumerate(names):
-        for b in names[i + 1 :]:
-            ra, rb = cells[a][0], cells[b][0]
-            same_ctx = control_of(ra) == control_of(rb) and colours_of(ra) == colours_of(rb)
-            if same_ctx and ra.method != rb.method:
-                out.append(esc(compare(a, gaps[a], b, gaps[b], "in Q-estimate bias")))
-    return out
+    rows = q_gap_table(cells, last)["rows"]
+    signs: dict[str, int] = {}
+    for r in rows:
+        signs[r[-1]] = signs.get(r[-1], 0) + 1
+    txt = "@tab:qgap: at the end of training, " + "; ".join(
+        f"{n} of {len(rows)} cells {PLURAL.get(k, 'have no resolved bias')}"
+        for k, n in signs.items()
+    )
+    cell_of_runs = {id(m): c for c, m in cells.items()}
+    pairs = [(ctx, cell_of_runs[id(ma)], cell_of_runs[id(mb)], a, b)
+             for ctx, a, b, ma, mb in method_pairs(cells)]  # fmt: skip
+    pairs = [p for p in pairs if p[1] in gaps and p[2] in gaps]
+    sure = []
+    for ctx, ca, cb, a, b in pairs:
+        _, _, lo, hi = difference(ca, gaps[ca], cb, gaps[cb], "in Q-estimate bias")
+        if lo > 0 or hi < 0:
+            where = ctx.split(": ", 1)[-1]
+            sure.append(esc(f"{a} {'above' if lo > 0 else 'below'} {b} ({where})"))
+    if pairs:
+        txt += (f". Of the {len(pairs)} equal-terms pairs of @tab:methods, {len(sure)} differ "
+                "in this bias (95 % CI of the difference excludes 0)")  # fmt: skip
+        txt += (": " + "; ".join(sure)) if sure else ""
+    return [txt + "."]
 
 
 def fig_q_estimates(runs: list[Run]) -> str | None:
@@ -749,12 +816,14 @@ def fig_q_estimates(runs: list[Run]) -> str | None:
         from dqnlib.analysis import plot_q_estimates
     except ImportError:
         return None
-    fig = plot_q_estimates(roots[0])
+    fig = plot_q_estimates(roots[0], completed_only=True)  # no run still training
     return savefig(fig, "report_carracing_q_estimates.png")
 
 
 def train_vs_eval(runs: list[Run]) -> list[str]:
-    out = []
+    """Where each run's best rolling training mean falls against its 10-scenario test interval,
+    counted (the per-run numbers are in the README table and @tab:eval)."""
+    above = inside = below = 0
     for r in runs:
         ev = carracing_evals(r).get(("brief", "best"))
         if not ev or not math.isfinite(r.best20()):
@@ -763,21 +832,15 @@ def train_vs_eval(runs: list[Run]) -> list[str]:
             [ev["static"]["returns"] + ev["randomized"]["returns"]], f"{cell_of(r)}|best|brief|all"
         )
         b = r.best20()
-        if b > e[2]:
-            rel = "above the upper end of"
-        elif b < e[1]:
-            rel = "below the lower end of"
-        else:
-            rel = "inside"
-        out.append(
-            f"{code(r.name)}: best {WINDOW}-episode training mean {fmt(b)}, {rel} the 10-scenario interval {ci_txt(e)}"
-        )
-    if not out:
+        above, inside, below = above + (b > e[2]), inside + (e[1] <= b <= e[2]), below + (b < e[1])
+    n = above + inside + below
+    if not n:
         return []
     return [
-        "The training mean that selects the *best* snapshot is not a test score: "
-        + "; ".join(out)
-        + "."
+        f"The best {WINDOW}-episode training mean is not a test score: it lies above the run's "
+        f"10-scenario interval for {above} of {n} runs, inside it for {inside} and below it for "
+        f"{below}. (The campaign's runs choose their reported policy on validation tracks; the "
+        "older single runs chose it by this training mean.)"
     ]
 
 
@@ -1112,7 +1175,8 @@ def rn_rate_txt(oc: list[str]) -> str:
 
 
 def rn_group(run: Run) -> str:
-    groups = {"part2": "main", "part2_select": "main", "part2_levers": "lever"}
+    groups = {"part2": "main", "part2_select": "main", "part2_long": "main",
+              "part2_levers": "lever"}  # fmt: skip
     return groups.get(run.campaign, run.campaign or "other")
 
 
@@ -1192,11 +1256,7 @@ def part2_data() -> dict:
     d["hard"] = {"header": ["configuration", "named case: outcome per seed (best policy)"],
                  "rows": rows}  # fmt: skip
     d["text"] = part2_sentences(configs)
-    n_main = sum(rn_group(m[0]) == "main" for m in configs.values())
-    # for the conclusion (page limit): the headline sentences that check a goal
-    d["summary"] = [t for t in d["text"][: max(1, n_main)] if "the goal of" in t][:2] or d["text"][
-        :1
-    ]
+    d["summary"] = part2_summary(configs) or d["text"][:1]  # the conclusion's (page limit)
     firsts = [m[0] for m in configs.values()]
     d["hp"] = hp_table(firsts, image=False, label=rn_config, budgets=False)
     env_rows = []
@@ -1285,7 +1345,37 @@ def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
     if a and b and pooled[a]["outcomes"] and pooled[b]["outcomes"]:
         out.append(esc(compare_rates(a, pooled[a]["outcomes"], b, pooled[b]["outcomes"],
                                      "among obstacles (seeds pooled)")))  # fmt: skip
+    for cfg, m in main.items():  # another campaign's recipe against part2's, same seeds
+        base_cfg = "part2/" + cfg.split("/", 1)[-1]
+        if m[0].campaign == "part2" or base_cfg not in configs or not pooled[cfg]["outcomes"]:
+            continue
+        seeds = {r.seed for r in pooled[cfg]["done"]}
+        base = rn_pooled([r for r in configs[base_cfg] if r.seed in seeds])
+        if len(base["done"]) == len(seeds):
+            out.append(esc(compare_rates(cfg, pooled[cfg]["outcomes"], base_cfg,
+                                         base["outcomes"], f"on the same seeds ({len(seeds)})")))  # fmt: skip
     out += rn_lever_sentences(configs)
+    return out
+
+
+def part2_summary(configs: dict[str, list[Run]]) -> list[str]:
+    """For the conclusion: per goal, the goal sentence of part2's headline configuration and,
+    where another main configuration reaches more held-out goals, that one's too (the body's
+    tables show every configuration on the same pairs)."""
+    main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
+    out = []
+    for key in RN_GOALS:
+        cands = {c: rn_pooled(m) for c, m in main.items()
+                 if (str(m[0].env.get("scenario")), str(m[0].env.get("mode"))) == key}  # fmt: skip
+        cands = {c: p for c, p in cands.items() if p["outcomes"]}
+        if not cands:
+            continue
+        rate = {c: p["outcomes"].count("success") / len(p["outcomes"]) for c, p in cands.items()}
+        head = next((c for c in cands if main[c][0].campaign == "part2"), next(iter(cands)))
+        out.append(rn_goal_sentence(head, main[head], cands[head]))
+        best = max(rate, key=rate.get)
+        if rate[best] > rate[head]:
+            out.append(rn_goal_sentence(best, main[best], cands[best]))
     return out
 
 

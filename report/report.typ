@@ -186,7 +186,17 @@ returns, so part of its training score is luck.
 
 == Method comparison
 #paras(p1.method_text)
+#if p1.method_table != none [
+  #figure(tbl(p1.method_table, size: 6.5pt), caption: [Pairwise differences of the test mean
+  return between cells of one campaign (same recipe and budget): methods within a control mode,
+  then each method's two modes; 95 % bootstrap CI over seeds, then tracks.]) <tab:methods>
+]
 *Over- and underestimation.* #paras(p1.q_text)
+#if p1.q_table != none [
+  #figure(tbl(p1.q_table, size: 6.5pt), caption: [Bias of the Q estimates per cell: the online
+  net's $max_a Q(s_0, a)$ at validation-episode starts minus the discounted return the greedy
+  policy then obtained; mean over seeds, 95 % bootstrap CI.]) <tab:qgap>
+]
 #if data.fig.car_q.file != none [
   #fig(data.fig.car_q, [Predicted $max_a Q(s_0, a)$ at validation-episode starts (solid) against
   the discounted return then obtained (dashed), mean over seeds.], width: 60%) <fig:q>
@@ -256,7 +266,9 @@ map, three seeds of 150k agent steps; borders only and obstacles with `PoseOnly`
 $2 dot 10^9$ on) and keeps the best as its reported policy ("best"); "final" is the last weights.
 The levers (`experiments/part2_levers.toml`) change one setting of the obstacle-map runs at a time
 (map size, map resolution, a conv over the map, learning rate) on seeds 0 and 1, against those
-seeds' runs of the campaign. `ablation/` holds the single-seed runs behind @tab:changes.
+seeds' runs of the campaign. `experiments/part2_long.toml` trains the obstacle-map configuration
+longer (400k steps) at lr $2 dot 10^(-4)$ and keeps the checkpoint with the most goals on 200
+validation pairs. `ablation/` holds the single-seed runs behind @tab:changes.
 
 #figure(tbl(p2.runs, size: 6.5pt), caption: [Robot training per configuration (returns are training returns, means over seeds).]) <tab:rn-runs>
 #figure(tbl(p2.hp, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the robot configurations.]) <tab:hp-rn>

@@ -111,10 +111,10 @@ def test_env_changes_file_becomes_a_table(monkeypatch, tmp_path):
     assert d["runs"]["rows"] == []  # no runs there: the sections say so, nothing breaks
 
 
-def _robot_run(root, name, scenario, mode, seed, successes, n=500):
+def _robot_run(root, name, scenario, mode, seed, successes, n=500, campaign="part2"):
     import json
 
-    d = root / "robotnav" / "part2" / name
+    d = root / "robotnav" / campaign / name
     d.mkdir(parents=True)
     env = {"name": "robotnav", "scenario": scenario, "mode": mode}
     meta = {"env": env, "dqn": {"double": True, "dueling": True}, "seed": seed,
@@ -144,3 +144,23 @@ def test_part2_goal_sentences_follow_the_pooled_interval(monkeypatch, tmp_path):
     assert "3 of 3 seeds" in empty and "per seed 99.6 %, 99.8 %, 100.0 %" in empty
     assert "94.0 %" in obst and "the goal of 95 % is not met" in obst
     assert d["summary"] == [empty, obst]
+
+
+def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatch, tmp_path):
+    # part2: 3 x 470 of 500 = 94.0 %; part2_long: seeds 0, 1 at 490 of 500 = 98.0 % (Wilson 95 %
+    # for 980 of 1000: [96.9 %, 98.7 %]), against part2's seeds 0 and 1 only (940 of 1000).
+    cfg = ("obstacles", "PoseAndLocalMapInline")
+    for seed in range(3):
+        _robot_run(tmp_path, f"o-obstacles_map-s{seed}", *cfg, seed, 470)
+    for seed in range(2):
+        _robot_run(tmp_path, f"o-obstacles_map-s{seed}", *cfg, seed, 490, campaign="part2_long")
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    d = build_report.part2_data()
+    cmp = [t for t in d["text"] if "on the same seeds (2)" in t]
+    assert len(cmp) == 1 and "reaches more goals than part2/o-obstacles" in cmp[0]
+    assert "98 % vs 94 %" in cmp[0] and "n = 1000 and 1000" in cmp[0]
+    head, long = d["summary"]
+    assert "part2/o-obstacles" in head and "94.0 % of 1500" in head
+    assert "part2\\_long/o-obstacles" in long and "98.0 % of 1000" in long
+    assert "96.9 % to 98.7 %" in long and "the goal of 95 % is met, with the whole" in long
+    assert "(only 2 seed(s); the goal asks for 3)" in long
