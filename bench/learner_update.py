@@ -2,7 +2,8 @@
 
 One process, alternating the variants round by round (A B C ... A B C ...), batch 32 of
 (4, 84, 84) uint8 frame stacks, Double Dueling DQN update (grad pass on obs, separate no-grad
-passes of online and target on next_obs), Adam, 1 torch thread unless --threads. Prints JSON.
+passes of online and target on next_obs), Adam (its default loop or, with fused=True, its fused
+kernel: DQNConfig.fused_adam), 1 torch thread unless --threads. Prints JSON.
 
     python bench/learner_update.py --rounds 3 --out bench/results/learner_update.json
 """
@@ -41,9 +42,12 @@ def _channels_last(agent: DQNAgent) -> None:
         net.forward = forward
 
 
-def measure(net: str, bf16: bool, layout: str, updates: int, acts: int) -> dict:
+def measure(
+    net: str, bf16: bool, layout: str, updates: int, acts: int, fused: bool = False
+) -> dict:
     conv, hidden = NETS[net]
-    cfg = DQNConfig(conv=conv, hidden=hidden, double=True, dueling=True, bf16=bf16)
+    cfg = DQNConfig(conv=conv, hidden=hidden, double=True, dueling=True, bf16=bf16,
+                    fused_adam=fused)  # fmt: skip
     agent = DQNAgent((4, 84, 84), 5, cfg, device="cpu")
     if layout == "channels_last":
         _channels_last(agent)
@@ -61,8 +65,8 @@ def measure(net: str, bf16: bool, layout: str, updates: int, acts: int) -> dict:
     for _ in range(acts):
         agent.act(one, 0.0)
     act = (time.perf_counter() - t) / acts
-    return {"net": net, "bf16": bf16, "layout": layout, "update_ms": round(upd * 1e3, 2),
-            "act_ms": round(act * 1e3, 3)}  # fmt: skip
+    return {"net": net, "bf16": bf16, "layout": layout, "fused_adam": fused,
+            "update_ms": round(upd * 1e3, 2), "act_ms": round(act * 1e3, 3)}  # fmt: skip
 
 
 def main(argv=None) -> int:
@@ -75,18 +79,23 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     variants = [
-        (n, bf, lay) for n in NETS for bf in (False, True) for lay in ("channels_last", "plain")
+        (n, bf, lay, fu)
+        for n in NETS
+        for bf in (False, True)
+        for lay in ("channels_last", "plain")
+        for fu in (False, True)
     ]
     recs = [{"cpu": cpu_model(), "threads": a.threads, "torch": torch.__version__}]
     for r in range(a.rounds):
-        for n, bf, lay in variants:
-            rec = measure(n, bf, lay, a.updates, a.acts) | {"round": r}
+        for n, bf, lay, fu in variants:
+            rec = measure(n, bf, lay, a.updates, a.acts, fu) | {"round": r}
             recs.append(rec)
             print(json.dumps(rec), flush=True)
     med = {}
-    for n, bf, lay in variants:
-        sel = [x for x in recs[1:] if (x["net"], x["bf16"], x["layout"]) == (n, bf, lay)]
-        med[f"{n} bf16={bf} {lay}"] = {
+    for n, bf, lay, fu in variants:
+        key = ("net", "bf16", "layout", "fused_adam")
+        sel = [x for x in recs[1:] if tuple(x.get(k, False) for k in key) == (n, bf, lay, fu)]
+        med[f"{n} bf16={bf} {lay} fused_adam={fu}"] = {
             "update_ms": statistics.median(x["update_ms"] for x in sel),
             "act_ms": statistics.median(x["act_ms"] for x in sel),
         }

@@ -85,7 +85,8 @@ class DQNAgent:
         self.target = self._build().to(self.device)
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
+        fused = {"fused": True} if config.fused_adam else {}
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, **fused)
         self.rng = np.random.default_rng(config.seed)  # exploration only
         self.updates = 0
 

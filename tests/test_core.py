@@ -76,14 +76,21 @@ def test_td_target_terminated_ignores_next_values():
     torch.testing.assert_close(y, REWARDS)
 
 
-def _linear_agent(double: bool, loss: str) -> DQNAgent:
+def _linear_agent(double: bool, loss: str, **kw) -> DQNAgent:
     """A DQNAgent whose online and target nets are 2x2 linear maps with hand-set weights.
 
     online: Q(s) = I s            -> Q(s, .) = s
     target: Q(s) = diag(1, 3) s   -> Q(s, .) = (s_0, 3 s_1)
     """
     cfg = DQNConfig(
-        hidden=(), gamma=0.5, loss=loss, double=double, batch_size=2, learning_starts=2, lr=1e-3
+        hidden=(),
+        gamma=0.5,
+        loss=loss,
+        double=double,
+        batch_size=2,
+        learning_starts=2,
+        lr=1e-3,
+        **kw,
     )
     agent = DQNAgent((2,), 2, cfg, device="cpu")
     online, target = agent.online.head[0], agent.target.head[0]
@@ -133,6 +140,22 @@ def test_agent_update_loss_by_hand(double, loss, expected):
     assert not torch.equal(before, agent.online.head[0].weight)  # a gradient step was taken
     # The target net is not trained by update.
     torch.testing.assert_close(agent.target.head[0].weight, torch.diag(torch.tensor([1.0, 3.0])))
+
+
+@pytest.mark.parametrize("fused", [False, True])
+def test_first_adam_step_moves_each_weight_by_lr_against_its_gradient_sign(fused):
+    # DQN, MSE, the batch above: dL/dq = 2 (q - y) / 2 = -0.5 (sample 0, action 1, s = (1, 2))
+    # and 4 (sample 1, action 0, s = (3, 0)), so grad W[0] = 4 (3, 0) = (12, 0), b[0] = 4,
+    # grad W[1] = -0.5 (1, 2) = (-0.5, -1), b[1] = -0.5 (clipping to norm 10 keeps the signs).
+    # Adam's first step is -lr m/sqrt(v) = -lr sign(g) (bias-corrected, eps 1e-8 negligible);
+    # a zero gradient (W[0, 1]) does not move.
+    agent = _linear_agent(double=False, loss="mse", fused_adam=fused)
+    agent.update(UPDATE_BATCH)
+    lr = 1e-3
+    w, b = agent.online.head[0].weight.detach(), agent.online.head[0].bias.detach()
+    torch.testing.assert_close(w, torch.tensor([[1 - lr, 0.0], [lr, 1 + lr]]), atol=1e-8, rtol=0)
+    torch.testing.assert_close(b, torch.tensor([-lr, lr]), atol=1e-8, rtol=0)
+    assert agent.optimizer.defaults["fused"] is (True if fused else None)
 
 
 def test_sync_target_hard_and_polyak():
@@ -338,6 +361,7 @@ def test_cartpole_learns(tmp_path):
         ({"buffer_size": 500, "learning_starts": 1000}, ["learning_starts=1000", "(500)"]),
         ({"hidden": (64, 0)}, ["hidden=(64, 0)"]),
         ({"train_every": 1.5}, ["train_every=1.5", "integer"]),
+        ({"fused_adam": 1}, ["fused_adam=1", "boolean"]),
     ],
 )
 def test_config_rejects_bad_values_naming_field_and_value(kwargs, words):
