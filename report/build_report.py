@@ -557,6 +557,7 @@ def part1_data() -> dict:
     d["eval_text"] = eval_sentences(cells)
     d["method_text"] = method_sentences(cells)
     d["method_table"] = method_table(cells)
+    d["campaign_table"] = campaign_table(cells)
     d["q_text"] = q_gap_sentences(cells)
     d["q_table"] = q_gap_table(cells)
     d["has_validation"] = any(validation_rows(r) for r in runs)
@@ -693,6 +694,38 @@ def method_table(cells: dict[str, list[Run]]) -> dict | None:
         return None
     return {"header": ["campaign: context", "A", "B", "test set", "seeds A / B", "mean A",
                        "mean B", "A - B [95 % CI]", "verdict"], "rows": rows}  # fmt: skip
+
+
+def campaign_table(cells: dict[str, list[Run]]) -> dict | None:
+    """The campaign cells (method x control x training colours): finished seeds, the mean and
+    the IQM (Agarwal et al. 2021) of the larger test set's returns with two-level bootstrap
+    95 % CIs (seeds, then tracks), and the brief's 10 scenarios beside them."""
+    from dqnlib.analysis import bootstrap_ci, iqm  # IQM's CI: the same two-level resampling
+
+    order = list(METHOD_NAMES)
+    rows = []
+    camp = sorted(((m[0].campaign, control_of(m[0]), colours_of(m[0]), order.index(m[0].method)), c)
+                  for c, m in cells.items() if m[0].campaign and not is_study(m[0]))  # fmt: skip
+    for (name, control, colours, _), c in camp:
+        m = cells[c]
+        large, brief = eval_groups(m, "large", "best"), eval_groups(m, "brief", "best")
+        if not (large or brief):
+            continue
+        flat = [x for g in large for x in g]
+        el = estimate(large, f"{c}|best|large|all")  # the mean's CI as in @tab:eval
+        ilo, ihi = bootstrap_ci(large, stat=iqm) if large else (math.nan, math.nan)
+        eb = estimate(brief, f"{c}|best|brief|all")
+        done = sum(r.completed for r in m)
+        rows.append([name, METHOD_NAMES[m[0].method], control, colours,
+                     f"{done} of {rn_planned(m)}",
+                     ci_txt(el) if large else "–",
+                     ci_txt((iqm(flat), ilo, ihi)) if large else "–",
+                     ci_txt(eb) if brief else "–"])  # fmt: skip
+    if not rows:
+        return None
+    return {"header": ["campaign", "method", "control", "training colours", "seeds finished",
+                       "100 tracks: mean [95 % CI]", "IQM [95 % CI]",
+                       "10 scenarios: mean [95 % CI]"], "rows": rows}  # fmt: skip
 
 
 def method_sentences(cells: dict[str, list[Run]]) -> list[str]:

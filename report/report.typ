@@ -185,6 +185,12 @@ run for 1000 frames; and the best snapshot is chosen on a short, noisy window of
 returns, so part of its training score is luck.
 
 == Method comparison
+#if p1.campaign_table != none [
+  #figure(tbl(p1.campaign_table, size: 6.5pt), caption: [The campaign's cells: test return per
+  episode of the reported (validation-chosen) policies, seeds pooled; the mean and the
+  interquartile mean over the larger test set (standard and random colours), 95 % bootstrap CI
+  over seeds, then tracks (with one seed, over tracks only).]) <tab:campaign>
+]
 #paras(p1.method_text)
 #if p1.method_table != none [
   #figure(tbl(p1.method_table, size: 6.5pt), caption: [Pairwise differences of the test mean

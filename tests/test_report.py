@@ -164,3 +164,35 @@ def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatc
     assert "part2\\_long/o-obstacles" in long and "98.0 % of 1000" in long
     assert "96.9 % to 98.7 %" in long and "the goal of 95 % is met, with the whole" in long
     assert "(only 2 seed(s); the goal asks for 3)" in long
+
+
+def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(monkeypatch, tmp_path):
+    import json
+
+    # One finished seed of part1's DQN cell: 50 static returns 0..49 and 50 random 50..99.
+    # Mean 49.5; IQM = mean of the middle half (25..74) = 49.5 as well. A second cell whose
+    # returns are 0 x 75 and 1000 x 25: mean 250, IQM = mean of sorted[25:75] = 0.
+    def run(name, returns, double):
+        d = tmp_path / "carracing" / "part1" / name
+        d.mkdir(parents=True)
+        env = {"name": "carracing", "continuous": False}
+        meta = {"env": env, "dqn": {"double": double, "dueling": False}, "seed": 0,
+                "total_steps": 10, "completed": True}  # fmt: skip
+        (d / "config.json").write_text(json.dumps(meta))
+        (d / "episodes.csv").write_text(
+            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
+        )
+        ev = {"static": {"returns": returns[:50]}, "randomized": {"returns": returns[50:]},
+              "policy": "best"}  # fmt: skip
+        (d / "eval_100.json").write_text(json.dumps(ev))
+
+    run("dqn-discrete-s0", list(range(100)), False)
+    run("double-discrete-s0", [0.0] * 75 + [1000.0] * 25, True)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    rows = build_report.campaign_table(cells)["rows"]
+    assert [r[1] for r in rows] == ["DQN", "Double DQN"]
+    assert (
+        rows[0][4] == "1 of 1" and rows[0][5].startswith("50 [") and rows[0][6].startswith("50 [")
+    )
+    assert rows[1][5].startswith("250 [") and rows[1][6].startswith("0 [") and rows[1][7] == "–"
