@@ -2,8 +2,9 @@
 
 One process, alternating the variants round by round (A B C ... A B C ...), batch 32 of
 (4, 84, 84) uint8 frame stacks, Double Dueling DQN update (grad pass on obs, separate no-grad
-passes of online and target on next_obs), Adam (its default loop or, with fused=True, its fused
-kernel: DQNConfig.fused_adam), 1 torch thread unless --threads. Prints JSON.
+passes of online and target on next_obs), Adam, 1 torch thread unless --threads; torch's stock
+kernels or dqnlib.kernels' (fast_kernels: the first conv's weight gradient as a dilated conv,
+fused Adam). Prints JSON.
 
     python bench/learner_update.py --rounds 3 --out bench/results/learner_update.json
 """
@@ -25,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 from bench.env_speed import cpu_model  # noqa: E402
 from dqnlib.agent import DQNAgent  # noqa: E402
 from dqnlib.config import NATURE_CONV, SMALL_CONV, DQNConfig  # noqa: E402
+from dqnlib.kernels import set_fast_kernels  # noqa: E402
 from dqnlib.replay import Batch  # noqa: E402
 
 NETS = {"small": (SMALL_CONV, (256,)), "nature": (NATURE_CONV, (512,))}
@@ -42,12 +44,10 @@ def _channels_last(agent: DQNAgent) -> None:
         net.forward = forward
 
 
-def measure(
-    net: str, bf16: bool, layout: str, updates: int, acts: int, fused: bool = False
-) -> dict:
+def measure(net: str, bf16: bool, layout: str, updates: int, acts: int, fast: bool = False) -> dict:
     conv, hidden = NETS[net]
-    cfg = DQNConfig(conv=conv, hidden=hidden, double=True, dueling=True, bf16=bf16,
-                    fused_adam=fused)  # fmt: skip
+    cfg = DQNConfig(conv=conv, hidden=hidden, double=True, dueling=True, bf16=bf16)
+    set_fast_kernels(fast)
     agent = DQNAgent((4, 84, 84), 5, cfg, device="cpu")
     if layout == "channels_last":
         _channels_last(agent)
@@ -65,7 +65,7 @@ def measure(
     for _ in range(acts):
         agent.act(one, 0.0)
     act = (time.perf_counter() - t) / acts
-    return {"net": net, "bf16": bf16, "layout": layout, "fused_adam": fused,
+    return {"net": net, "bf16": bf16, "layout": layout, "fast_kernels": fast,
             "update_ms": round(upd * 1e3, 2), "act_ms": round(act * 1e3, 3)}  # fmt: skip
 
 
@@ -93,9 +93,9 @@ def main(argv=None) -> int:
             print(json.dumps(rec), flush=True)
     med = {}
     for n, bf, lay, fu in variants:
-        key = ("net", "bf16", "layout", "fused_adam")
+        key = ("net", "bf16", "layout", "fast_kernels")
         sel = [x for x in recs[1:] if tuple(x.get(k, False) for k in key) == (n, bf, lay, fu)]
-        med[f"{n} bf16={bf} {lay} fused_adam={fu}"] = {
+        med[f"{n} bf16={bf} {lay} fast_kernels={fu}"] = {
             "update_ms": statistics.median(x["update_ms"] for x in sel),
             "act_ms": statistics.median(x["act_ms"] for x in sel),
         }

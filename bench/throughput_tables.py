@@ -60,13 +60,13 @@ def learner_table() -> list[str]:
         f"**Learner** (`learner_update.json`: Double Dueling update, batch 32, {head['threads']} "
         f"thread, {rounds} rounds alternated, {head['cpu']}, torch {head['torch']}):",
         "",
-        "| net | bf16 autocast | layout | fused Adam | update ms | greedy act ms |",
+        "| net | bf16 autocast | layout | fast kernels | update ms | greedy act ms |",
         "|---|---|---|---|---|---|",
     ]
     for k, v in s.items():
         if k == "summary":
             continue
-        net, bf, layout, *fused = k.split(" ")  # files before fused_adam have no 4th field
+        net, bf, layout, *fused = k.split(" ")  # files before fast_kernels have no 4th field
         fu = fused[0].split("=")[1] if fused else "False"
         lines.append(f"| {net} | {bf.split('=')[1]} | {layout} | {fu} | {v['update_ms']:.1f} | "
                      f"{v['act_ms']:.2f} |")  # fmt: skip

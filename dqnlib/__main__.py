@@ -103,10 +103,15 @@ def check_spaces(env: Any, env_config: dict[str, Any]) -> None:
         )
 
 
-def _set_threads(n: int) -> None:
+def _set_threads(n: int, stock_kernels: bool = False) -> None:
+    """torch's CPU threads and, with ``stock_kernels``, torch's own kernels instead of those
+    of dqnlib.kernels (the same maths either way)."""
     import torch
 
+    from .kernels import set_fast_kernels
+
     torch.set_num_threads(n)
+    set_fast_kernels(not stock_kernels)
 
 
 def _sigterm_as_interrupt() -> None:
@@ -136,7 +141,7 @@ def cmd_train(a: argparse.Namespace) -> int:
     else:
         config = preset(a.method, **parse_sets(a.set, "--set"))
         env_config = {"name": a.env or "carracing", **parse_sets(a.env_set, "--env-set")}
-    _set_threads(a.threads)
+    _set_threads(a.threads, a.stock_kernels)
     _sigterm_as_interrupt()
     env = make_env(env_config)
     check_spaces(env, env_config)
@@ -226,7 +231,7 @@ def cmd_campaign(a: argparse.Namespace) -> int:
     if a.status:
         print(summary(campaign))
         return 0
-    _set_threads(a.threads)
+    _set_threads(a.threads, a.stock_kernels)
     _sigterm_as_interrupt()
     only = [x for item in a.only for x in item.split(",")] if a.only else None
     if a.engine == "ray":  # the same runs as Ray Tune trials (dqnlib/ray_engine.py)
@@ -236,7 +241,8 @@ def cmd_campaign(a: argparse.Namespace) -> int:
                        gpus_per_trial=a.gpus_per_trial, threads=a.threads,
                        address=a.ray_address, log=lambda m: print(m, flush=True))  # fmt: skip
     return run_campaign(campaign, only=only, jobs=a.jobs, progress=a.progress,
-                        save_replay=a.save_replay, log=lambda m: print(m, flush=True))  # fmt: skip
+                        save_replay=a.save_replay, stock_kernels=a.stock_kernels,
+                        log=lambda m: print(m, flush=True))  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -287,6 +293,10 @@ def build_parser() -> argparse.ArgumentParser:
         "where env and learner get a physical core each, not on a 2-vCPU box)",
     )
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--stock-kernels", action="store_true",
+                   help="torch's own CPU kernels instead of dqnlib.kernels' faster ones for "
+                   "the same maths (first conv layer's weight gradient, fused Adam); results "
+                   "differ by rounding")  # fmt: skip
     t.set_defaults(func=cmd_train, out=None)
 
     e = sub.add_parser("eval", help="evaluate a run's policy; writes eval.json into the run")
@@ -323,6 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--results", default="results", help="root of the results tree")
     c.add_argument("--threads", type=positive_int, default=1, help="torch threads per run")
     c.add_argument("--progress", action="store_true", help="tqdm bar per run")
+    c.add_argument("--stock-kernels", action="store_true",
+                   help="torch's own CPU kernels instead of dqnlib.kernels' faster ones for "
+                   "the same maths (first conv layer's weight gradient, fused Adam); results "
+                   "differ by rounding")  # fmt: skip
     c.add_argument("--save-replay", action="store_true",
                    help="save the replay with each checkpoint, so a run killed or stopped "
                    "half-way resumes exactly (CarRacing: ~0.7 GiB per run on disk, removed "

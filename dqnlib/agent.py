@@ -13,6 +13,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from . import kernels
 from .config import DQNConfig
 from .networks import build_qnet
 
@@ -85,8 +86,7 @@ class DQNAgent:
         self.target = self._build().to(self.device)
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
-        fused = {"fused": True} if config.fused_adam else {}
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, **fused)
+        self.optimizer = kernels.adam(self.online.parameters(), config.lr, self.device)
         self.rng = np.random.default_rng(config.seed)  # exploration only
         self.updates = 0
 
@@ -164,6 +164,11 @@ class DQNAgent:
     def load_state_dict(self, state: dict) -> None:
         self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])
+        fused = [g.get("fused") for g in self.optimizer.param_groups]
         self.optimizer.load_state_dict(state["optimizer"])
+        for g, f in zip(self.optimizer.param_groups, fused, strict=True):
+            g["fused"] = (
+                f  # the kernel is this process's choice (dqnlib.kernels), not the saved one
+            )
         self.updates = int(state["updates"])
         self.rng.bit_generator.state = state["rng"]

@@ -799,6 +799,7 @@ def run_campaign(
     jobs: int = 1,
     progress: bool = False,
     save_replay: bool = False,
+    stock_kernels: bool = False,
     log=print,
 ) -> int:
     """Bring every run of the campaign to 'done'; returns 0, or 1 if a run was interrupted.
@@ -807,7 +808,7 @@ def run_campaign(
     prepare(campaign)
     log(summary(campaign))
     if jobs > 1:
-        return _run_parallel(campaign, runs, jobs, log, save_replay)
+        return _run_parallel(campaign, runs, jobs, log, save_replay, stock_kernels)
     for run in runs:
         if run_one(campaign, run, progress, log, save_replay) == "interrupted":
             return 1
@@ -816,7 +817,7 @@ def run_campaign(
 
 
 def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log,
-                  save_replay: bool = False) -> int:  # fmt: skip
+                  save_replay: bool = False, stock_kernels: bool = False) -> int:  # fmt: skip
     """One subprocess per run (``--only NAME``), at most ``jobs`` at a time."""
     from concurrent.futures import ThreadPoolExecutor
 
@@ -827,6 +828,7 @@ def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log,
         cmd = [sys.executable, "-m", "dqnlib", "campaign", spec, "--only", run.name,
                "--results", str(campaign.root.parents[1])]  # fmt: skip
         cmd += ["--save-replay"] if save_replay else []
+        cmd += ["--stock-kernels"] if stock_kernels else []
         return subprocess.run(cmd, check=False).returncode
 
     with ThreadPoolExecutor(max_workers=jobs) as pool:

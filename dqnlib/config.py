@@ -81,11 +81,6 @@ class DQNConfig:
     bf16: bool = False
     """Run the conv net's forward and backward passes under bfloat16 autocast on CPUs that
     have bf16 units (weights, optimizer state and the TD target stay float32)."""
-    fused_adam: bool = False
-    """Adam's fused kernel (``torch.optim.Adam(fused=True)``): the same algorithm in one kernel
-    per step instead of a loop of elementwise ops, about 8 ms less per update of the small CPU
-    net (bench/README.md); floating-point rounding differs slightly, so runs with and without
-    it are not step-for-step identical. Off by default: the committed runs trained without it."""
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
     """Free-form notes saved with the run (not used by the agent)."""
 
@@ -99,7 +94,7 @@ class DQNConfig:
         def is_real(v: Any) -> bool:
             return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
-        for name in ("double", "dueling", "bf16", "fused_adam"):
+        for name in ("double", "dueling", "bf16"):
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise ValueError(f"{name}={v!r} is not allowed: must be a boolean (true or false)")

@@ -16,6 +16,8 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from .kernels import StridedConv2d
+
 
 def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
     """Linear layers of the given sizes with ``activation`` between them (none after the last).
@@ -106,8 +108,10 @@ class ConvQNet(nn.Module):
         self.obs_shape = obs_shape
         layers: list[nn.Module] = []
         c_in = channels
-        for c_out, kernel, stride in conv:
-            layers += [nn.Conv2d(c_in, c_out, kernel, stride), nn.ReLU()]
+        for i, (c_out, kernel, stride) in enumerate(conv):
+            # the first layer's weight gradient is oneDNN's slow case (dqnlib.kernels)
+            kind = StridedConv2d if i == 0 else nn.Conv2d
+            layers += [kind(c_in, c_out, kernel, stride), nn.ReLU()]
             c_in = c_out
         layers.append(nn.Flatten())
         self.trunk = nn.Sequential(*layers)

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from . import kernels
 from .config import DQNConfig
 from .networks import build_qnet
 
@@ -726,6 +727,7 @@ class TrainingRun:
             "seed": c.seed,
             "total_steps": self.total_steps,
             "versions": versions(),
+            "runtime": kernels.runtime(),  # this (re)start's; not compared on resume
         }
         keep_replay = None
         if resume:

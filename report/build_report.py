@@ -573,6 +573,7 @@ def part1_data() -> dict:
         + "."
     )  # fmt: skip
     d["train_vs_eval"] = train_vs_eval(runs)
+    d["kernels_text"] = kernels_text(runs)
     d["randomized"] = randomized_sentences(cells)
     d["conclusion"] = (  # the pairwise comparisons stay in the body (page limit)
         [d["goal_text"]]
@@ -851,6 +852,21 @@ def fig_q_estimates(runs: list[Run]) -> str | None:
         return None
     fig = plot_q_estimates(roots[0], completed_only=True)  # no run still training
     return savefig(fig, "report_carracing_q_estimates.png")
+
+
+def kernels_text(runs: list[Run]) -> str:
+    """Which runs trained on dqnlib.kernels' faster CPU kernels (config.json 'runtime'; runs
+    from before that file field used torch's stock kernels)."""
+    fast = [r for r in runs if (r.meta.get("runtime") or {}).get("fast_kernels")]
+    if not fast:
+        return ""
+    return (
+        f"{len(fast)} of the {len(runs)} runs trained with `dqnlib.kernels` (the first conv "
+        "layer's weight gradient computed as a dilated convolution, and fused Adam: the same "
+        "maths in less time per update (bench/README.md), results that differ from torch's stock "
+        "kernels by rounding as they do between CPU models); the others with torch's stock "
+        "kernels (each run's `config.json`, `runtime`)."
+    )
 
 
 def train_vs_eval(runs: list[Run]) -> list[str]:

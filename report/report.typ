@@ -160,6 +160,7 @@ schedule, ending at the last logged step; dots are the $epsilon$ logged at episo
 == Training runs and rewards per episode
 @tab:runs lists the committed runs and their budgets; @fig:curves shows the reward per training
 episode (20-episode rolling mean) against environment frames. #md(p1.unfinished) #md(p1.goal_text)
+#md(p1.kernels_text)
 
 #figure(tbl(p1.runs, size: 6.3pt), caption: [CarRacing training runs. Best/last 20-episode
 means are training returns (with exploration and early stop), not test scores.]) <tab:runs>

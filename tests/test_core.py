@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import torch
 
+from dqnlib import kernels
 from dqnlib.agent import DQNAgent, linear_epsilon, td_target
 from dqnlib.config import DQNConfig, method_name, preset
 from dqnlib.evaluate import eval_seeds, evaluate
@@ -143,13 +144,14 @@ def test_agent_update_loss_by_hand(double, loss, expected):
 
 
 @pytest.mark.parametrize("fused", [False, True])
-def test_first_adam_step_moves_each_weight_by_lr_against_its_gradient_sign(fused):
+def test_first_adam_step_moves_each_weight_by_lr_against_its_gradient_sign(fused, monkeypatch):
     # DQN, MSE, the batch above: dL/dq = 2 (q - y) / 2 = -0.5 (sample 0, action 1, s = (1, 2))
     # and 4 (sample 1, action 0, s = (3, 0)), so grad W[0] = 4 (3, 0) = (12, 0), b[0] = 4,
     # grad W[1] = -0.5 (1, 2) = (-0.5, -1), b[1] = -0.5 (clipping to norm 10 keeps the signs).
     # Adam's first step is -lr m/sqrt(v) = -lr sign(g) (bias-corrected, eps 1e-8 negligible);
     # a zero gradient (W[0, 1]) does not move.
-    agent = _linear_agent(double=False, loss="mse", fused_adam=fused)
+    monkeypatch.setattr(kernels, "FAST_KERNELS", fused)  # fast kernels: fused Adam
+    agent = _linear_agent(double=False, loss="mse")
     agent.update(UPDATE_BATCH)
     lr = 1e-3
     w, b = agent.online.head[0].weight.detach(), agent.online.head[0].bias.detach()
@@ -361,7 +363,6 @@ def test_cartpole_learns(tmp_path):
         ({"buffer_size": 500, "learning_starts": 1000}, ["learning_starts=1000", "(500)"]),
         ({"hidden": (64, 0)}, ["hidden=(64, 0)"]),
         ({"train_every": 1.5}, ["train_every=1.5", "integer"]),
-        ({"fused_adam": 1}, ["fused_adam=1", "boolean"]),
     ],
 )
 def test_config_rejects_bad_values_naming_field_and_value(kwargs, words):
@@ -486,3 +487,63 @@ def test_import_is_quiet():
     print(f"import dqnlib (+ train, carracing, CLI) took {report['seconds']:.2f} s")
     assert report["network"] == []  # no connection, no DNS lookup
     assert "pygame.display" not in report["pygame"]  # no window system touched on import
+
+
+@pytest.mark.parametrize(
+    "c_in, c_out, k, s, hw, input_grad",
+    [
+        (4, 16, 8, 4, 84, False),
+        (3, 5, 4, 2, 20, True),
+        (2, 3, 3, 2, 10, True),
+        (4, 8, 5, 3, 23, True),
+    ],
+)
+def test_strided_conv_gradients_equal_torchs_conv(c_in, c_out, k, s, hw, input_grad):
+    # (H - k) % s is 0, 0, 1, 0: in the third case the last input row never meets the kernel
+    # (the crop of _StridedConvFn); the first is the campaign's first layer.
+    torch.manual_seed(0)
+    ref = torch.nn.Conv2d(c_in, c_out, k, s).double()
+    fast = kernels.StridedConv2d(c_in, c_out, k, s).double()
+    fast.load_state_dict(ref.state_dict())
+    assert fast.fast and fast._ok
+    x = torch.randn(3, c_in, hw, hw, dtype=torch.float64, requires_grad=input_grad)
+    x2 = x.detach().clone().requires_grad_(input_grad)
+    w_out = torch.randn_like(ref(x))  # an arbitrary upstream gradient
+    (ref(x) * w_out).sum().backward()
+    (fast(x2) * w_out).sum().backward()
+    torch.testing.assert_close(fast.weight.grad, ref.weight.grad)
+    torch.testing.assert_close(fast.bias.grad, ref.bias.grad)
+    if input_grad:
+        torch.testing.assert_close(x2.grad, x.grad)
+    # and the custom backward is the one that ran (a stock conv gives the same numbers)
+    assert fast(x2).grad_fn.name().endswith("_StridedConvFnBackward")
+    if hw <= 23 and c_in * c_out * k * k <= 200:  # numerical differentiation as well, small only
+        w = fast.weight.detach().clone().requires_grad_()
+        assert torch.autograd.gradcheck(
+            lambda w: kernels._StridedConvFn.apply(x.detach(), w, None, s), (w,)
+        )
+
+
+def test_a_stock_kernel_checkpoint_resumes_on_fast_kernels_with_the_same_step(monkeypatch):
+    monkeypatch.setattr(kernels, "FAST_KERNELS", False)
+    stock = _linear_agent(double=True, loss="huber")
+    stock.update(UPDATE_BATCH)
+    state = stock.state_dict()
+    monkeypatch.setattr(kernels, "FAST_KERNELS", True)
+    fast = _linear_agent(double=True, loss="huber")
+    fast.load_state_dict(state)
+    assert fast.optimizer.param_groups[0]["fused"] is True
+    assert stock.optimizer.param_groups[0]["fused"] is None
+    stock.update(UPDATE_BATCH)
+    fast.update(UPDATE_BATCH)
+    for a, b in zip(stock.online.parameters(), fast.online.parameters(), strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-7)
+
+
+def test_bf16_autocast_updates_with_the_fast_conv_in_place():
+    cfg = DQNConfig(conv=((4, 4, 2),), hidden=(8,), bf16=True, batch_size=4, learning_starts=4)
+    agent = DQNAgent((2, 12, 12), 3, cfg, device="cpu")
+    assert isinstance(agent.online.trunk[0], kernels.StridedConv2d)
+    obs = torch.randint(0, 255, (4, 2, 12, 12), dtype=torch.uint8)
+    batch = Batch(obs, torch.tensor([0, 1, 2, 0]), torch.ones(4), obs.clone(), torch.zeros(4))
+    assert math.isfinite(agent.update(batch))

@@ -1,0 +1,108 @@
+"""Faster CPU kernels for the same maths: a strided conv's weight gradient, and fused Adam.
+
+These change how the numbers are computed, not which numbers: results differ from the stock
+kernels by floating-point rounding only (as they do between two CPU models or thread counts), so
+they are a runtime setting like ``torch.set_num_threads``, not a hyperparameter: runs record it in
+``config.json`` (``runtime``) and a run may resume with it changed.
+
+- ``StridedConv2d``: oneDNN's weight gradient of a strided convolution with few input channels
+  (the first layer of a frame-stack CNN: 4 channels, 8x8 kernel, stride 4) is slow on CPU,
+  several times its forward pass. The same gradient is a stride-1, dilated convolution of the
+  input with the output gradient, batch as the channel axis, which oneDNN runs much faster
+  (``bench/learner_update.py`` times the whole update with and without these kernels). Used on
+  CPU only (CUDA keeps cuDNN's own backward).
+- ``adam``: ``torch.optim.Adam(fused=True)`` where the device and torch support it: one kernel per
+  step instead of a loop of elementwise ops.
+
+``set_fast_kernels(False)`` (CLI: ``--stock-kernels``) turns both off for the next agents built.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+FAST_KERNELS = True
+"""Whether agents built from now on use the kernels of this module (see set_fast_kernels)."""
+
+
+def set_fast_kernels(on: bool) -> None:
+    global FAST_KERNELS
+    FAST_KERNELS = bool(on)
+
+
+def runtime() -> dict:
+    """What config.json records under ``runtime``."""
+    return {"fast_kernels": FAST_KERNELS, "torch_threads": torch.get_num_threads()}
+
+
+class _StridedConvFn(torch.autograd.Function):
+    """conv2d (no padding, no dilation, one group) whose weight gradient is computed as a
+    dilated convolution: dW[o, c, u, v] = sum_b sum_ij dY[b, o, i, j] X[b, c, s i + u, s j + v]
+    = conv2d(X^T, dY^T, dilation=s)[c, o, u, v], cropped to the kernel (when (H - k) % s != 0
+    the last input rows never meet the kernel and the raw result is larger)."""
+
+    @staticmethod
+    def forward(ctx, x, weight, bias, stride):
+        ctx.save_for_backward(x, weight)
+        ctx.stride = stride
+        ctx.has_bias = bias is not None
+        return F.conv2d(x, weight, bias, stride=stride)
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, weight = ctx.saved_tensors
+        s = ctx.stride
+        kh, kw = weight.shape[-2:]
+        gx = gw = gb = None
+        if ctx.needs_input_grad[0]:
+            gx = torch.nn.grad.conv2d_input(x.shape, weight, grad, stride=s)
+        if ctx.needs_input_grad[1]:
+            gw = F.conv2d(x.transpose(0, 1), grad.transpose(0, 1), dilation=s)
+            gw = gw.transpose(0, 1)[..., :kh, :kw]
+        if ctx.has_bias and ctx.needs_input_grad[2]:
+            gb = grad.sum((0, 2, 3))
+        return gx, gw, gb, None
+
+
+class StridedConv2d(nn.Conv2d):
+    """``nn.Conv2d`` (same parameters, same state dict) whose backward on CPU computes the
+    weight gradient as a dilated convolution (see the module docstring). Square stride, no
+    padding, dilation 1, one group; otherwise, on CUDA, without grad, under autocast, or with
+    the fast kernels off, it is plain ``nn.Conv2d``.
+
+    >>> conv = StridedConv2d(4, 16, 8, 4)
+    >>> conv(torch.zeros(2, 4, 84, 84)).shape
+    torch.Size([2, 16, 20, 20])
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.fast = FAST_KERNELS  # decided when built, like the optimizer's kernel
+        sh, sw = self.stride
+        plain = self.padding in ((0, 0), "valid") and self.dilation == (1, 1) and self.groups == 1
+        self._ok = plain and sh == sw and self.padding_mode == "zeros"
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if (
+            self.fast
+            and self._ok
+            and x.device.type == "cpu"
+            and torch.is_grad_enabled()
+            and self.weight.requires_grad
+            and not torch.is_autocast_enabled("cpu")  # bf16 autocast: torch's own conv
+        ):
+            return _StridedConvFn.apply(x, self.weight, self.bias, self.stride[0])
+        return super().forward(x)
+
+
+def adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
+    """Adam, fused where this torch supports it on ``device`` and the fast kernels are on."""
+    params = list(params)
+    if FAST_KERNELS and device.type in ("cpu", "cuda"):
+        try:
+            return torch.optim.Adam(params, lr=lr, fused=True)
+        except (RuntimeError, TypeError, ValueError):  # an older torch: no fused CPU Adam
+            pass
+    return torch.optim.Adam(params, lr=lr)
