@@ -209,15 +209,23 @@ def plot_campaign_curves(
     return fig
 
 
-def plot_q_estimates(root: str | Path, randomize: bool = False, completed_only: bool = False):
+def plot_q_estimates(
+    root: str | Path,
+    randomize: bool = False,
+    completed_only: bool = False,
+    names: Sequence[str] | None = None,
+):
     """Over- and underestimation: the online net's max_a Q(s0, a) at the validation episodes'
     starts (solid) against the discounted return the greedy policy then obtained (dashed), per
-    method, mean over seeds. DQN's overestimation shows as solid far above dashed."""
+    method, mean over seeds. DQN's overestimation shows as solid far above dashed. ``names``:
+    only these run dirs (e.g. the committed ones)."""
     import matplotlib.pyplot as plt
 
     runs = [r for r in campaign_runs(root) if r["randomize"] == randomize]
     if completed_only:
         runs = [r for r in runs if r["completed"]]
+    if names is not None:
+        runs = [r for r in runs if r["name"] in set(names)]
     modes = sorted({r["mode"] for r in runs})
     fig, axes = plt.subplots(1, max(len(modes), 1), figsize=(6 * max(len(modes), 1), 4),
                              squeeze=False)  # fmt: skip

@@ -850,7 +850,8 @@ def fig_q_estimates(runs: list[Run]) -> str | None:
         from dqnlib.analysis import plot_q_estimates
     except ImportError:
         return None
-    fig = plot_q_estimates(roots[0], completed_only=True)  # no run still training
+    names = [r.path.name for r in runs if r.path.parent == roots[0]]  # --committed: only those
+    fig = plot_q_estimates(roots[0], completed_only=True, names=names)  # none still training
     return savefig(fig, "report_carracing_q_estimates.png")
 
 
