@@ -578,7 +578,7 @@ def part1_data() -> dict:
     d["conclusion"] = (  # the pairwise comparisons stay in the body (page limit)
         [d["goal_text"]]
         + [t for t in d["eval_text"] if "is noisy" not in t][:1]
-        + [t for t in d["randomized"] if "larger test set" in t]
+        + [t for t in d["randomized"] if "larger test set" in t and "not on equal terms" not in t]
     )
     d["study"] = study_data(study, runs)
     d["hp"] = hp_table(runs + study, image=True)
@@ -895,43 +895,44 @@ def train_vs_eval(runs: list[Run]) -> list[str]:
 
 
 def randomized_sentences(cells: dict[str, list[Run]]) -> list[str]:
+    """Each random-colour training cell against its standard-colour twin (same method and
+    control; the same campaign where there is one), on each kind of test track; a caveat when
+    the two are not on equal terms (budgets, runs stopped early)."""
     pairs = []
     for c, m in cells.items():
         if m[0].env.get("randomize"):
-            twin = next(
-                (
-                    c2
-                    for c2, m2 in cells.items()
-                    if not m2[0].env.get("randomize")
-                    and m2[0].method == m[0].method
-                    and control_of(m2[0]) == control_of(m[0])
-                ),
-                None,
-            )
-            if twin:
-                pairs.append((c, twin))
+            twins = [c2 for c2, m2 in cells.items() if not m2[0].env.get("randomize")
+                     and m2[0].method == m[0].method and control_of(m2[0]) == control_of(m[0])]  # fmt: skip
+            twins.sort(key=lambda c2: cells[c2][0].campaign != m[0].campaign)
+            if twins:
+                pairs.append((c, twins[0]))
     if not pairs:
         return ["No run trained with random colours is committed yet."]
     out = []
     for rnd, std in pairs:
+        ra, rb = cells[rnd], cells[std]
+        budgets = sorted({r.budget for r in ra}), sorted({r.budget for r in rb})
+        stopped = [r.name for r in ra + rb if not r.completed]
+        head = f"*{esc(rnd)}* against *{esc(std)}*"
+        if budgets[0] != budgets[1] or stopped:
+            why = []
+            if budgets[0] != budgets[1]:
+                why.append(f"budgets {'/'.join(f'{b:,}' for b in budgets[0])} vs "
+                           f"{'/'.join(f'{b:,}' for b in budgets[1])} agent steps")  # fmt: skip
+            if stopped:
+                why.append("stopped before the budget: " + ", ".join(code(n) for n in stopped))
+            head += " (not on equal terms: " + "; ".join(why) + ")"
+        out.append(head + ".")
         for proto, what in (("large", "the larger test set"), ("brief", "the 10 scenarios")):
             for kind, kind_txt in (("static", "standard-colour"), ("randomized", "random-colour")):
                 ga, gb = (
-                    eval_groups(cells[rnd], proto, "best", kind),
-                    eval_groups(cells[std], proto, "best", kind),
+                    eval_groups(ra, proto, "best", kind),
+                    eval_groups(rb, proto, "best", kind),
                 )
                 if ga and gb:
-                    out.append(
-                        esc(
-                            compare(
-                                "The random-colour training",
-                                ga,
-                                "the standard-colour training",
-                                gb,
-                                f"on the {kind_txt} tracks of {what}",
-                            )
-                        )
-                    )
+                    out[-1] += " " + esc(compare("The random-colour training", ga,
+                                                 "the standard-colour training", gb,
+                                                 f"on the {kind_txt} tracks of {what}"))  # fmt: skip
     return out
 
 
