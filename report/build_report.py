@@ -198,6 +198,15 @@ def signed(x: float) -> str:
     return f"{int(round(x)) + 0:+d}"
 
 
+def rate_difference(a: str, oa: list[str], b: str, ob: list[str], what: str):
+    """(success rate a, rate b, 95 % bootstrap CI low, high of a - b) over start/goal pairs."""
+    xa = np.array([o == "success" for o in oa], dtype=float)
+    xb = np.array([o == "success" for o in ob], dtype=float)
+    d = boot_means([xa], a + "|" + what) - boot_means([xb], b + "|" + what)
+    lo, hi = np.percentile(d, [2.5, 97.5])
+    return float(xa.mean()), float(xb.mean()), float(lo), float(hi)
+
+
 def compare_rates(a: str, oa: list[str], b: str, ob: list[str], what: str) -> str:
     """Success rates of two runs (outcome lists), compared by a bootstrap CI of the difference."""
     xa = np.array([o == "success" for o in oa], dtype=float)
@@ -1307,6 +1316,7 @@ def part2_data() -> dict:
     d["hard"] = {"header": ["configuration", "named case: outcome per seed (best policy)"],
                  "rows": rows}  # fmt: skip
     d["text"] = part2_sentences(configs)
+    d["compare"] = part2_compare_table(configs)
     d["summary"] = part2_summary(configs) or d["text"][:1]  # the conclusion's (page limit)
     firsts = [m[0] for m in configs.values()]
     d["hp"] = hp_table(firsts, image=False, label=rn_config, budgets=False)
@@ -1378,34 +1388,77 @@ def rn_goal_sentence(cfg: str, members: list[Run], p: dict) -> str:
     return esc(txt + ".")
 
 
-def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
-    """The headline configurations against their goals, the two obstacle observations against
-    each other, and each lever against the runs it varies (the same seeds), all pooled over
-    seeds with intervals, from the finished, evaluated runs only; a lever with three finished
-    seeds is checked against the goal too."""
-    out: list[str] = []
+def part2_pairs(configs: dict[str, list[Run]]) -> list[tuple[str, list, str, list, str]]:
+    """The comparisons of Part II: the local map against PoseOnly among obstacles (seeds
+    pooled); every other main configuration and every lever against part2's runs of the same
+    seeds. (a, a's outcomes, b, b's outcomes, on what)."""
     main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
-    if not main:
-        return ["No Part II campaign run (experiments/part2.toml) is committed yet."]
     pooled = {c: rn_pooled(m) for c, m in main.items()}
-    out += [rn_goal_sentence(cfg, main[cfg], p) for cfg, p in pooled.items()]
-    by_key = {}
+    out = []
+    by_key: dict = {}
     for cfg, m in main.items():
         by_key.setdefault((str(m[0].env.get("scenario")), str(m[0].env.get("mode"))), cfg)
     a, b = by_key.get(("obstacles", "PoseAndLocalMapInline")), by_key.get(("obstacles", "PoseOnly"))
     if a and b and pooled[a]["outcomes"] and pooled[b]["outcomes"]:
-        out.append(esc(compare_rates(a, pooled[a]["outcomes"], b, pooled[b]["outcomes"],
-                                     "among obstacles (seeds pooled)")))  # fmt: skip
-    for cfg, m in main.items():  # another campaign's recipe against part2's, same seeds
-        base_cfg = "part2/" + cfg.split("/", 1)[-1]
-        if m[0].campaign == "part2" or base_cfg not in configs or not pooled[cfg]["outcomes"]:
+        out.append((a, pooled[a]["outcomes"], b, pooled[b]["outcomes"], "seeds pooled"))
+    others = [c for c, m in main.items() if m[0].campaign != "part2"]
+    others += [c for c, m in configs.items() if rn_group(m[0]) == "lever"]
+    for cfg in others:
+        m = configs[cfg]
+        tail = cfg.split("/", 1)[-1]
+        if rn_group(m[0]) == "lever":  # <factor>=<value>-<the run it varies>
+            head, sep, rest = tail.partition("-")
+            tail = rest if sep and "=" in head else ""
+        base_cfg = f"part2/{tail}"
+        p = rn_pooled(m)
+        if not tail or base_cfg not in configs or not p["outcomes"]:
             continue
-        seeds = {r.seed for r in pooled[cfg]["done"]}
+        seeds = {r.seed for r in p["done"]}
         base = rn_pooled([r for r in configs[base_cfg] if r.seed in seeds])
         if len(base["done"]) == len(seeds):
-            out.append(esc(compare_rates(cfg, pooled[cfg]["outcomes"], base_cfg,
-                                         base["outcomes"], f"on the same seeds ({len(seeds)})")))  # fmt: skip
-    out += rn_lever_sentences(configs)
+            out.append((cfg, p["outcomes"], base_cfg, base["outcomes"],
+                        f"same seeds ({len(seeds)})"))  # fmt: skip
+    return out
+
+
+def part2_compare_table(configs: dict[str, list[Run]]) -> dict | None:
+    """part2_pairs as rows: both success rates, the difference with its bootstrap 95 % CI
+    over start/goal pairs, and the verdict that CI allows."""
+    rows = []
+    for a, oa, b, ob, what in part2_pairs(configs):
+        ra, rb, lo, hi = rate_difference(a, oa, b, ob, what)
+        verdict = "A more goals" if lo > 0 else "A fewer goals" if hi < 0 else "not told apart"
+        rows.append([a, b, what, f"{len(oa)} / {len(ob)}", pct1(ra), pct1(rb),
+                     f"{signed(100 * (ra - rb))} [{signed(100 * lo)}, {signed(100 * hi)}]",
+                     verdict])  # fmt: skip
+    if not rows:
+        return None
+    return {"header": ["A", "B", "on", "pairs A / B", "success A", "success B",
+                       "A - B, points [95 % CI]", "verdict"], "rows": rows}  # fmt: skip
+
+
+def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
+    """The main configurations against their goals (pooled over seeds with Wilson intervals,
+    finished runs only), then what the comparison table shows."""
+    main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
+    if not main:
+        return ["No Part II campaign run (experiments/part2.toml) is committed yet."]
+    out = [rn_goal_sentence(cfg, m, rn_pooled(m)) for cfg, m in main.items()]
+    table = part2_compare_table(configs)
+    if table:
+        sure = [r for r in table["rows"] if r[-1] != "not told apart"]
+        txt = (f"@tab:rn-compare compares configurations on the same start/goal pairs: "
+               f"{len(sure)} of {len(table['rows'])} differences have a 95 % interval that "
+               "excludes zero")  # fmt: skip
+        if sure:
+            txt += ": " + "; ".join(
+                esc(
+                    f"{r[0]} {'above' if r[-1] == 'A more goals' else 'below'} {r[1]} "
+                    f"({r[6].split(' [')[0]} points)"
+                )  # fmt: skip
+                for r in sure
+            )
+        out.append(txt + ".")
     return out
 
 
@@ -1427,28 +1480,6 @@ def part2_summary(configs: dict[str, list[Run]]) -> list[str]:
         best = max(rate, key=rate.get)
         if rate[best] > rate[head]:
             out.append(rn_goal_sentence(best, main[best], cands[best]))
-    return out
-
-
-def rn_lever_sentences(configs: dict[str, list[Run]], goals_only: bool = False) -> list[str]:
-    """Each lever against the main runs of the same seeds; with 3 seeds, against the goal."""
-    out = []
-    levers = {c: m for c, m in configs.items() if rn_group(m[0]) == "lever"}
-    for cfg, members in levers.items():
-        p = rn_pooled(members)
-        base_cfg = cfg.split("-", 1)[1] if "=" in cfg.split("-", 1)[0] else None
-        base_cfg = f"part2/{base_cfg}" if base_cfg else None
-        if not p["outcomes"] or base_cfg not in configs:
-            continue
-        seeds = {r.seed for r in p["done"]}
-        base = rn_pooled([r for r in configs[base_cfg] if r.seed in seeds])
-        if len(base["done"]) != len(seeds):
-            continue
-        if not goals_only:
-            out.append(esc(compare_rates(cfg, p["outcomes"], base_cfg, base["outcomes"],
-                                         f"on the same seeds ({len(seeds)})")))  # fmt: skip
-        if len(p["done"]) >= 3:
-            out.append(rn_goal_sentence(cfg, members, p))
     return out
 
 

@@ -296,6 +296,13 @@ and on named hard cases (@tab:hard). Seeds of one configuration are pooled in @t
 policy per seed (dots) and pooled over the seeds with its Wilson 95 % interval, against the same
 seeds of the headline runs.], width: 50%) <fig:levers>
 
+#if p2.compare != none [
+  #figure(tbl(p2.compare, size: 6.5pt), caption: [Configurations compared on held-out
+  start/goal pairs (best policies): the local map against `PoseOnly` among obstacles, seeds
+  pooled; every other configuration against the headline runs of the same seeds. 95 %
+  bootstrap CI of the difference over pairs.]) <tab:rn-compare>
+]
+
 == Discussion
 #paras(p2.text)
 With border walls only, the pose observation holds all the agent needs: the goal direction and

@@ -156,9 +156,11 @@ def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatc
         _robot_run(tmp_path, f"o-obstacles_map-s{seed}", *cfg, seed, 490, campaign="part2_long")
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     d = build_report.part2_data()
-    cmp = [t for t in d["text"] if "on the same seeds (2)" in t]
-    assert len(cmp) == 1 and "reaches more goals than part2/o-obstacles" in cmp[0]
-    assert "98 % vs 94 %" in cmp[0] and "n = 1000 and 1000" in cmp[0]
+    (row,) = [r for r in d["compare"]["rows"] if r[0].startswith("part2_long/")]
+    assert row[1] == "part2/o-obstacles_map" and row[2] == "same seeds (2)"
+    assert row[3:6] == ["1000 / 1000", "98.0 %", "94.0 %"] and row[6].startswith("+4 [")
+    assert row[7] == "A more goals"
+    assert any("part2\\_long/o-obstacles\\_map above part2/o-obstacles" in t for t in d["text"])
     head, long = d["summary"]
     assert "part2/o-obstacles" in head and "94.0 % of 1500" in head
     assert "part2\\_long/o-obstacles" in long and "98.0 % of 1000" in long
