@@ -1565,23 +1565,22 @@ def fig_eval(runs: list[Run]) -> str | None:
 
     cells = group_cells(runs)
     items = []
-    for cell, members in cells.items():
-        for proto, proto_txt in (("brief", "10 scenarios"), ("large", "large test set")):
-            for kind in ("static", "randomized"):
-                g = eval_groups(members, proto, "best", kind)
-                if g:
-                    items.append(
-                        (cell, proto_txt, kind, estimate(g, f"{cell}|best|{proto}|{kind}"))
-                    )
+    for cell, members in cells.items():  # the larger test set where a cell has it (@tab:eval)
+        proto = "large" if eval_groups(members, "large", "best") else "brief"
+        proto_txt = "large test set" if proto == "large" else "10 scenarios"
+        for kind in ("static", "randomized"):
+            g = eval_groups(members, proto, "best", kind)
+            if g:
+                items.append((cell, proto_txt, kind, estimate(g, f"{cell}|best|{proto}|{kind}")))
     if not items:
         return None
     labels = list(dict.fromkeys(c for c, *_ in items))
-    fig, ax = plt.subplots(figsize=(7.2, 0.55 + 0.62 * len(labels)))
+    fig, ax = plt.subplots(figsize=(7.2, 0.6 + 0.4 * len(labels)))
     style = {
-        ("10 scenarios", "static"): ("o", "tab:blue", -0.27),
-        ("10 scenarios", "randomized"): ("s", "tab:orange", -0.09),
-        ("large test set", "static"): ("o", "tab:green", 0.09),
-        ("large test set", "randomized"): ("s", "tab:red", 0.27),
+        ("10 scenarios", "static"): ("o", "tab:blue", -0.15),
+        ("10 scenarios", "randomized"): ("s", "tab:orange", 0.15),
+        ("large test set", "static"): ("o", "tab:green", -0.15),
+        ("large test set", "randomized"): ("s", "tab:red", 0.15),
     }
     seen = set()
     for cell, proto_txt, kind, (m, lo, hi) in items:
@@ -1600,10 +1599,10 @@ def fig_eval(runs: list[Run]) -> str | None:
             label=None if lab in seen else lab,
         )
         seen.add(lab)
-    ax.set_yticks(range(len(labels)), [textwrap_label(c) for c in labels], fontsize=7)
+    ax.set_yticks(range(len(labels)), [textwrap_label(c, 46) for c in labels], fontsize=6.5)
     ax.invert_yaxis()
     ax.axvline(GOAL, color="k", ls="--", lw=0.8)
-    ax.set_xlabel("test return per episode: mean and 95 % bootstrap CI (best snapshot)")
+    ax.set_xlabel("test return per episode (best snapshot): mean, 95 % bootstrap CI", fontsize=8)
     ax.grid(alpha=0.3, axis="x")
     ax.legend(fontsize=6.5, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False)
     return savefig(fig, "report_carracing_eval.png")
