@@ -9,6 +9,8 @@ with overlap on) and ``other`` (replay, wrappers, logging, Python).
 
     python bench/recipe_throughput.py --steps 20000 --rounds 1 \
         --variants small_overlap,small_inproc,nature_overlap --out bench/results/recipe.json
+    python bench/recipe_throughput.py --steps 6000 --rounds 2 \
+        --variants small_inproc,small_inproc_stock --out bench/results/recipe_kernels.json
 """
 
 from __future__ import annotations
@@ -47,7 +49,12 @@ VARIANTS = {  # name: (config overrides, overlap, torch threads)
     "nature_overlap": ({"conv": NATURE, "hidden": [512]}, True, 1),
     "nature_inproc": ({"conv": NATURE, "hidden": [512]}, False, 1),
     "nature_bf16_overlap": ({"conv": NATURE, "hidden": [512], "bf16": True}, True, 1),
+    "small_inproc_stock": ({"conv": SMALL, "hidden": [256]}, False, 1),
+    "nature_inproc_stock": ({"conv": NATURE, "hidden": [512]}, False, 1),
 }
+STOCK = {"small_inproc_stock", "nature_inproc_stock"}
+"""Variants on torch's stock kernels (--stock-kernels); the others use dqnlib.kernels (the
+default since it was added; results files from before it measured stock kernels)."""
 ENV = {"continuous": True, "action_set": "basic5", "early_stop_patience": 25}
 
 
@@ -57,11 +64,13 @@ def child(variant: str, steps: int) -> dict:
     from dqnlib.agent import DQNAgent
     from dqnlib.carracing import make_carracing
     from dqnlib.config import DQNConfig
+    from dqnlib.kernels import set_fast_kernels
     from dqnlib.train import train
     from dqnlib.worker import EnvWorker, InProcessEnv
 
     overrides, overlap, threads = VARIANTS[variant]
     torch.set_num_threads(threads)
+    set_fast_kernels(variant not in STOCK)
     cfg = DQNConfig(**{**BASE, **overrides})
     spent = {"act": 0.0, "update": 0.0, "env wait": 0.0}
 
@@ -92,6 +101,7 @@ def child(variant: str, steps: int) -> dict:
         "overlap": overlap,
         "config": overrides,
         "threads": threads,
+        "fast_kernels": variant not in STOCK,
         "steps": res.steps,
         "frames": res.frames,
         "seconds": round(wall, 2),
