@@ -5,7 +5,8 @@ files are not committed yet: keep only the reported policy in a model.pt of more
 (``--keep``, default 'best'; checkpoint.pt, never committed, still holds the final weights for
 a later resume; a small model.pt, e.g. a robot's MLP, keeps both of its policies),
 then ``git commit`` exactly that run's small files (config.json, episodes.csv, validation.csv,
-model.pt, eval*.json) with the README results table and report rebuilt from the committed runs
+model.pt, eval*.json) and the campaign's frozen spec (which the report reads for the planned
+seeds) with the README results table and report rebuilt from the committed runs
 (``report/build_report.py --committed``) in one commit, nothing else of the work tree.
 
     python scripts/commit_finished.py experiments/part1_matrix.toml            # once
@@ -66,6 +67,8 @@ def once(spec: str, keep: list[str]) -> list[str]:
         rel += files
     if not done:
         return []
+    for frozen in sorted(campaign.root.glob("spec.*")):  # the report counts planned seeds in it
+        rel.append(str(frozen.relative_to(ROOT)))
     git("add", "--", *rel)  # staged runs count as committed for build_report --committed
     r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
                        capture_output=True, text=True)  # fmt: skip
