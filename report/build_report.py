@@ -468,34 +468,36 @@ def part1_data() -> dict:
 
     # runs table
     rows = []
-    for members in cells.values():
-        for r in members:
-            rows.append(
-                [
-                    r.name,
-                    METHOD_NAMES[r.method],
-                    control_of(r),
-                    colours_of(r),
-                    str(r.seed),
-                    budget_txt(r),
-                    f"{r.frames:,}",
-                    str(len(r.episodes)),
-                    f"{r.wall_s() / 60:.0f}",
-                    fmt(r.best20(), 0),
-                    fmt(r.last20(), 0),
-                ]
-            )
+    for members in cells.values():  # one row per cell: its seeds' runs summed or averaged
+        r, n = members[0], len(members)
+        done = sum(x.completed for x in members)
+        budgets = "; ".join(dict.fromkeys(budget_txt(x) for x in members))
+        rows.append(
+            [
+                r.name if n == 1 else f"{r.campaign}/{r.path.name.rsplit('-s', 1)[0]}-s*",
+                METHOD_NAMES[r.method],
+                control_of(r),
+                colours_of(r),
+                ", ".join(str(x.seed) for x in members),
+                budgets if n == 1 else f"{done} of {n} complete: {budgets}",
+                f"{sum(x.frames for x in members):,}",
+                str(sum(len(x.episodes) for x in members)),
+                f"{sum(x.wall_s() for x in members) / 60:.0f}",
+                fmt(float(np.mean([x.best20() for x in members])), 0),
+                fmt(float(np.mean([x.last20() for x in members])), 0),
+            ]
+        )
     d["runs"] = {
         "header": [
-            "run",
+            "run(s)",
             "method",
             "control",
             "training colours",
-            "seed",
+            "seeds",
             "agent steps of budget",
-            "env frames",
-            "episodes",
-            "wall min",
+            "env frames (sum)",
+            "episodes (sum)",
+            "wall min (sum)",
             f"best {WINDOW}-ep mean",
             f"last {WINDOW}-ep mean",
         ],

@@ -155,15 +155,17 @@ setting, including those left at their defaults; where runs differ, the value is
 #figure(tbl(p1.hp, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the CarRacing runs.]) <tab:hp-car>
 #figure(tbl(p1.env_settings, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Environment settings of the CarRacing runs.]) <tab:env-car>
 #fig(data.fig.car_eps, [Exploration schedule of the committed runs: one line per distinct
-schedule, ending at the last logged step; dots are the $epsilon$ logged at episode ends.], width: 80%) <fig:eps>
+schedule, ending at the last logged step; dots are the $epsilon$ logged at episode ends.], width: 55%) <fig:eps>
 
 == Training runs and rewards per episode
 @tab:runs lists the committed runs and their budgets; @fig:curves shows the reward per training
 episode (20-episode rolling mean) against environment frames. #md(p1.unfinished) #md(p1.goal_text)
 #md(p1.kernels_text)
 
-#figure(tbl(p1.runs, size: 6.3pt), caption: [CarRacing training runs. Best/last 20-episode
-means are training returns (with exploration and early stop), not test scores.]) <tab:runs>
+#figure(tbl(p1.runs, size: 6.3pt), caption: [CarRacing training runs, one row per cell (its
+seeds' runs; frames, episodes and wall time summed, 20-episode means averaged over the seeds).
+Best/last 20-episode means are training returns (with exploration and early stop), not test
+scores.]) <tab:runs>
 #fig(data.fig.car_curves, [Training return per episode, 20-episode rolling mean; dashed: the
 brief's 200. A cross marks where a run stopped before its budget.]) <fig:curves>
 
