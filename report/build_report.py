@@ -625,9 +625,14 @@ def common(ma: list[Run], mb: list[Run]):
 
 
 def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
-    best, proto, scored = best_cell(cells)
+    # the headline among the campaign's cells (standard-colour training, one recipe and
+    # budget) where there are any; the random-colour retraining has its own section
+    camp = {c: m for c, m in cells.items() if m[0].campaign and not is_study(m[0])
+            and not m[0].env.get("randomize")}  # fmt: skip
+    best, proto, scored = best_cell(camp or cells)
     if best is None:
         return ["No run has an evaluation yet."]
+    among = f"among the {len(camp)} cells of the campaign, " if camp else ""
     tracks = (
         "the brief's 10 scenarios"
         if proto == "brief"
@@ -639,7 +644,7 @@ def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
     label = (f" ({len(stopped)} of {len(cells[best])} run(s) stopped before the budget: "
              + ", ".join(code(r.name) for r in stopped) + ")") if stopped else ""  # fmt: skip
     out.append(
-        f"On {tracks}, the highest mean return is that of *{esc(best)}*{label}: {ci_txt(est)} (95 % bootstrap CI, {n_txt(scored[best])})."
+        f"On {tracks}, {among}the highest mean return is that of *{esc(best)}*{label}: {ci_txt(est)} (95 % bootstrap CI, {n_txt(scored[best])})."
     )
     # pairwise differences on equal terms: @tab:methods (method_table)
     # the 10-scenario numbers are noisy: say how wide their intervals are
