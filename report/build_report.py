@@ -189,13 +189,14 @@ def compare(
     )
 
 
-def signed(x: float) -> str:
-    """A whole number with its sign, never '-0'.
+def signed(x: float, digits: int = 0) -> str:
+    """A number with its sign, rounded, never '-0'.
 
-    >>> signed(-0.3), signed(2.6), signed(-1.5)
-    ('+0', '+3', '-2')
+    >>> signed(-0.3), signed(2.6), signed(-1.5), signed(0.26, 1), signed(-0.04, 1)
+    ('+0', '+3', '-2', '+0.3', '+0.0')
     """
-    return f"{int(round(x)) + 0:+d}"
+    v = round(x, digits) + 0.0  # + 0.0 turns -0.0 into 0.0
+    return f"{v:+.{digits}f}"
 
 
 def rate_difference(a: str, oa: list[str], b: str, ob: list[str], what: str):
@@ -574,13 +575,14 @@ def part1_data() -> dict:
     d["has_validation"] = any(validation_rows(r) for r in runs)
     reached = [r for r in runs if r.last20() > GOAL]
     stopped = [r for r in reached if not r.completed]
+    missed = [r for r in runs if r not in reached]
     d["goal_text"] = (
         f"{len(reached)} of {len(runs)} CarRacing runs meet the brief's bar, a mean training "
         f"return above {GOAL:.0f} over their last {WINDOW} episodes"
-        + (": " + ", ".join(code(r.name) + (" (stopped early)" if not r.completed else "")
-                            for r in reached) if reached else "")
+        + (" (not: " + ", ".join(code(r.name) for r in missed) + ")" if missed else "")
         + (f"; {len(stopped)} of them stopped before their budget, so theirs are the last "
-           f"{WINDOW} episodes so far" if stopped else "")
+           f"{WINDOW} episodes so far: " + ", ".join(code(r.name) for r in stopped)
+           if stopped else "")
         + "."
     )  # fmt: skip
     d["train_vs_eval"] = train_vs_eval(runs)
@@ -1416,6 +1418,11 @@ def part2_pairs(configs: dict[str, list[Run]]) -> list[tuple[str, list, str, lis
         if rn_group(m[0]) == "lever":  # <factor>=<value>-<the run it varies>
             head, sep, rest = tail.partition("-")
             tail = rest if sep and "=" in head else ""
+        else:  # another campaign's configuration: part2's of the same scenario and observation
+            key = (m[0].env.get("scenario"), m[0].env.get("mode"))
+            twin = next((c for c, m2 in main.items() if m2[0].campaign == "part2"
+                         and (m2[0].env.get("scenario"), m2[0].env.get("mode")) == key), None)  # fmt: skip
+            tail = twin.split("/", 1)[-1] if twin else ""
         base_cfg = f"part2/{tail}"
         p = rn_pooled(m)
         if not tail or base_cfg not in configs or not p["outcomes"]:
@@ -1436,7 +1443,8 @@ def part2_compare_table(configs: dict[str, list[Run]]) -> dict | None:
         ra, rb, lo, hi = rate_difference(a, oa, b, ob, what)
         verdict = "A more goals" if lo > 0 else "A fewer goals" if hi < 0 else "not told apart"
         rows.append([a, b, what, f"{len(oa)} / {len(ob)}", pct1(ra), pct1(rb),
-                     f"{signed(100 * (ra - rb))} [{signed(100 * lo)}, {signed(100 * hi)}]",
+                     f"{signed(100 * (ra - rb), 1)} [{signed(100 * lo, 1)}, "
+                     f"{signed(100 * hi, 1)}]",
                      verdict])  # fmt: skip
     if not rows:
         return None
@@ -1450,7 +1458,11 @@ def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
     main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
     if not main:
         return ["No Part II campaign run (experiments/part2.toml) is committed yet."]
-    out = [rn_goal_sentence(cfg, m, rn_pooled(m)) for cfg, m in main.items()]
+    # the goal sentences of part2_summary close the report (Conclusion); here the others
+    shown = set(part2_summary(configs))
+    out = [
+        t for cfg, m in main.items() if (t := rn_goal_sentence(cfg, m, rn_pooled(m))) not in shown
+    ]
     table = part2_compare_table(configs)
     if table:
         sure = [r for r in table["rows"] if r[-1] != "not told apart"]

@@ -250,7 +250,7 @@ random, at least #p2.env.min_dist m apart and clear of obstacles.
 *Changes to the environment.* The robot environment is our own implementation of the brief's
 description; its defaults follow the brief. Changes against those defaults used by any run:
 #if p2.changes != none [
-  #figure(tbl(p2.changes, cols: (auto, 1fr, auto, auto)), caption: [Environment changes, with the
+  #figure(tbl(p2.changes, size: 6pt, cols: (1.1fr, 1fr, 1fr, 1.2fr)), caption: [Environment changes, with the
   measurement before and after each.]) <tab:changes>
 ] else [
   none yet beyond the per-run settings of @tab:rn-env (no `results/robotnav/env_changes.json`
@@ -258,7 +258,7 @@ description; its defaults follow the brief. Changes against those defaults used 
   early stop are wrappers, and the faster renderer is a subclass whose frames are tested to be
   byte-identical to the stock environment's.
 ]
-#figure(tbl(p2.env_settings, size: 6.5pt, cols: (auto, auto, auto, 1fr)), caption: [Environment settings per configuration (runs that differ only in the seed). All of them also set #raw(p2.env_common).]) <tab:rn-env>
+#figure(tbl(p2.env_settings, size: 6pt, cols: (auto, auto, auto, 1fr)), caption: [Environment settings per configuration (runs that differ only in the seed). All of them also set #raw(p2.env_common).]) <tab:rn-env>
 
 == Network architecture
 The robot agents use Double Dueling DQN (@eq5 and @eq7), the method of Part I, on vectors: an MLP
@@ -280,8 +280,8 @@ seeds' runs of the campaign. `experiments/part2_long.toml` trains the obstacle-m
 longer (400k steps) at lr $2 dot 10^(-4)$ and keeps the checkpoint with the most goals on 200
 validation pairs. `ablation/` holds the single-seed runs behind @tab:changes.
 
-#figure(tbl(p2.runs, size: 6.5pt), caption: [Robot training per configuration (returns are training returns, means over seeds).]) <tab:rn-runs>
-#figure(tbl(p2.hp, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the robot configurations.]) <tab:hp-rn>
+#figure(tbl(p2.runs, size: 6pt), caption: [Robot training per configuration (returns are training returns, means over seeds).]) <tab:rn-runs>
+#figure(tbl(p2.hp, size: 6pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the robot configurations.]) <tab:hp-rn>
 #fig(data.fig.rn_curves, [Training return of the headline configurations: mean of the seeds with their range, 20-episode rolling mean, and the validation return.], width: 80%) <fig:rncurves>
 
 == Tests with different start and goal positions, in both modes
@@ -290,8 +290,8 @@ $10^9$ on, never used for training or for choosing the policy), on the scenario'
 and on named hard cases (@tab:hard). Seeds of one configuration are pooled in @tab:tests;
 @fig:traj draws greedy trajectories.
 
-#figure(tbl(p2.tests, size: 6.5pt), caption: [Outcomes per configuration and policy (the final policy for the headline configurations only) on the held-out pairs: success per seed, pooled success with its Wilson 95 % interval, collision and timeout rates; the default pair's outcome per seed (S success, C collision, T timeout).]) <tab:tests>
-#figure(tbl(p2.hard, size: 6.5pt, cols: (auto, 1fr)), caption: [Named hard cases per headline configuration: outcome per seed (S success, C collision, T timeout), best policy.]) <tab:hard>
+#figure(tbl(p2.tests, size: 6pt), caption: [Outcomes per configuration and policy (the final policy for the headline configurations only) on the held-out pairs: success per seed, pooled success with its Wilson 95 % interval, collision and timeout rates; the default pair's outcome per seed (S success, C collision, T timeout).]) <tab:tests>
+#figure(tbl(p2.hard, size: 6pt, cols: (auto, 1fr)), caption: [Named hard cases per headline configuration: outcome per seed (S success, C collision, T timeout), best policy.]) <tab:hard>
 #fig(data.fig.rn_traj, [Greedy trajectories from held-out start/goal pairs and the default pair
 (S success, C collision, T timeout).], width: 75%) <fig:traj>
 
@@ -300,7 +300,7 @@ policy per seed (dots) and pooled over the seeds with its Wilson 95 % interval, 
 seeds of the headline runs.], width: 50%) <fig:levers>
 
 #if p2.compare != none [
-  #figure(tbl(p2.compare, size: 6.5pt), caption: [Configurations compared on held-out
+  #figure(tbl(p2.compare, size: 6pt), caption: [Configurations compared on held-out
   start/goal pairs (best policies): the local map against `PoseOnly` among obstacles, seeds
   pooled; every other configuration against the headline runs of the same seeds. 95 %
   bootstrap CI of the difference over pairs.]) <tab:rn-compare>
@@ -328,5 +328,5 @@ hyperparameter study and further robot runs are committed.
 #heading(numbering: none)[Appendix: benchmarks]
 #md(data.bench.text)
 #if data.bench.rows.len() > 0 [
-  #figure(tbl((header: ("system", "renderer", "threads", "same tracks", "runs", "median env frames/s", "range"), rows: data.bench.rows)), caption: [Training throughput, env frames per second.]) <tab:bench>
+  #figure(tbl((header: ("system", "renderer", "threads", "same tracks", "runs", "median env frames/s", "range"), rows: data.bench.rows), size: 6pt), caption: [Training throughput, env frames per second.]) <tab:bench>
 ]

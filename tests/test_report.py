@@ -158,7 +158,7 @@ def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatc
     d = build_report.part2_data()
     (row,) = [r for r in d["compare"]["rows"] if r[0].startswith("part2_long/")]
     assert row[1] == "part2/o-obstacles_map" and row[2] == "same seeds (2)"
-    assert row[3:6] == ["1000 / 1000", "98.0 %", "94.0 %"] and row[6].startswith("+4 [")
+    assert row[3:6] == ["1000 / 1000", "98.0 %", "94.0 %"] and row[6].startswith("+4.0 [")
     assert row[7] == "A more goals"
     assert any("part2\\_long/o-obstacles\\_map above part2/o-obstacles" in t for t in d["text"])
     head, long = d["summary"]
