@@ -138,8 +138,9 @@ def test_part2_goal_sentences_follow_the_pooled_interval(monkeypatch, tmp_path):
                    seed, 470)  # fmt: skip
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     d = build_report.part2_data()
-    empty = next(t for t in d["text"] if "e-empty" in t)
-    obst = next(t for t in d["text"] if "o-obstacles" in t)
+    empty = next(t for t in d["summary"] if "e-empty" in t)  # the goal sentences close it
+    obst = next(t for t in d["summary"] if "o-obstacles" in t)
+    assert empty not in d["text"] and obst not in d["text"]  # and are not repeated before
     assert "99.8 %" in empty and "the goal of 99 % is met, with the whole interval above" in empty
     assert "3 of 3 seeds" in empty and "per seed 99.6 %, 99.8 %, 100.0 %" in empty
     assert "94.0 %" in obst and "the goal of 95 % is not met" in obst
