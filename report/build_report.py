@@ -715,6 +715,14 @@ def method_table(cells: dict[str, list[Run]]) -> dict | None:
                        "mean B", "A - B [95 % CI]", "verdict"], "rows": rows}  # fmt: skip
 
 
+def verdicts(head: str, rows: list[list[str]], describe, tie: str = "not told apart") -> str:
+    """'<head>: k of n differences have a 95 % interval that excludes zero: <each such row>',
+    for a comparison table whose last column is the verdict (``tie`` where the CI holds 0)."""
+    sure = [r for r in rows if r[-1] != tie]
+    txt = f"{head}: {len(sure)} of {len(rows)} differences have a 95 % interval that excludes zero"
+    return txt + (": " + "; ".join(esc(describe(r)) for r in sure) if sure else "")
+
+
 def campaign_table(cells: dict[str, list[Run]]) -> dict | None:
     """The campaign cells (method x control x training colours): finished seeds, the mean and
     the IQM (Agarwal et al. 2021) of the larger test set's returns with two-level bootstrap
@@ -761,19 +769,14 @@ def method_sentences(cells: dict[str, list[Run]]) -> list[str]:
             + "; this section then fills itself)."
         ]
     rows = table["rows"]
-    sure = [r for r in rows if r[-1] != "not told apart"]
-    txt = (
-        f"@tab:methods compares the cells of one campaign pairwise (same recipe and budget): "
-        f"{len(sure)} of {len(rows)} differences have a 95 % interval that excludes zero"
+    txt = verdicts(
+        "@tab:methods compares the cells of one campaign pairwise (same recipe and budget)",
+        rows,
+        lambda r: (
+            f"{r[1]} {'above' if r[-1] == 'A higher' else 'below'} {r[2]} "
+            f"({r[0].split(': ', 1)[-1]})"
+        ),
     )
-    if sure:
-        txt += ": " + "; ".join(
-            esc(
-                f"{r[1]} {'above' if r[-1] == 'A higher' else 'below'} {r[2]} "
-                f"({r[0].split(': ', 1)[-1]})"
-            )  # fmt: skip
-            for r in sure
-        )
     seeds = max(max(map(int, r[4].split(" / "))) for r in rows)
     if seeds < 3:
         txt += f" (at most {seeds} seed(s) per cell so far: the intervals cover tracks, not seeds)"
@@ -1465,18 +1468,14 @@ def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
     ]
     table = part2_compare_table(configs)
     if table:
-        sure = [r for r in table["rows"] if r[-1] != "not told apart"]
-        txt = (f"@tab:rn-compare compares configurations on the same start/goal pairs: "
-               f"{len(sure)} of {len(table['rows'])} differences have a 95 % interval that "
-               "excludes zero")  # fmt: skip
-        if sure:
-            txt += ": " + "; ".join(
-                esc(
-                    f"{r[0]} {'above' if r[-1] == 'A more goals' else 'below'} {r[1]} "
-                    f"({r[6].split(' [')[0]} points)"
-                )  # fmt: skip
-                for r in sure
-            )
+        txt = verdicts(
+            "@tab:rn-compare compares configurations on the same start/goal pairs",
+            table["rows"],
+            lambda r: (
+                f"{r[0]} {'above' if r[-1] == 'A more goals' else 'below'} {r[1]} "
+                f"({r[6].split(' [')[0]} points)"
+            ),
+        )
         out.append(txt + ".")
     return out
 
