@@ -164,11 +164,10 @@ class DQNAgent:
     def load_state_dict(self, state: dict) -> None:
         self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])
+        # Adam's kernel is this process's choice (dqnlib.kernels), not the saved run's.
         fused = [g.get("fused") for g in self.optimizer.param_groups]
         self.optimizer.load_state_dict(state["optimizer"])
         for g, f in zip(self.optimizer.param_groups, fused, strict=True):
-            g["fused"] = (
-                f  # the kernel is this process's choice (dqnlib.kernels), not the saved one
-            )
+            g["fused"] = f
         self.updates = int(state["updates"])
         self.rng.bit_generator.state = state["rng"]
