@@ -13,8 +13,18 @@ they are a runtime setting like ``torch.set_num_threads``, not a hyperparameter:
   CPU only (CUDA keeps cuDNN's own backward).
 - ``adam``: ``torch.optim.Adam(fused=True)`` where the device and torch support it: one kernel per
   step instead of a loop of elementwise ops.
+- Denormal floats flushed to zero on CPU (``torch.set_flush_denormal``; set when ``adam`` builds an
+  optimiser on CPU). Adam's first moment of a weight whose gradient stays zero (an input unit that
+  ReLU keeps at 0) decays by beta1 = 0.9 per step into the denormal range (< 1.2e-38), where x86
+  arithmetic is ~100x slower: in a 60k-step CarRacing checkpoint 44-90 % of the head layers'
+  ``exp_avg`` entries were denormal, and one Adam step on that state took ~16 ms instead of
+  ~1.4 ms (session 5). A denormal moment moves its weight by at most lr * 1.2e-38 / eps, far
+  below a float32 weight's last bit, so flushing it leaves the weights unchanged
+  (tests/test_kernels_denormal.py checks that on such a state). It applies to the calling thread
+  (the loop's; with 1 torch thread that is all of the update).
 
-``set_fast_kernels(False)`` (CLI: ``--stock-kernels``) turns both off for the next agents built.
+``set_fast_kernels(False)`` (CLI: ``--stock-kernels``) turns all three off for the next agents
+built.
 """
 
 from __future__ import annotations
@@ -27,14 +37,30 @@ FAST_KERNELS = True
 """Whether agents built from now on use the kernels of this module (see set_fast_kernels)."""
 
 
+FLUSH_DENORMAL = False
+"""Whether this process has turned denormal flushing on (by building an optimiser on CPU)."""
+
+
 def set_fast_kernels(on: bool) -> None:
     global FAST_KERNELS
     FAST_KERNELS = bool(on)
+    if not FAST_KERNELS:
+        set_flush_denormal(False)
+
+
+def set_flush_denormal(on: bool) -> None:
+    """Flush denormal floats to zero on CPU (this thread), where the CPU supports it."""
+    global FLUSH_DENORMAL
+    FLUSH_DENORMAL = bool(torch.set_flush_denormal(bool(on))) and bool(on)
 
 
 def runtime() -> dict:
     """What config.json records under ``runtime``."""
-    return {"fast_kernels": FAST_KERNELS, "torch_threads": torch.get_num_threads()}
+    return {
+        "fast_kernels": FAST_KERNELS,
+        "flush_denormal": FLUSH_DENORMAL,
+        "torch_threads": torch.get_num_threads(),
+    }
 
 
 class _StridedConvFn(torch.autograd.Function):
@@ -100,6 +126,8 @@ class StridedConv2d(nn.Conv2d):
 def adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
     """Adam, fused where this torch supports it on ``device`` and the fast kernels are on."""
     params = list(params)
+    if FAST_KERNELS and device.type == "cpu":
+        set_flush_denormal(True)
     if FAST_KERNELS and device.type in ("cpu", "cuda"):
         try:
             return torch.optim.Adam(params, lr=lr, fused=True)

@@ -1,0 +1,83 @@
+"""Denormal flushing (dqnlib.kernels): on by default on CPU, and it leaves Adam's weights unchanged.
+
+Why it matters is measured, not tested here (kernels.py's docstring: one Adam step on a real
+checkpoint's state, ~16 ms with denormals, ~1.4 ms flushed).
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from dqnlib import kernels
+from dqnlib.agent import DQNAgent
+from dqnlib.config import DQNConfig
+
+TINY = torch.finfo(torch.float32).tiny  # 1.18e-38, the smallest normal float32
+
+
+@pytest.fixture
+def restore_kernels():
+    fast, flush = kernels.FAST_KERNELS, kernels.FLUSH_DENORMAL
+    yield
+    kernels.set_fast_kernels(fast)
+    kernels.set_flush_denormal(flush)
+
+
+def _denormal_product() -> float:
+    # 1e-38 / 10 = 1e-39 is a denormal: kept as it is normally, 0 when flushed
+    return float(torch.tensor([1e-38], dtype=torch.float32).div(10.0).item())
+
+
+def test_cpu_agent_turns_flushing_on_and_stock_kernels_turn_it_off(restore_kernels):
+    kernels.set_fast_kernels(False)
+    assert _denormal_product() == pytest.approx(1e-39, rel=1e-3)
+    kernels.set_fast_kernels(True)
+    DQNAgent((4,), 2, DQNConfig(hidden=(8,)), device="cpu")
+    assert kernels.runtime()["flush_denormal"] is True
+    assert _denormal_product() == 0.0
+    kernels.set_fast_kernels(False)
+    assert kernels.runtime()["flush_denormal"] is False
+    assert _denormal_product() != 0.0
+
+
+@pytest.mark.parametrize("fused", [False, True])
+def test_adam_with_denormal_moments_gives_the_same_weights_flushed_or_not(restore_kernels, fused):
+    # A state like the one measured: half the entries had zero gradients for long enough that
+    # their first moment decayed into the denormal range, and their second moment to ~0.
+    # Adam moves such a weight by lr * m_hat / (sqrt(v_hat) + eps) <= 2e-4 * 1e-38 / 1e-8 /
+    # (1 - 0.9**t) ~ 2e-34 at t = 1000: below the last bit of any weight of size >= 1e-27.
+    kernels.set_flush_denormal(False)  # an agent built by an earlier test turned it on
+    g = torch.Generator().manual_seed(0)
+    w0 = torch.randn(64, 33, generator=g) * 0.05
+    grad = torch.randn(64, 33, generator=g) * 1e-3
+    dead = torch.zeros(64, 33, dtype=torch.bool)
+    dead[::2] = True
+    grad[dead] = 0.0
+    exp_avg = torch.where(dead, torch.full_like(w0, 5e-39), grad * 0.3)
+    exp_avg_sq = torch.where(dead, torch.zeros_like(w0), grad**2)
+    assert bool(((exp_avg[dead] > 0) & (exp_avg[dead] < TINY)).all())  # truly denormal
+
+    def step(flush: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        kernels.set_flush_denormal(flush)
+        p = torch.nn.Parameter(w0.clone())
+        opt = torch.optim.Adam([p], lr=2e-4, fused=fused)
+        p.grad = grad.clone()
+        opt.step()  # creates the state; overwrite it with the denormal one
+        with torch.no_grad():
+            p.copy_(w0)
+        st = opt.state[p]
+        st["step"].fill_(1000.0)
+        st["exp_avg"].copy_(exp_avg)
+        st["exp_avg_sq"].copy_(exp_avg_sq)
+        for _ in range(3):
+            opt.step()
+        return p.detach().clone(), st["exp_avg"].clone()
+
+    w_flush, m_flush = step(True)
+    w_plain, m_plain = step(False)  # last: comparisons below must not treat denormals as 0
+    assert torch.equal(w_plain, w_flush)  # bit for bit
+    assert bool((m_flush[dead] == 0).all())  # the flushed moments are 0 ...
+    assert bool((m_plain[dead] > 0).all())  # ... the stock ones still denormal
+    assert torch.equal(m_plain[~dead], m_flush[~dead])
+    assert not torch.equal(w_plain[~dead], w0[~dead])  # the live weights did move
