@@ -882,12 +882,24 @@ def kernels_text(runs: list[Run]) -> str:
     fast = [r for r in runs if (r.meta.get("runtime") or {}).get("fast_kernels")]
     if not fast:
         return ""
+    flushed = [r for r in fast if r.meta["runtime"].get("flush_denormal")]
+    bench = ROOT / "bench" / "results" / "denormal_update.json"
+    ratio = (
+        f" ({json.loads(bench.read_text())['summary']['update_ratio_off_over_on']:.2f}x "
+        "faster on a trained state, `bench/results/denormal_update.json`)"
+        if bench.exists() else ""
+    )
+    flush = (
+        f" {len(flushed)} of them (at least from their last restart) also flushed denormal "
+        f"floats to zero{ratio}, which leaves the weights bit for bit the same."
+        if flushed else ""
+    )
     return (
         f"{len(fast)} of the {len(runs)} runs trained with `dqnlib.kernels` (the first conv "
         "layer's weight gradient computed as a dilated convolution, and fused Adam: the same "
         "maths in less time per update (bench/README.md), results that differ from torch's stock "
         "kernels by rounding as they do between CPU models); the others with torch's stock "
-        "kernels (each run's `config.json`, `runtime`)."
+        "kernels (each run's `config.json`, `runtime`)." + flush
     )
 
 
