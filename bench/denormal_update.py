@@ -60,8 +60,12 @@ def main() -> None:
     ap.add_argument("ckpt_dir", type=Path, help="holds checkpoint.pt, its replay and config.json")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--updates", type=int, default=60, help="timed updates per round and variant")
-    ap.add_argument("--prepare-updates", type=int, default=3000,
-                    help="updates with flushing off before timing (see above)")
+    ap.add_argument(
+        "--prepare-updates",
+        type=int,
+        default=3000,
+        help="updates with flushing off before timing (see above)",
+    )
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path)
     a = ap.parse_args()
@@ -89,8 +93,13 @@ def main() -> None:
     for i in range(1, a.prepare_updates + 1):
         agent.update(replay.sample(cfg.batch_size))
         if i % 500 == 0:
-            growth.append({"updates": i, "seconds": round(time.perf_counter() - t, 1),
-                           "exp_avg_denormal": round(denormal_share(agent.optimizer)["exp_avg"], 4)})
+            growth.append(
+                {
+                    "updates": i,
+                    "seconds": round(time.perf_counter() - t, 1),
+                    "exp_avg_denormal": round(denormal_share(agent.optimizer)["exp_avg"], 4),
+                }
+            )
             print(json.dumps(growth[-1]), file=sys.stderr)
     prepare_s = time.perf_counter() - t
     start = copy.deepcopy(agent.state_dict())
@@ -114,9 +123,13 @@ def main() -> None:
             for _ in range(a.updates):
                 agent.optimizer.step()
             adam_ms = 1000 * (time.perf_counter() - t) / a.updates
-            rec = {"round": r, "flush_denormal": flush, "update_ms": round(update_ms, 2),
-                   "adam_step_ms": round(adam_ms, 2),
-                   "denormal_share_at_start": {k: round(v, 4) for k, v in share.items()}}
+            rec = {
+                "round": r,
+                "flush_denormal": flush,
+                "update_ms": round(update_ms, 2),
+                "adam_step_ms": round(adam_ms, 2),
+                "denormal_share_at_start": {k: round(v, 4) for k, v in share.items()},
+            }
             records.append(rec)
             print(json.dumps(rec), file=sys.stderr)
     summary = {}

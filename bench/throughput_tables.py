@@ -150,18 +150,20 @@ def denormal_table() -> list[str]:
     )
     share = d["records"][0]["denormal_share_at_start"]["exp_avg"]
     lines = [
-        f"**Denormals** (`denormal_update.json`: Double Dueling update of the campaign's small net, "
-        f"{d['args']['threads']} thread(s), {d['args']['rounds']} rounds alternated, {d['cpu']}). A fresh "
-        f"agent trained on batches of a campaign run's replay with flushing off: share of Adam's "
-        f"first-moment entries that are denormal {growth} updates; the timed state has "
-        f"{share:.0%}.",
+        "**Denormals** (`denormal_update.json`: Double Dueling update of the campaign's small "
+        f"net, {d['args']['threads']} thread(s), {d['args']['rounds']} rounds alternated, "
+        f"{d['cpu']}). A fresh agent trained on batches of a campaign run's replay with "
+        "flushing off: share of Adam's first-moment entries that are denormal "
+        f"{growth} updates; the timed state has {share:.0%}.",
         "",
         "| flush denormal | update ms | Adam step ms |",
         "|---|---|---|",
     ]
     for key, label in (("flush=False", "off (stock)"), ("flush=True", "on (fast kernels)")):
         row = d["summary"][key]
-        lines.append(f"| {label} | {row['update_ms_median']:.1f} | {row['adam_step_ms_median']:.2f} |")
+        lines.append(
+            f"| {label} | {row['update_ms_median']:.1f} | {row['adam_step_ms_median']:.2f} |"
+        )
     lines += ["", f"Update off / on: {d['summary']['update_ratio_off_over_on']:.2f}x."]
     return lines
 

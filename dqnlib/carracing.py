@@ -39,6 +39,17 @@ ACTION_SETS: dict[str, list[list[float]]] = {
         [-1, 0, 0],
         [1, 0, 0],
     ],
+    # smooth7 plus full gas (issue 13: at half gas the 1000-frame limit ends most laps unfinished).
+    "race8": [
+        [0, 0, 0],
+        [0, 1, 0],
+        [0, 0.5, 0],
+        [0, 0, 0.6],
+        [-0.6, 0.2, 0],
+        [0.6, 0.2, 0],
+        [-1, 0, 0],
+        [1, 0, 0],
+    ],
     # 3 steer x {gas, coast, brake}.
     "grid9": [
         [s, g, b] for s in (-1.0, 0.0, 1.0) for (g, b) in ((0.5, 0.0), (0.0, 0.0), (0.0, 0.6))

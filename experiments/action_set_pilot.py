@@ -315,7 +315,12 @@ class Pilot:
         self.envs.clear()
 
 
-def tune(pilot: Pilot, seeds: list[int], grid: dict[str, tuple[float, ...]]):
+def tune(
+    pilot: Pilot,
+    seeds: list[int],
+    grid: dict[str, tuple[float, ...]],
+    candidates: tuple[str, ...] = CANDIDATES,
+):
     """One grid search on the tuning tracks, every set (and the reference) at every grid point.
 
     Returns ``(shared, per_set, trials)``: ``shared`` the parameters with the best mean over the
@@ -328,22 +333,24 @@ def tune(pilot: Pilot, seeds: list[int], grid: dict[str, tuple[float, ...]]):
         point = dict(zip(names, values, strict=True))
         params = replace(Params(), **point)
         per_set = {}
-        for name in (*CANDIDATES, REFERENCE):
+        for name in (*candidates, REFERENCE):
             rets = [pilot.episode(name, s, params)["return"] for s in seeds]
             per_set[name] = {"returns": rets, "mean": round(float(np.mean(rets)), 3)}
-        cand = round(float(np.mean([per_set[c]["mean"] for c in CANDIDATES])), 3)
+        cand = round(float(np.mean([per_set[c]["mean"] for c in candidates])), 3)
         trials.append({"params": point, "per_set": per_set, "candidate_mean": cand})
         print(f"tuning {point}: candidates {cand:.1f}", flush=True)
     best = max(trials, key=lambda t: t["candidate_mean"])
     shared = replace(Params(), **best["params"])
     per_set = {
         name: replace(Params(), **max(trials, key=lambda t: t["per_set"][name]["mean"])["params"])
-        for name in (*CANDIDATES, REFERENCE)
+        for name in (*candidates, REFERENCE)
     }
     return shared, per_set, trials
 
 
-def summarize(rows: list[dict[str, Any]], reps: int = 10_000) -> dict[str, Any]:
+def summarize(
+    rows: list[dict[str, Any]], reps: int = 10_000, candidates: tuple[str, ...] = CANDIDATES
+) -> dict[str, Any]:
     """Per set: mean return and its 95 % bootstrap CI over tracks, laps (the env's, and by the
     95 % rule), mean frames to finish them, and the paired per-track difference of the best
     candidate's return minus this set's, with its 95 % bootstrap CI."""
@@ -370,7 +377,7 @@ def summarize(rows: list[dict[str, Any]], reps: int = 10_000) -> dict[str, Any]:
             "laps_95_text": f"{len(done95)}/{len(mine)}",
             "mean_frames_to_lap_95": round(float(np.mean(done95)), 1) if done95 else None,
         }
-    cands = [c for c in CANDIDATES if c in out]
+    cands = [c for c in candidates if c in out]
     if cands:
         best = max(cands, key=lambda c: out[c]["mean_return"])  # the first on ties
         for name, s in out.items():
@@ -388,9 +395,9 @@ def summarize(rows: list[dict[str, Any]], reps: int = 10_000) -> dict[str, Any]:
     return out
 
 
-def ranking(summary: dict[str, Any]) -> str:
+def ranking(summary: dict[str, Any], candidates: tuple[str, ...] = CANDIDATES) -> str:
     """The best candidate by mean return, the others, and whose 95 % CIs overlap the best's."""
-    cands = [c for c in CANDIDATES if c in summary]
+    cands = [c for c in candidates if c in summary]
     best = max(cands, key=lambda c: summary[c]["mean_return"])  # the first on ties
     b = summary[best]
     lo, hi = b["ci95"]
@@ -417,13 +424,17 @@ def ranking(summary: dict[str, Any]) -> str:
     return text
 
 
-def conclusion(shared: dict[str, Any], per_set: dict[str, Any] | None = None) -> str:
+def conclusion(
+    shared: dict[str, Any],
+    per_set: dict[str, Any] | None = None,
+    candidates: tuple[str, ...] = CANDIDATES,
+) -> str:
     """One line from the summaries: the shared controller's ranking, then the per-set one."""
     n = next(iter(shared.values()))["tracks"]
     text = f"On {n} pilot track{'s' * (n != 1)} the scripted controller (one parameter set) scores "
-    text += ranking(shared)
+    text += ranking(shared, candidates)
     if per_set:
-        text += f". With each set's own tuned parameters: {ranking(per_set)}"
+        text += f". With each set's own tuned parameters: {ranking(per_set, candidates)}"
         if REFERENCE in per_set:
             ref = per_set[REFERENCE]["mean_return"]
             text += f"; the exact continuous command (reference) scores {ref:.1f}"
@@ -456,9 +467,38 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--out", default=str(ROOT / "results/carracing/action_set_pilot.json"))
     ap.add_argument("--no-tune", action="store_true", help="skip tuning: the default Params")
     ap.add_argument("--max-decisions", type=int, default=None, help="cut episodes (tests only)")
+    ap.add_argument(
+        "--candidates",
+        nargs="+",
+        default=list(CANDIDATES),
+        metavar="SET",
+        help=f"the sets to compare (default: {' '.join(CANDIDATES)}); 'discrete' or a "
+        "name in dqnlib.carracing.ACTION_SETS",
+    )
+    ap.add_argument(
+        "--grid",
+        nargs="+",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="replace the tuning grid's values of KEY (a Params field), or add KEY",
+    )
     args = ap.parse_args(argv)
     if args.tracks < 1 or args.tuning_tracks < 1:
         ap.error("--tracks and --tuning-tracks must be >= 1")
+    candidates = tuple(dict.fromkeys(args.candidates))
+    for c in candidates:
+        if c != "discrete" and c not in ACTION_SETS:
+            ap.error(f"--candidates: unknown set {c!r}; valid: discrete, {', '.join(ACTION_SETS)}")
+    grid = dict(TUNING_GRID)
+    fields = set(Params.__dataclass_fields__)
+    for item in args.grid:
+        key, _, values = item.partition("=")
+        if key not in fields or not values:
+            ap.error(f"--grid {item!r}: want KEY=V1,V2,... with KEY one of {sorted(fields)}")
+        try:
+            grid[key] = tuple(float(v) for v in values.split(","))
+        except ValueError:
+            ap.error(f"--grid {item!r}: the values must be numbers")
 
     t0 = time.time()
     tuning_seeds = [TUNING_SEED_BASE + j for j in range(args.tuning_tracks)]
@@ -470,20 +510,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     try:
         if args.no_tune:
             shared, trials = Params(), []
-            per_set = {name: shared for name in (*CANDIDATES, REFERENCE)}
+            per_set = {name: shared for name in (*candidates, REFERENCE)}
             note = "--no-tune: the default parameters, untuned"
         else:
-            shared, per_set, trials = tune(pilot, tuning_seeds, TUNING_GRID)
+            shared, per_set, trials = tune(pilot, tuning_seeds, grid, candidates)
             note = (
                 "tuned once, before the pilot, by one grid search on the tuning tracks (never on "
-                "the pilot tracks); 'shared': the grid point with the best mean over the four "
+                "the pilot tracks); 'shared': the grid point with the best mean over the "
                 "candidates' mean returns, run unchanged for every set (the primary result); "
                 "'per_set': each set's (and the reference's) own best grid point, a sensitivity "
                 "check"
             )
         print(f"shared parameters: {asdict(shared)}", flush=True)
         blocks: dict[str, list[dict[str, Any]]] = {"shared": [], "per_set": []}
-        for block, names in (("shared", CANDIDATES), ("per_set", (*CANDIDATES, REFERENCE))):
+        for block, names in (("shared", candidates), ("per_set", (*candidates, REFERENCE))):
             for name in names:
                 params = shared if block == "shared" else per_set[name]
                 for s in pilot_seeds:
@@ -498,7 +538,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         episodes = len(pilot.cache)
     finally:
         pilot.close()
-    summary = {block: summarize(rows) for block, rows in blocks.items()}
+    summary = {block: summarize(rows, candidates=candidates) for block, rows in blocks.items()}
     result = {
         "description": (
             "Issue 12 pilot: a scripted pure-pursuit driver with privileged state (car pose and "
@@ -519,10 +559,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "boundaries from the nearest waypoint) or the env ended a lap, lap_95_frames the "
                 "frames used until then; frames to finish: mean over the finished laps"
             ),
-            "candidates": {c: action_table(c).tolist() for c in CANDIDATES},
+            "candidates": {c: action_table(c).tolist() for c in candidates},
             "reference": f"{REFERENCE}: the exact desired command through the continuous env",
             "pilot_seeds": pilot_seeds,
-            "tuning": {"note": note, "seeds": tuning_seeds, "grid": TUNING_GRID, "trials": trials},
+            "tuning": {"note": note, "seeds": tuning_seeds, "grid": grid, "trials": trials},
             "env": dict(ENV_SETTINGS),
             "max_decisions": args.max_decisions,
             "bootstrap": "percentile CI, 10000 resamples of the tracks, rng seed 0",
@@ -532,7 +572,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         },
         "rows": blocks,
         "summary": summary,
-        "conclusion": conclusion(summary["shared"], summary["per_set"]),
+        "conclusion": conclusion(summary["shared"], summary["per_set"], candidates),
     }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

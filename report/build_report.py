@@ -887,12 +887,14 @@ def kernels_text(runs: list[Run]) -> str:
     ratio = (
         f" ({json.loads(bench.read_text())['summary']['update_ratio_off_over_on']:.2f}x "
         "faster on a trained state, `bench/results/denormal_update.json`)"
-        if bench.exists() else ""
+        if bench.exists()
+        else ""
     )
     flush = (
         f" {len(flushed)} of them (at least from their last restart) also flushed denormal "
         f"floats to zero{ratio}, which leaves the weights bit for bit the same."
-        if flushed else ""
+        if flushed
+        else ""
     )
     return (
         f"{len(fast)} of the {len(runs)} runs trained with `dqnlib.kernels` (the first conv "

@@ -187,3 +187,29 @@ def test_tune_picks_from_the_grid(pilot):
     assert shared.steer_gain in (1.0, 2.0) and set(per_set) == {*pilot.CANDIDATES, pilot.REFERENCE}
     best = max(trials, key=lambda t: t["candidate_mean"])
     assert shared.steer_gain == best["params"]["steer_gain"]
+
+
+def test_candidates_and_grid_options(pilot, tmp_path):
+    out = tmp_path / "pilot.json"
+    res = pilot.main(["--tracks", "1", "--tuning-tracks", "1", "--max-decisions", "3",
+                      "--candidates", "smooth7", "race8", "--grid", "v_max=80,120",
+                      "steer_gain=1.5", "steer_weight=1", "--out", str(out)])  # fmt: skip
+    assert list(res["settings"]["candidates"]) == ["smooth7", "race8"]
+    assert res["settings"]["candidates"]["race8"][1] == [0, 1, 0]  # full gas
+    grid = res["settings"]["tuning"]["grid"]
+    assert grid["v_max"] == (80.0, 120.0) and grid["steer_gain"] == (1.5,)
+    assert [t["params"]["v_max"] for t in res["settings"]["tuning"]["trials"]] == [80.0, 120.0]
+    assert [r["set"] for r in res["rows"]["shared"]] == ["smooth7", "race8"]
+    assert set(res["summary"]["per_set"]) == {"smooth7", "race8", pilot.REFERENCE}
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [(["--candidates", "fast3"], "unknown set 'fast3'"),
+     (["--grid", "speed=1,2"], "KEY one of"),
+     (["--grid", "v_max=fast"], "must be numbers")],
+)  # fmt: skip
+def test_bad_options_name_the_value(pilot, args, message, capsys):
+    with pytest.raises(SystemExit):
+        pilot.main(args)
+    assert message in capsys.readouterr().err
