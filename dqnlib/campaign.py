@@ -627,7 +627,36 @@ def summary(campaign: Campaign) -> str:
     for _, s, _ in rows:
         counts[s] = counts.get(s, 0) + 1
     lines.append("  " + ", ".join(f"{k}: {v}" for k, v in sorted(counts.items())))
+    done = [r for r, row in zip(campaign.runs, rows, strict=True) if row[1] == "done"]
+    totals = compute_totals(campaign, done)
+    if totals["runs"]:
+        lines.append(
+            f"  done runs: {totals['runs']}, {totals['frames']:,} env frames, "
+            f"{totals['wall_s'] / 3600:.2f} h of training (validation included, test "
+            f"evaluation not): {totals['frames'] / max(totals['wall_s'], 1e-9):.0f} env frames/s"
+        )
     return "\n".join(lines)
+
+
+def compute_totals(campaign: Campaign, runs: list[RunSpec]) -> dict[str, Any]:
+    """Env frames (config.json 'frames_done') and training wall time (episodes.csv's last
+    'wall_time', which carries over resumes) summed over ``runs``."""
+    from .runs import load_json
+
+    frames = wall = n = 0
+    for r in runs:
+        d = campaign.run_dir(r)
+        try:
+            meta = load_json(d / "config.json")
+            lines = (d / "episodes.csv").read_text().strip().splitlines()
+            header = lines[0].split(",")
+            last = dict(zip(header, lines[-1].split(","), strict=True))
+            frames += int(meta.get("frames_done") or last["frames"])
+            wall += float(last["wall_time"])
+            n += 1
+        except (OSError, ValueError, KeyError, IndexError):
+            continue
+    return {"runs": n, "frames": frames, "wall_s": wall}
 
 
 # ---------------------------------------------------------------------------- running

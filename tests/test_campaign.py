@@ -98,6 +98,16 @@ def test_campaign_runs_once_resumes_and_skips(tmp_path):
     assert run_campaign(c, log=quiet) == 0  # nothing left: nothing retrains
     assert (c.root / first.name / "episodes.csv").stat().st_mtime_ns == stamp
     assert "done: 2" in summary(c)
+    # The totals line: frames from config.json, wall time from episodes.csv's last row.
+    frames = wall = 0
+    for r in c.runs:
+        frames += load_json(c.root / r.name / "config.json")["frames_done"]
+        with open(c.root / r.name / "episodes.csv") as f:
+            wall += float(list(csv.DictReader(f))[-1]["wall_time"])
+    assert frames == 600  # CartPole: one frame per step, 2 runs x 300
+    line = summary(c).splitlines()[-1]
+    assert line.startswith(f"  done runs: 2, {frames:,} env frames, {wall / 3600:.2f} h")
+    assert line.endswith(f"{frames / wall:.0f} env frames/s")
 
 
 def _rows(path, keys=("episode", "steps", "return", "length", "epsilon", "mean_loss")):
