@@ -391,6 +391,36 @@ def eval_groups(runs: list[Run], proto: str, policy: str, kind: str = "all") -> 
     return groups
 
 
+def action_set_pilot_900() -> str:
+    """One sentence on the second pilot (issue 13's action set), from its JSON."""
+    pilot = load(RESULTS / "carracing" / "action_set_pilot_900.json")
+    if not isinstance(pilot, dict) or "summary" not in pilot:
+        return ""
+    shared = pilot["summary"]["shared"]
+    best = max(shared, key=lambda k: shared[k]["mean_return"])
+    b = shared[best]
+    others = ", ".join(
+        f"`{k}` {fmt(v['mean_return'], 0)}"
+        + (
+            f" (paired {signed(-v['paired_diff_from_best']['mean'], 1)} "
+            f"[{signed(-v['paired_diff_from_best']['ci95'][1], 1)}, "
+            f"{signed(-v['paired_diff_from_best']['ci95'][0], 1)}])"
+            if v.get("paired_diff_from_best") else ""
+        )
+        for k, v in shared.items() if k != best
+    )  # fmt: skip
+    ref = pilot["summary"]["per_set"].get("exact_continuous")
+    text = (
+        f"A second pilot for issue 13's longer recipe (`results/carracing/"
+        f"action_set_pilot_900.json`, {b['tracks']} other tracks, faster target speeds in the "
+        f"tuning grid) ranks `{best}` first: {ci_txt((b['mean_return'], *b['ci95']))}, laps "
+        f"{b['laps_completed_text']}; {others}"
+    )
+    if ref:
+        text += f"; the exact continuous command {fmt(ref['mean_return'], 0)}"
+    return text + "."
+
+
 def action_set_pilot() -> dict | None:
     """The action-set pilot (experiments/action_set_pilot.py): a scripted driver per set."""
     pilot = load(RESULTS / "carracing" / "action_set_pilot.json")
@@ -421,6 +451,7 @@ def action_set_pilot() -> dict | None:
         "n": shared[best]["tracks"],
         "best": best,
         "conclusion": pilot.get("conclusion", ""),
+        "second": action_set_pilot_900(),
     }  # fmt: skip
 
 
