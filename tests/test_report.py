@@ -66,10 +66,18 @@ def test_readme_results_table_is_current():
 
 
 def test_runs_that_stopped_early_are_labelled(data):
+    # Part I: one row per cell (its seeds); it says "stopped at" iff one of them stopped early.
     rows = data["p1"]["runs"]["rows"]
-    for run in build_report.discover("carracing"):
-        row = next(r for r in rows if r[0] == run.name)
-        assert ("stopped at" in " ".join(row)) == (not run.completed), run.name
+    runs = [r for r in build_report.discover("carracing") if not build_report.is_study(r)]
+    cells = build_report.group_cells(runs)
+    assert len(rows) == len(cells)
+    for row, members in zip(rows, cells.values(), strict=True):
+        if len(members) == 1:
+            assert row[0] == members[0].name
+        else:
+            assert row[0].endswith("-s*") and row[4] == ", ".join(str(m.seed) for m in members)
+        stopped = any(not m.completed for m in members)
+        assert ("stopped at" in " ".join(row)) == stopped, row[0]
     # Part II: one row per configuration (its seeds); it says "stopped at" iff a seed did.
     rows = data["p2"]["runs"]["rows"]
     configs = build_report.rn_configs(build_report.discover("robotnav"))
