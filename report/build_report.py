@@ -1249,6 +1249,33 @@ def rn_configs(runs: list[Run]) -> dict[str, list[Run]]:
     return out
 
 
+def cell_prefix(run: Run) -> str:
+    """A campaign run's name without its seed: ``dqn-discrete-s1`` -> ``dqn-discrete``."""
+    head, sep, seed = run.path.name.rpartition("-s")
+    return head if sep and seed.isdigit() else run.path.name
+
+
+def car_planned(members: list[Run]) -> int:
+    """How many seeds a Part I cell's campaign plans (its frozen spec beside the runs), or the
+    runs on disk where there is no spec (a single run outside a campaign: 1)."""
+    from dqnlib.campaign import parse_spec
+
+    r = members[0]
+    if not r.campaign:
+        return len(members)
+    d = r.path.parent
+    spec = next((p for p in (d / "spec.toml", d / "spec.json") if p.exists()), None)
+    if spec is None:
+        return len(members)
+    try:
+        c = parse_spec(spec, results=RESULTS)
+    except (OSError, ValueError):
+        return len(members)
+    mine = cell_prefix(r)
+    planned = sum(x.name.rpartition("-s")[0] == mine and c.trains(x) for x in c.runs)
+    return max(len(members), planned)
+
+
 def rn_planned(members: list[Run]) -> int:
     """How many seeds the configuration's campaign plans (its frozen spec beside the runs),
     or the runs on disk where there is no spec."""
@@ -1835,18 +1862,29 @@ def readme_table() -> str:
         "| part | run | method / observation | steps of budget | best 20-ep train | test result [95 % CI] | wall min |",
         "|---|---|---|---|---|---|---|",
     ]
-    for r in discover("carracing"):
-        ev = carracing_evals(r)
-        proto = "large" if ("large", "best") in ev else "brief"
-        e = ev.get((proto, "best"))
+    for cell, members in group_cells(discover("carracing")).items():
+        r = members[0]
+        proto = (
+            "large" if any(("large", "best") in carracing_evals(m) for m in members) else "brief"
+        )
+        g = eval_groups(members, proto, "best")
         res = "not evaluated"
-        if e:
-            g = [e["static"]["returns"] + e["randomized"]["returns"]]
+        if g:
             # the report's label: the same bootstrap draws, so the same interval as its table
-            res = f"{ci_txt(estimate(g, f'{cell_of(r)}|best|{proto}|all'))} on {len(g[0])} tracks"
+            res = f"{ci_txt(estimate(g, f'{cell}|best|{proto}|all'))} on {sum(map(len, g))} tracks"
+            if len(g) > 1:
+                res += f" ({len(g)} seeds)"
+        planned = car_planned(members)
+        if planned == 1:
+            name, steps = f"`{r.name}`", budget_txt(r)
+        else:
+            done = sum(m.completed for m in members)
+            name = f"`{r.campaign}/{cell_prefix(r)}-s*` ({done} of {planned} seeds done)"
+            steps = "; ".join(dict.fromkeys(budget_txt(m) for m in members))
         lines.append(
-            f"| I | `{r.name}` | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
-            f"{budget_txt(r)} | {fmt(r.best20())} | {res} | {r.wall_s() / 60:.0f} |"
+            f"| I | {name} | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
+            f"{steps} | {fmt(float(np.mean([m.best20() for m in members])))} | {res} | "
+            f"{sum(m.wall_s() for m in members) / 60:.0f} |"
         )
     for cfg, members in rn_configs(discover("robotnav")).items():
         r = members[0]
