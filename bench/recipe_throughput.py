@@ -11,6 +11,8 @@ with overlap on) and ``other`` (replay, wrappers, logging, Python).
         --variants small_overlap,small_inproc,nature_overlap --out bench/results/recipe.json
     python bench/recipe_throughput.py --steps 6000 --rounds 2 \
         --variants small_inproc,small_inproc_stock --out bench/results/recipe_kernels.json
+    python bench/recipe_throughput.py --steps 20000 --rounds 1 \
+        --variants small_inproc,small_inproc_noflush --out bench/results/recipe_flush.json
 """
 
 from __future__ import annotations
@@ -51,16 +53,21 @@ VARIANTS = {  # name: (config overrides, overlap, torch threads)
     "nature_bf16_overlap": ({"conv": NATURE, "hidden": [512], "bf16": True}, True, 1),
     "small_inproc_stock": ({"conv": SMALL, "hidden": [256]}, False, 1),
     "nature_inproc_stock": ({"conv": NATURE, "hidden": [512]}, False, 1),
+    "small_inproc_noflush": ({"conv": SMALL, "hidden": [256]}, False, 1),
 }
 STOCK = {"small_inproc_stock", "nature_inproc_stock"}
 """Variants on torch's stock kernels (--stock-kernels); the others use dqnlib.kernels (the
 default since it was added; results files from before it measured stock kernels)."""
+NO_FLUSH = {"small_inproc_noflush"}
+"""Variants on dqnlib.kernels without denormal flushing (results files from before session 5
+measured without it: it did not exist)."""
 ENV = {"continuous": True, "action_set": "basic5", "early_stop_patience": 25}
 
 
 def child(variant: str, steps: int) -> dict:
     import torch
 
+    from dqnlib import kernels
     from dqnlib.agent import DQNAgent
     from dqnlib.carracing import make_carracing
     from dqnlib.config import DQNConfig
@@ -71,6 +78,7 @@ def child(variant: str, steps: int) -> dict:
     overrides, overlap, threads = VARIANTS[variant]
     torch.set_num_threads(threads)
     set_fast_kernels(variant not in STOCK)
+    kernels.FLUSH_ON_CPU = variant not in NO_FLUSH
     cfg = DQNConfig(**{**BASE, **overrides})
     spent = {"act": 0.0, "update": 0.0, "env wait": 0.0}
 
@@ -102,6 +110,7 @@ def child(variant: str, steps: int) -> dict:
         "config": overrides,
         "threads": threads,
         "fast_kernels": variant not in STOCK,
+        "flush_denormal": kernels.FLUSH_DENORMAL,
         "steps": res.steps,
         "frames": res.frames,
         "seconds": round(wall, 2),

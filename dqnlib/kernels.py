@@ -40,6 +40,10 @@ FAST_KERNELS = True
 FLUSH_DENORMAL = False
 """Whether this process has turned denormal flushing on (by building an optimiser on CPU)."""
 
+FLUSH_ON_CPU = True
+"""Whether ``adam`` turns flushing on with the fast kernels (False: fast kernels without it,
+for bench/recipe_throughput.py's A/B)."""
+
 
 def set_fast_kernels(on: bool) -> None:
     global FAST_KERNELS
@@ -126,7 +130,7 @@ class StridedConv2d(nn.Conv2d):
 def adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
     """Adam, fused where this torch supports it on ``device`` and the fast kernels are on."""
     params = list(params)
-    if FAST_KERNELS and device.type == "cpu":
+    if FAST_KERNELS and FLUSH_ON_CPU and device.type == "cpu":
         set_flush_denormal(True)
     if FAST_KERNELS and device.type in ("cpu", "cuda"):
         try:

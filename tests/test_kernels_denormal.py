@@ -39,6 +39,18 @@ def test_cpu_agent_turns_flushing_on_and_stock_kernels_turn_it_off(restore_kerne
     kernels.set_fast_kernels(False)
     assert kernels.runtime()["flush_denormal"] is False
     assert _denormal_product() != 0.0
+    # fast kernels without flushing (bench/recipe_throughput.py's A/B)
+    kernels.set_fast_kernels(True)
+    kernels.FLUSH_ON_CPU = False
+    try:
+        DQNAgent((4,), 2, DQNConfig(hidden=(8,)), device="cpu")
+        assert kernels.runtime() | {"torch_threads": 0} == {
+            "fast_kernels": True,
+            "flush_denormal": False,
+            "torch_threads": 0,
+        }
+    finally:
+        kernels.FLUSH_ON_CPU = True
 
 
 @pytest.mark.parametrize("fused", [False, True])
