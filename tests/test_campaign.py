@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import pytest
 
 from dqnlib.campaign import parse_spec, run_campaign, run_state, summary, train_run
 from dqnlib.runs import load_json
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SPEC = """
 name = "tiny"
@@ -164,3 +167,14 @@ def torch_load(path):
     from dqnlib.runs import safe_load
 
     return safe_load(path)
+
+
+@pytest.mark.parametrize(
+    "spec",
+    sorted((ROOT / "experiments").glob("*.toml")),
+    ids=lambda p: p.name,
+)
+def test_every_committed_spec_parses(spec):
+    # A study's baseline is checked against its campaign's frozen spec in results/ here too.
+    c = parse_spec(spec, results=ROOT / "results")
+    assert c.runs and len({r.name for r in c.runs}) == len(c.runs)
