@@ -82,8 +82,9 @@ class DQNAgent:
         self.n_actions = int(n_actions)
         self.device = torch.device(device) if device is not None else default_device()
         torch.manual_seed(config.seed)
-        self.online = self._build().to(self.device)
-        self.target = self._build().to(self.device)
+        # eval mode except in the update's gradient pass (matters only with config.dropout)
+        self.online = self._build().to(self.device).eval()
+        self.target = self._build().to(self.device).eval()
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
         self.optimizer = kernels.adam(self.online.parameters(), config.lr, self.device)
@@ -92,7 +93,9 @@ class DQNAgent:
 
     def _build(self) -> torch.nn.Module:
         c = self.config
-        return build_qnet(self.obs_shape, self.n_actions, c.conv, c.hidden, c.dueling, c.map_conv)
+        return build_qnet(
+            self.obs_shape, self.n_actions, c.conv, c.hidden, c.dueling, c.map_conv, c.dropout
+        )
 
     def _autocast(self):
         """bfloat16 autocast when the config asks for it (conv nets; a no-op context else)."""
@@ -122,7 +125,9 @@ class DQNAgent:
         """One gradient step on a replay batch; returns the loss value."""
         c = self.config
         with self._autocast():
+            self.online.train()  # dropout (config.dropout) in this pass only
             q = self.online(batch.obs).gather(1, batch.actions.view(-1, 1)).squeeze(1)  # Q(s,a)
+            self.online.eval()
             with torch.no_grad():  # a separate pass: fusing it with the grad pass was slower
                 next_q_target = self.target(batch.next_obs)
                 next_q_online = self.online(batch.next_obs) if c.double else None

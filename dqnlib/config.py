@@ -78,6 +78,10 @@ class DQNConfig:
     flattened square map (the robot's ``PoseAndLocalMapInline``): (out_channels, kernel, stride)
     per layer, 'same' padding; their features and the pose then go through ``hidden``. Empty
     (the default): the whole vector goes through the MLP."""
+    dropout: float = 0.0
+    """Dropout probability after each hidden layer of the head (both streams of a dueling head),
+    in [0, 1); 0 (the default) adds no layer. Active only in the update's gradient pass: acting,
+    evaluation and the no-grad target passes use the net in eval mode."""
     bf16: bool = False
     """Run the conv net's forward and backward passes under bfloat16 autocast on CPUs that
     have bf16 units (weights, optimizer state and the TD target stay float32)."""
@@ -98,7 +102,7 @@ class DQNConfig:
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise ValueError(f"{name}={v!r} is not allowed: must be a boolean (true or false)")
-        for name in ("gamma", "lr", "tau", "eps_start", "eps_end"):
+        for name in ("gamma", "lr", "tau", "eps_start", "eps_end", "dropout"):
             v = getattr(self, name)
             if not is_real(v):
                 raise ValueError(f"{name}={v!r} is not allowed: must be a finite number")
@@ -131,6 +135,8 @@ class DQNConfig:
             raise bad("lr", "must be a finite number > 0")
         if not (0.0 < self.tau <= 1.0):
             raise bad("tau", "must be in (0, 1]")
+        if not (0.0 <= self.dropout < 1.0):
+            raise bad("dropout", "must be in [0, 1)")
         for name in ("batch_size", "train_every", "gradient_steps", "target_update"):
             if getattr(self, name) < 1:
                 raise bad(name, "must be an integer >= 1")

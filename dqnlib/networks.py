@@ -19,8 +19,11 @@ from torch import nn
 from .kernels import StridedConv2d
 
 
-def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
-    """Linear layers of the given sizes with ``activation`` between them (none after the last).
+def mlp(
+    sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU, dropout: float = 0.0
+) -> nn.Sequential:
+    """Linear layers of the given sizes with ``activation`` between them (none after the last),
+    each activation followed by ``nn.Dropout(dropout)`` when ``dropout > 0``.
 
     >>> mlp([3, 8, 2])
     Sequential(
@@ -36,6 +39,8 @@ def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU) -> nn.Seque
         layers.append(nn.Linear(sizes[i], sizes[i + 1]))
         if i < len(sizes) - 2:
             layers.append(activation())
+            if dropout > 0:
+                layers.append(nn.Dropout(dropout))
     return nn.Sequential(*layers)
 
 
@@ -45,10 +50,12 @@ class DuelingHead(nn.Module):
     The mean is over actions only (dim 1), per sample; averaging over the batch too is a known bug.
     """
 
-    def __init__(self, in_features: int, n_actions: int, hidden: Sequence[int] = ()):
+    def __init__(
+        self, in_features: int, n_actions: int, hidden: Sequence[int] = (), dropout: float = 0.0
+    ):
         super().__init__()
-        self.value = mlp([in_features, *hidden, 1])
-        self.advantage = mlp([in_features, *hidden, n_actions])
+        self.value = mlp([in_features, *hidden, 1], dropout=dropout)
+        self.advantage = mlp([in_features, *hidden, n_actions], dropout=dropout)
 
     def combine(self, value: torch.Tensor, advantage: torch.Tensor) -> torch.Tensor:
         """Eq. 7 on given streams: value (B, 1), advantage (B, A) -> Q (B, A)."""
@@ -58,10 +65,12 @@ class DuelingHead(nn.Module):
         return self.combine(self.value(features), self.advantage(features))
 
 
-def _head(in_features: int, n_actions: int, hidden: Sequence[int], dueling: bool) -> nn.Module:
+def _head(
+    in_features: int, n_actions: int, hidden: Sequence[int], dueling: bool, dropout: float = 0.0
+) -> nn.Module:
     if dueling:
-        return DuelingHead(in_features, n_actions, hidden)
-    return mlp([in_features, *hidden, n_actions])
+        return DuelingHead(in_features, n_actions, hidden, dropout)
+    return mlp([in_features, *hidden, n_actions], dropout=dropout)
 
 
 class MLPQNet(nn.Module):
@@ -71,10 +80,15 @@ class MLPQNet(nn.Module):
     """
 
     def __init__(
-        self, obs_dim: int, n_actions: int, hidden: Sequence[int] = (64, 64), dueling: bool = False
+        self,
+        obs_dim: int,
+        n_actions: int,
+        hidden: Sequence[int] = (64, 64),
+        dueling: bool = False,
+        dropout: float = 0.0,
     ):
         super().__init__()
-        self.head = _head(obs_dim, n_actions, hidden, dueling)
+        self.head = _head(obs_dim, n_actions, hidden, dueling, dropout)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.head(obs.float().flatten(1))
@@ -95,6 +109,7 @@ class ConvQNet(nn.Module):
         conv: Sequence[Sequence[int]] = ((32, 8, 4), (64, 4, 2), (64, 3, 1)),
         hidden: Sequence[int] = (512,),
         dueling: bool = False,
+        dropout: float = 0.0,
     ):
         super().__init__()
         obs_shape = tuple(obs_shape)
@@ -118,7 +133,7 @@ class ConvQNet(nn.Module):
         with torch.no_grad():
             n_features = self.trunk(torch.zeros(1, channels, height, width)).shape[1]
         self.n_features = n_features
-        self.head = _head(n_features, n_actions, hidden, dueling)
+        self.head = _head(n_features, n_actions, hidden, dueling, dropout)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         if obs.dtype == torch.uint8:
@@ -148,6 +163,7 @@ class PoseMapQNet(nn.Module):
         hidden: Sequence[int] = (128, 128),
         dueling: bool = False,
         pose_dim: int = 3,
+        dropout: float = 0.0,
     ):
         super().__init__()
         n = round((obs_dim - pose_dim) ** 0.5) if obs_dim > pose_dim else 0
@@ -167,7 +183,7 @@ class PoseMapQNet(nn.Module):
         with torch.no_grad():
             n_map = self.trunk(torch.zeros(1, 1, n, n)).shape[1]
         self.n_features = pose_dim + n_map
-        self.head = _head(self.n_features, n_actions, hidden, dueling)
+        self.head = _head(self.n_features, n_actions, hidden, dueling, dropout)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         obs = obs.float().flatten(1)
@@ -183,6 +199,7 @@ def build_qnet(
     hidden: Sequence[int],
     dueling: bool,
     map_conv: Sequence[Sequence[int]] = (),
+    dropout: float = 0.0,
 ) -> nn.Module:
     """A ConvQNet for image stacks ((C, H, W) or (S, H, W, 3)); for vectors a PoseMapQNet if
     ``map_conv`` is given, else an MLPQNet on the flattened observation (a 2-D observation is
@@ -197,13 +214,13 @@ def build_qnet(
     if len(obs_shape) >= 3:
         if map_conv:
             raise ValueError(f"map_conv is for pose + local map vectors, not images {obs_shape}")
-        return ConvQNet(obs_shape, n_actions, conv, hidden, dueling)
+        return ConvQNet(obs_shape, n_actions, conv, hidden, dueling, dropout)
     dim = 1
     for d in obs_shape:
         dim *= d
     if map_conv:
-        return PoseMapQNet(dim, n_actions, map_conv, hidden, dueling)
-    return MLPQNet(dim, n_actions, hidden, dueling)
+        return PoseMapQNet(dim, n_actions, map_conv, hidden, dueling, dropout=dropout)
+    return MLPQNet(dim, n_actions, hidden, dueling, dropout)
 
 
 def layer_table(net: nn.Module, obs_shape: Sequence[int]) -> list[dict[str, object]]:

@@ -342,7 +342,7 @@ def net_shapes(
     try:
         with torch.device("meta"):
             net = build_qnet(obs_shape, n_actions, config.conv, config.hidden, config.dueling,
-                             config.map_conv)  # fmt: skip
+                             config.map_conv, config.dropout)  # fmt: skip
     except (RuntimeError, ValueError) as e:
         raise CheckpointError(
             f"{where}: its config gives no network for observations of shape {obs_shape} ({e})"
@@ -437,10 +437,10 @@ def load_policy(
             f"(mismatched: {wrong[:4]})"
         )
     dev = torch.device(device) if device is not None else default_device()
-    net = build_qnet(shape, n, cfg.conv, cfg.hidden, cfg.dueling, cfg.map_conv)
+    net = build_qnet(shape, n, cfg.conv, cfg.hidden, cfg.dueling, cfg.map_conv, cfg.dropout)
     state = {k: v.float() for k, v in weights.items()}
     load_into(net, state, path)
-    return GreedyPolicy(net.to(dev), n, dev)
+    return GreedyPolicy(net.to(dev).eval(), n, dev)
 
 
 # --- the run directory: one trainer at a time, no stale files -----------------------------------

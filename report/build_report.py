@@ -1068,8 +1068,12 @@ def hp_table(runs: list[Run], image: bool, label=None, budgets: bool = True) -> 
     keys = [k for k in dict.fromkeys(k for r in runs for k in r.dqn) if k not in SKIP_DQN]
     rows = []
     vector = [r for r in runs if len(r.meta.get("obs_shape", [0, 0])) == 1]
+    from dqnlib.config import DQNConfig
+
+    # a field added after a run was saved: that run used its default
+    defaults = json.loads(json.dumps(DQNConfig().to_dict()))
     for k in keys:
-        vals = [(r.name, r.dqn.get(k)) for r in runs]
+        vals = [(r.name, r.dqn.get(k, defaults.get(k))) for r in runs]
         if k == "conv" and not image:
             continue  # MLP runs have no conv trunk
         rows.append([k, values_txt(vals), docs.get(k, "")])
