@@ -619,8 +619,10 @@ def part1_data() -> dict:
     d["train_vs_eval"] = train_vs_eval(runs)
     d["kernels_text"] = kernels_text(runs)
     d["randomized"] = randomized_sentences(cells)
+    d["goal900"] = goal900_sentences(cells)
     d["conclusion"] = (  # the pairwise comparisons stay in the body (page limit)
         [d["goal_text"]]
+        + d["goal900"]
         + [t for t in d["eval_text"] if "is noisy" not in t][:1]
         + [t for t in d["randomized"] if "larger test set" in t and "not on equal terms" not in t]
     )
@@ -629,6 +631,43 @@ def part1_data() -> dict:
     d["env_settings"] = env_table(runs + study, DEFAULTS)
     d["n_evaluated"] = sum(1 for r in runs if carracing_evals(r))
     return d
+
+
+GOAL900 = {"static": 900.0, "randomized": 800.0}
+"""Issue 13's goals: the mean over 100 unseen tracks of each colour kind."""
+
+
+def goal900_sentences(cells: dict[str, list[Run]]) -> list[str]:
+    """Issue 13's goals against the part1_900 campaign's completed runs: per colour kind the
+    pooled mean over seeds x 100 test tracks with its two-level bootstrap CI, the per-seed
+    means, and whether the goal is met (the whole CI at or above it)."""
+    out = []
+    for cell, members in cells.items():
+        done = [r for r in members if r.campaign == "part1_900" and r.completed]
+        if not done:
+            continue
+        randomized = bool(done[0].env.get("randomize"))
+        kind = "randomized" if randomized else "static"
+        evs = [e for r in done for e in [r.evals.get("eval_200.json")] if e and kind in e]
+        if not evs:
+            continue
+        g = [e[kind]["returns"] for e in evs]
+        m, lo, hi = estimate(g, f"{cell}|goal900|{kind}")
+        goal = GOAL900[kind]
+        verdict = (
+            "met" if lo >= goal else "not settled (the interval straddles it)" if hi >= goal
+            else "missed"
+        )  # fmt: skip
+        seeds = ", ".join(fmt(float(np.mean(x))) for x in g)
+        colours = "random-colour" if randomized else "static-colour"
+        out.append(
+            f"Issue 13's {colours} goal ({fmt(goal)} on 100 unseen {colours} tracks): "
+            f"`part1_900` trained {'with' if randomized else 'without'} random colours scores "
+            f"{ci_txt((m, lo, hi))} ({n_txt(g)}; per seed {seeds}): {verdict}"
+            + ("" if len(done) >= 3 else f"; only {len(done)} of its 3 seeds are done")
+            + "."
+        )
+    return out
 
 
 def best_cell(cells: dict[str, list[Run]]):

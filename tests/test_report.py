@@ -207,3 +207,36 @@ def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(monkeypatch, tm
         rows[0][4] == "1 of 1" and rows[0][5].startswith("50 [") and rows[0][6].startswith("50 [")
     )
     assert rows[1][5].startswith("250 [") and rows[1][6].startswith("0 [") and rows[1][7] == "–"
+
+
+def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
+    import json
+
+    # Seeds 0 and 1 of the 900 recipe: 100 static returns each, all 950 / all 880 (pooled mean
+    # 915, but seed 1 alone is below 900: the interval over seeds straddles 900); a randomized
+    # run whose 100 random-colour returns are all 820 (every resample 820: met).
+    def run(name, static, randomized, train_random=False):
+        d = tmp_path / "carracing" / "part1_900" / name
+        d.mkdir(parents=True)
+        env = {"name": "carracing", "continuous": True, "action_set": "race8",
+               "randomize": train_random}  # fmt: skip
+        meta = {"env": env, "dqn": {"double": True, "dueling": True}, "seed": int(name[-1]),
+                "total_steps": 10, "completed": True}  # fmt: skip
+        (d / "config.json").write_text(json.dumps(meta))
+        (d / "episodes.csv").write_text(
+            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
+        )
+        ev = {"static": {"returns": static}, "randomized": {"returns": randomized},
+              "policy": "best"}  # fmt: skip
+        (d / "eval_200.json").write_text(json.dumps(ev))
+
+    run("double_dueling-continuous-s0", [950.0] * 100, [500.0] * 100)
+    run("double_dueling-continuous-s1", [880.0] * 100, [500.0] * 100)
+    run("randomized-double_dueling-continuous-s0", [900.0] * 100, [820.0] * 100, True)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    static, rand = build_report.goal900_sentences(cells)
+    assert "static-colour goal (900" in static and "915 [880, 950]" in static
+    assert "per seed 950, 880" in static and "not settled" in static
+    assert "only 2 of its 3 seeds" in static and "n = 2 seeds × 100 tracks" in static
+    assert "random-colour goal (800" in rand and "820 [820, 820]" in rand and ": met" in rand
