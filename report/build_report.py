@@ -1057,7 +1057,8 @@ def field_docs() -> dict[str, str]:
                         and isinstance(b.value, ast.Constant)
                         and isinstance(b.value.value, str)
                     ):
-                        text = " ".join(b.value.value.split())
+                        # reST literals (``x``) read as plain words in the table
+                        text = " ".join(b.value.value.replace("``", "").split())
                         first = re.split(r"\.\s+(?=[A-Z])", text)[0]
                         docs[a.target.id] = first.rstrip(".") + "."
     return docs

@@ -129,9 +129,9 @@ ours.]) <tab:actions>
   learning (`experiments/action_set_pilot.py`) drove #p1.pilot.n tracks (seeds disjoint from
   training, validation and test) with a scripted pure-pursuit driver that reads the car's pose
   and the track's centre line, its command mapped to the nearest action of each set, one
-  parameter set tuned on three other tracks (@tab:pilot). Its best set, `#p1.pilot.best`, is the
+  parameter set tuned on three other tracks (@tab:pilot). Its best set, #raw(p1.pilot.best), is the
   campaign's continuous mode, although its gas tops out at 0.5 where `basic5` has full gas; a
-  learned policy may rank the sets differently. #p1.pilot.second
+  learned policy may rank the sets differently. #md(p1.pilot.second)
   #figure(tbl(p1.pilot.table, size: 6.5pt), caption: [Action-set pilot: the scripted driver's
   return per set with a bootstrap 95 % CI over tracks, laps the env counted as finished, share of
   tiles visited, and the difference to the best set on the same tracks.]) <tab:pilot>
