@@ -178,3 +178,13 @@ def test_every_committed_spec_parses(spec):
     # A study's baseline is checked against its campaign's frozen spec in results/ here too.
     c = parse_spec(spec, results=ROOT / "results")
     assert c.runs and len({r.name for r in c.runs}) == len(c.runs)
+
+
+def test_jobs_runs_each_run_in_its_own_process(tmp_path):
+    c = parse_spec(write(tmp_path), results=tmp_path / "results")
+    assert run_campaign(c, jobs=2, log=quiet) == 0
+    for r in c.runs:
+        assert run_state(c, r) == ("done", "300 steps")
+        meta = load_json(c.root / r.name / "config.json")
+        assert meta["completed"] and meta["runtime"]["torch_threads"] == 1
+    assert (c.root / "spec.toml").read_text() == (tmp_path / "spec.toml").read_text()
