@@ -626,7 +626,7 @@ def part1_data() -> dict:
         + [t for t in d["eval_text"] if "is noisy" not in t][:1]
         + [t for t in d["randomized"] if "larger test set" in t and "not on equal terms" not in t]
     )
-    d["study"] = study_data(study, runs)
+    d["study"] = study_spec_data() if STUDY_SPEC.exists() else study_data(study, runs)
     d["hp"] = hp_table(runs + study, image=True)
     d["env_settings"] = env_table(runs + study, DEFAULTS)
     d["n_evaluated"] = sum(1 for r in runs if carracing_evals(r))
@@ -1252,6 +1252,125 @@ def study_data(study: list[Run], others: list[Run] | None = None) -> dict:
             "rows": rows,
         },
     }
+
+
+STUDY_SPEC = ROOT / "experiments" / "part1_study.toml"
+"""Issue 14's one-factor-at-a-time study (a campaign with [[vary]] factors)."""
+
+
+def study_spec_data() -> dict:
+    """The study as its spec defines it: per factor value the seeds done, the test mean with
+    its two-level bootstrap CI and the area under the validation curve; one sentence per value
+    whose difference from the baseline's runs has a CI that excludes 0, one for the rest, and
+    one figure (a panel per factor). Baseline runs are the spec's main runs (another
+    campaign's, reused)."""
+    from dqnlib.analysis import study_runs
+    from dqnlib.campaign import parse_spec
+
+    empty = {"table": None, "figure": None}
+    try:
+        campaign = parse_spec(STUDY_SPEC, results=RESULTS)
+    except (OSError, ValueError) as e:
+        return {"text": [esc(f"{STUDY_SPEC.name} could not be read: {e}")], **empty}
+    runs = study_runs(campaign)
+    if COMMITTED_ONLY:
+        keep = tracked([r["dir"] / "config.json" for r in runs])
+        for r in runs:
+            if (r["dir"] / "config.json").resolve() not in keep:
+                r["completed"], r["returns"] = False, []
+    main = next(r for r in campaign.runs if r.group == "main")
+    recipe = f"{METHOD_NAMES[main.method]}, {main.mode} mode"
+    planned = [r for r in runs if r["factor"] != "baseline"]
+    done = [r for r in planned if r["completed"]]
+    base = [r["returns"] for r in runs if r["factor"] == "baseline" and r["completed"]]
+    n_values = sum(len(f.labels) for f in campaign.factors)
+    intro = (
+        f"The study ({code('experiments/part1_study.toml')}) varies one factor at a time around "
+        f"the campaign's {recipe} ({len(campaign.factors)} factors, {n_values} values besides "
+        f"the baseline's, seeds {', '.join(map(str, sorted({r['seed'] for r in planned})))}, "
+        f"each run with the campaign's budget, validation and test; the baseline's runs are the "
+        f"campaign's own). {len(done)} of its {len(planned)} runs are done; the baseline has "
+        f"{len(base)} finished seed{'s' if len(base) != 1 else ''}."
+    )
+    if not done:
+        return {"text": [intro + " The table, the figure and the effect of each factor appear "
+                         "here when its runs are committed."], **empty}  # fmt: skip
+    rows = [["(baseline)", "all at the baseline's value", str(len(base)),
+             ci_txt(estimate(base, "study|baseline")) if base else "–",
+             fmt(float(np.nanmean([r["val_auc"] for r in runs
+                                   if r["factor"] == "baseline" and r["completed"]])))
+             if base else "–"]]  # fmt: skip
+    effects, flat, panels = [], [], []
+    for f in campaign.factors:
+        panel = []
+        for label in f.labels:
+            mine = [r for r in planned if r["factor"] == f.name and r["label"] == label]
+            g = [r["returns"] for r in mine if r["completed"]]
+            aucs = [r["val_auc"] for r in mine if r["completed"]]
+            rows.append([f.name, label, f"{len(g)} of {len(mine)}",
+                         ci_txt(estimate(g, f"study|{f.name}|{label}")) if g else "–",
+                         fmt(float(np.nanmean(aucs))) if aucs else "–"])  # fmt: skip
+            value = next(iter(f.settings[f.labels.index(label)].values()), None)
+            panel.append((label, [float(np.mean(x)) for x in g], value))
+            if g and base:
+                ma, mb, lo, hi = difference(f"{f.name}={label}", g, "baseline", base, "study")
+                what = f"{f.name} = {label}"
+                if lo > 0 or hi < 0:
+                    effects.append(
+                        esc(compare(what, g, "the baseline", base, "on the test tracks"))
+                    )
+                else:
+                    flat.append(f"{what} ({signed(ma - mb)} [{signed(lo)}, {signed(hi)}])")
+        base_value = next(iter(f.baseline_setting.values()), None)
+        panels.append((f.name, f.baseline_label, panel, base_value if f.numeric() else None))
+    text = [intro, *effects]
+    if flat:
+        text.append(esc(
+            "No measurable difference from the baseline (the difference's 95 % CI includes 0): "
+            + "; ".join(flat) + "."
+        ))  # fmt: skip
+    base_means = [float(np.mean(x)) for x in base]
+    return {
+        "text": text,
+        "table": {
+            "header": ["factor", "value", "seeds done", "test mean [95 % CI]", "validation AUC"],
+            "rows": rows,
+        },
+        "figure": figure(study_figure(panels, base_means), "the study figure was not drawn"),
+    }
+
+
+def study_figure(panels, base_means: list[float]) -> str:
+    """One small panel per factor: each seed's test mean per value, the baseline in black;
+    a numeric factor's values in increasing order."""
+    import matplotlib.pyplot as plt
+
+    n = len(panels)
+    cols = min(5, n)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(1.6 * cols + 0.4, 1.7 * rows + 0.3),
+                             sharey=True, squeeze=False)  # fmt: skip
+    for ax, (name, base_label, panel, base_value) in zip(axes.flat, panels, strict=False):
+        entries = [(base_label, base_means, base_value, True)]
+        entries += [(lab, pts, v, False) for lab, pts, v in panel]
+        if base_value is not None:  # numeric: by value
+            entries.sort(key=lambda e: e[2])
+        labels = [e[0] for e in entries]
+        for x, (_, pts, _, is_base) in enumerate(entries):
+            color = "k" if is_base else "C0"
+            ax.plot([x] * len(pts), pts, "o", ms=3, color=color, alpha=0.7)
+            if pts:
+                ax.plot([x - 0.25, x + 0.25], [np.mean(pts)] * 2, color=color, lw=1.5)
+        ax.set_xticks(range(len(labels)), labels, fontsize=6, rotation=20)
+        ax.set_title(name, fontsize=7)
+        ax.tick_params(axis="y", labelsize=6)
+        ax.grid(alpha=0.3, axis="y")
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("test mean return", fontsize=6)
+    fig.tight_layout()
+    return savefig(fig, "report_study.png")
 
 
 # ----------------------------------------------------------------------------- Part II

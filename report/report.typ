@@ -222,7 +222,13 @@ that choice did in our runs.
 == Effects of the hyperparameters
 #paras(p1.study.text)
 #if p1.study.table != none [
-  #figure(tbl(p1.study.table), caption: [One-factor-at-a-time study.]) <tab:study>
+  #figure(tbl(p1.study.table, size: 6.5pt), caption: [One-factor-at-a-time study: per value the
+  seeds done, the mean return on the larger test set with a 95 % bootstrap CI over seeds and
+  tracks, and the mean area under the validation curve.]) <tab:study>
+]
+#if p1.study.at("figure", default: none) != none [
+  #fig(p1.study.figure, [Each factor's values: every dot is one seed's mean test return, the bar
+  their mean; the baseline (black) is the same runs in every panel.]) <fig:study>
 ]
 
 == Retraining with random colours

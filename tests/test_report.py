@@ -240,3 +240,66 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "per seed 950, 880" in static and "not settled" in static
     assert "only 2 of its 3 seeds" in static and "n = 2 seeds × 100 tracks" in static
     assert "random-colour goal (800" in rand and "820 [820, 820]" in rand and ": met" in rand
+
+
+STUDY_SPEC_TEXT = """
+name = "tinystudy"
+env = "carracing"
+steps = 10
+methods = ["double_dueling"]
+seeds = [0, 1]
+[dqn]
+gamma = 0.99
+[modes.discrete]
+continuous = false
+[test]
+per_kind = [2]
+[[vary]]
+factor = "gamma"
+dqn = { gamma = [0.9, 0.95] }
+"""
+
+
+def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
+    import json
+
+    # Baseline seeds: all 500 / all 600 (mean 550); gamma=0.9: all 100 / all 200 (lower, its
+    # CI over seeds [100, 200] lies below the baseline's [500, 600]); gamma=0.95: one seed of
+    # all 560, inside the baseline's range: no measurable difference.
+    spec = tmp_path / "tinystudy.toml"
+    spec.write_text(STUDY_SPEC_TEXT)
+
+    def run(name, value):
+        d = tmp_path / "carracing" / "tinystudy" / name
+        d.mkdir(parents=True)
+        meta = {"env": {"name": "carracing", "continuous": False}, "seed": int(name[-1]),
+                "dqn": {"double": True, "dueling": True}, "total_steps": 10, "steps_done": 10,
+                "completed": True}  # fmt: skip
+        (d / "config.json").write_text(json.dumps(meta))
+        (d / "episodes.csv").write_text(
+            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
+        )
+        (d / "validation.csv").write_text("steps,mean\n0,0\n10,100\n")  # area 500
+        ev = {"static": {"returns": [value] * 2}, "randomized": {"returns": [value] * 2},
+              "returns": [value] * 4}  # fmt: skip
+        (d / "eval_4.json").write_text(json.dumps(ev))
+
+    run("double_dueling-discrete-s0", 500.0)
+    run("double_dueling-discrete-s1", 600.0)
+    run("gamma=0.9-double_dueling-discrete-s0", 100.0)
+    run("gamma=0.9-double_dueling-discrete-s1", 200.0)
+    run("gamma=0.95-double_dueling-discrete-s0", 560.0)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    monkeypatch.setattr(build_report, "STUDY_SPEC", spec)
+    monkeypatch.setattr(build_report, "REPORT", tmp_path)
+    monkeypatch.setattr(build_report, "FIG", tmp_path / "figures")
+    d = build_report.study_spec_data()
+    rows = d["table"]["rows"]
+    assert rows[0][:4] == ["(baseline)", "all at the baseline's value", "2", "550 [500, 600]"]
+    assert rows[1][:4] == ["gamma", "0.9", "2 of 2", "150 [100, 200]"]
+    assert rows[2][:4] == ["gamma", "0.95", "1 of 2", "560 [560, 560]"]
+    assert "3 of its 4 runs are done" in d["text"][0]
+    assert "gamma = 0.9 scores lower than the baseline" in d["text"][1]
+    assert d["text"][2].startswith("No measurable difference") and "gamma = 0.95" in d["text"][2]
+    assert d["figure"] == {"file": "figures/report_study.png", "missing": None}
+    assert (tmp_path / "figures" / "report_study.png").is_file()
