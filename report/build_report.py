@@ -20,7 +20,6 @@ import math
 import re
 import sys
 import zlib
-from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -626,7 +625,7 @@ def part1_data() -> dict:
         + [t for t in d["eval_text"] if "is noisy" not in t][:1]
         + [t for t in d["randomized"] if "larger test set" in t and "not on equal terms" not in t]
     )
-    d["study"] = study_spec_data() if STUDY_SPEC.exists() else study_data(study, runs)
+    d["study"] = study_spec_data()
     d["hp"] = hp_table(runs + study, image=True)
     d["env_settings"] = env_table(runs + study, DEFAULTS)
     d["n_evaluated"] = sum(1 for r in runs if carracing_evals(r))
@@ -1185,73 +1184,6 @@ def flat_config(r: Run) -> dict[str, str]:
     f.update({f"env.{k}": show(v) for k, v in r.env.items()})
     f["total_steps"] = show(r.budget)
     return f
-
-
-def study_data(study: list[Run], others: list[Run] | None = None) -> dict:
-    """One factor at a time: the baseline is the most common value of every setting among the
-    study's runs; runs of other campaigns with exactly the baseline settings count as baseline
-    runs (a study may reuse them instead of retraining)."""
-    if not study:
-        return {
-            "text": [
-                "No hyperparameter study is committed yet: each setting in @tab:hp-car was used as listed, once. "
-                "The study (one factor at a time around the best recipe) will land under "
-                + code("results/carracing/study/")
-                + " and this section then tabulates each factor's effect."
-            ],
-            "table": None,
-        }
-    flat = [flat_config(r) for r in study]
-    keys = sorted({k for f in flat for k in f})
-    base = {k: Counter(f.get(k, "default") for f in flat).most_common(1)[0][0] for k in keys}
-    groups: dict[tuple[str, str], list[Run]] = {}
-    for r in others or []:
-        f = flat_config(r)
-        if set(f) <= set(keys) and all(f.get(k, "default") == base[k] for k in keys):
-            groups.setdefault(("baseline", ""), []).append(r)
-    for r, f in zip(study, flat, strict=True):
-        diff = [k for k in keys if f.get(k, "default") != base[k]]
-        key = (
-            ("baseline", "")
-            if not diff
-            else (", ".join(diff), ", ".join(f.get(k, "default") for k in diff))
-        )
-        groups.setdefault(key, []).append(r)
-    proto = "large" if any(eval_groups(g, "large", "best") for g in groups.values()) else "brief"
-    rows = []
-    for (factor, value), members in sorted(groups.items()):
-        g = eval_groups(members, proto, "best")
-        rows.append(
-            [
-                factor,
-                value or "(baseline)",
-                str(len(members)),
-                ci_txt(estimate(g, f"study|{factor}|{value}")) if g else "not evaluated",
-                fmt(float(np.mean([m.best20() for m in members]))),
-            ]
-        )
-    base_g = eval_groups(groups.get(("baseline", ""), []), proto, "best")
-    text = [
-        f"{len(study)} study runs, {len(groups)} settings; baseline = the most common value of every setting."
-    ]
-    if base_g:
-        for (factor, value), members in sorted(groups.items()):
-            g = eval_groups(members, proto, "best")
-            if factor != "baseline" and g:
-                text.append(
-                    esc(
-                        compare(
-                            f"{factor} = {value}", g, "the baseline", base_g, "on the test tracks"
-                        )
-                    )
-                )
-    return {
-        "text": text,
-        "table": {
-            "header": ["factor", "value", "runs", "test mean [95 % CI]", "best 20-ep train"],
-            "rows": rows,
-        },
-    }
 
 
 STUDY_SPEC = ROOT / "experiments" / "part1_study.toml"
