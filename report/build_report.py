@@ -341,6 +341,22 @@ def discover(part: str) -> list[Run]:
     return runs
 
 
+def seeds_budget_txt(members: list[Run]) -> str:
+    """A cell's (or configuration's) budgets in one short text: the run's own for one run,
+    else how many seeds completed their budget and the stopped ones' steps."""
+    if len(members) == 1:
+        return budget_txt(members[0])
+    done = [m for m in members if m.completed]
+    budgets = sorted({m.budget for m in members if m.budget})
+    text = f"{len(done)} of {len(members)} complete"
+    if len(budgets) == 1:
+        text += f" ({budgets[0]:,} each)"
+    stopped = [m for m in members if not m.completed]
+    if stopped:
+        text += "; " + "; ".join(f"seed {m.seed}: {budget_txt(m)}" for m in stopped)
+    return text
+
+
 def budget_txt(run: Run) -> str:
     if run.completed:
         return f"{run.steps:,} (complete)"
@@ -501,8 +517,6 @@ def part1_data() -> dict:
     rows = []
     for members in cells.values():  # one row per cell: its seeds' runs summed or averaged
         r, n = members[0], len(members)
-        done = sum(x.completed for x in members)
-        budgets = "; ".join(dict.fromkeys(budget_txt(x) for x in members))
         rows.append(
             [
                 r.name if n == 1 else f"{r.campaign}/{r.path.name.rsplit('-s', 1)[0]}-s*",
@@ -510,7 +524,7 @@ def part1_data() -> dict:
                 control_of(r),
                 colours_of(r),
                 ", ".join(str(x.seed) for x in members),
-                budgets if n == 1 else f"{done} of {n} complete: {budgets}",
+                seeds_budget_txt(members),
                 f"{sum(x.frames for x in members):,}",
                 str(sum(len(x.episodes) for x in members)),
                 f"{sum(x.wall_s() for x in members) / 60:.0f}",
@@ -573,23 +587,17 @@ def part1_data() -> dict:
         ],
         "rows": rows,
     }
-    per = []
-    for r in runs:
-        for (proto, pol), ev in sorted(carracing_evals(r).items()):
-            if proto != "brief" or (r.campaign and pol != "best"):
-                continue
-            per.append(
-                [
-                    r.name,
-                    pol,
-                    *(fmt(v) for v in ev["static"]["returns"] + ev["randomized"]["returns"]),
-                    fmt(float(np.mean(ev["static"]["returns"] + ev["randomized"]["returns"]))),
-                ]
-            )
+    per = []  # one row per cell: each scenario's return averaged over the cell's seeds
+    for cell, members in cells.items():
+        evs = [e for r in members if (e := carracing_evals(r).get(("brief", "best")))]
+        if not evs:
+            continue
+        scen = np.mean([e["static"]["returns"] + e["randomized"]["returns"] for e in evs], axis=0)
+        per.append([cell, str(len(evs)), *(fmt(float(v)) for v in scen), fmt(float(scen.mean()))])
     d["per_scenario"] = {
         "header": [
-            "run",
-            "policy",
+            "cell",
+            "seeds",
             *(f"S{i}" for i in range(1, 6)),
             *(f"R{i}" for i in range(1, 6)),
             "mean",
@@ -1115,6 +1123,8 @@ def hp_table(runs: list[Run], image: bool, label=None, budgets: bool = True) -> 
         vals = [(r.name, r.dqn.get(k, defaults.get(k))) for r in runs]
         if k == "conv" and not image:
             continue  # MLP runs have no conv trunk
+        if k == "map_conv" and image:
+            continue  # the robot's pose + map nets only
         rows.append([k, values_txt(vals), docs.get(k, "")])
     rows.append(["optimizer", "Adam (torch.optim.Adam)", "updates the online net; lr above"])
     rows.append(
@@ -1133,13 +1143,7 @@ def hp_table(runs: list[Run], image: bool, label=None, budgets: bool = True) -> 
                 "agent steps (decisions) per run",
             ]
         )
-        rows.append(
-            [
-                "steps run",
-                values_txt([(r.name, r.steps) for r in runs]),
-                "last logged episode end; see the run tables",
-            ]
-        )
+        # the steps each run got are in the runs tables (one value per run: too long here)
     if vector and not image:
         rows.append(
             [
@@ -1426,17 +1430,13 @@ def part2_data() -> dict:
     rows = []
     for cfg, members in configs.items():
         r0 = members[0]
-        done = [r for r in members if r.completed]
-        budget = "; ".join(dict.fromkeys(budget_txt(r) for r in members))
         rows.append(
             [
                 cfg,
                 str(r0.env.get("scenario")),
                 str(r0.env.get("mode")),
                 ", ".join(str(r.seed) for r in members),
-                budget
-                if len(members) == 1
-                else f"{len(done)} of {len(members)} complete: {budget}",
+                seeds_budget_txt(members),
                 str(sum(len(r.episodes) for r in members)),
                 f"{sum(r.wall_s() for r in members) / 60:.0f}",
                 fmt(float(np.mean([r.best20() for r in members]))),
@@ -1975,7 +1975,7 @@ def readme_table() -> str:
         else:
             done = sum(m.completed for m in members)
             name = f"`{r.campaign}/{cell_prefix(r)}-s*` ({done} of {planned} seeds done)"
-            steps = "; ".join(dict.fromkeys(budget_txt(m) for m in members))
+            steps = seeds_budget_txt(members)
         lines.append(
             f"| I | {name} | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
             f"{steps} | {fmt(float(np.mean([m.best20() for m in members])))} | {res} | "
@@ -1994,7 +1994,7 @@ def readme_table() -> str:
             steps, name = budget_txt(r), f"`{r.name}`"
         else:
             name = f"`{cfg}-s*` ({len(done)} of {rn_planned(members)} seeds done)"
-            steps = "; ".join(dict.fromkeys(budget_txt(m) for m in members))
+            steps = seeds_budget_txt(members)
         lines.append(
             f"| II | {name} | {METHOD_NAMES[r.method]}, {r.env.get('scenario')}, {r.env.get('mode')} | "
             f"{steps} | {fmt(float(np.mean([m.best20() for m in members])))} | {res} | "

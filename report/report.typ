@@ -177,9 +177,10 @@ scenarios one by one; @fig:eval draws the same intervals.
 per cell (method, control, training colours) and snapshot. _10-scen._: the brief's 5 + 5 tracks;
 _large_: 50 + 50 further test tracks where committed; _n_: seeds × tracks.]) <tab:eval>
 #figure(tbl(p1.per_scenario, size: 6.5pt), caption: [The brief's ten scenarios, return per
-episode: S1–S5 standard colours, R1–R5 random colours (same test tracks for every run).]) <tab:scen>
+episode of the best policy, averaged over a cell's seeds: S1–S5 standard colours, R1–R5 random
+colours (the same test tracks for every run; each run's own returns are in its `eval.json`).]) <tab:scen>
 #fig(data.fig.car_eval, [Test returns with 95 % bootstrap intervals (best snapshot), on the
-larger test set where a cell has it, else on the 10 scenarios.], width: 85%) <fig:eval>
+larger test set where a cell has it, else on the 10 scenarios.], width: 62%) <fig:eval>
 
 #paras(p1.eval_text)
 #paras(p1.train_vs_eval)
