@@ -805,8 +805,14 @@ def run_one(campaign: Campaign, run: RunSpec, progress: bool = False, log=print,
     if state in SKIP_STATES:
         return "skipped"
     if state in ("new", "resume"):
+        from .runs import RunLockedError
+
         log(f"{run.name}: {'start' if state == 'new' else 'resume: ' + detail}")
-        reason = train_run(campaign, run, progress=progress, log=log, save_replay=save_replay)
+        try:
+            reason = train_run(campaign, run, progress=progress, log=log, save_replay=save_replay)
+        except RunLockedError:  # another campaign process took it a moment ago: its run now
+            log(f"{run.name}: another process started it first; skipped")
+            return "skipped"
         if reason == "interrupted":
             log(f"{run.name}: interrupted; rerun the same command to continue")
             return "interrupted"

@@ -188,3 +188,22 @@ def test_jobs_runs_each_run_in_its_own_process(tmp_path):
         meta = load_json(c.root / r.name / "config.json")
         assert meta["completed"] and meta["runtime"]["torch_threads"] == 1
     assert (c.root / "spec.toml").read_text() == (tmp_path / "spec.toml").read_text()
+
+
+def test_a_run_another_process_just_took_is_skipped_not_fatal(tmp_path):
+    # Two campaign processes on one spec (a second worker): both may see a run as 'new' in the
+    # moment between the first one's lock and its config.json. The second must skip it.
+    from dqnlib.campaign import run_one
+    from dqnlib.runs import lock_run_dir, unlock_run_dir
+
+    c = parse_spec(write(tmp_path), results=tmp_path / "results")
+    run = c.runs[0]
+    fd = lock_run_dir(c.root / run.name)  # held as by the other process, no config.json yet
+    try:
+        assert run_state(c, run)[0] == "new"
+        msgs = []
+        assert run_one(c, run, log=msgs.append) == "skipped"
+        assert msgs[-1] == f"{run.name}: another process started it first; skipped"
+        assert not (c.root / run.name / "config.json").exists()
+    finally:
+        unlock_run_dir(fd)
