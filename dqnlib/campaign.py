@@ -251,6 +251,9 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
                         raise ValueError(f"{gwhere}, run {run_name}: {e}") from None
                     runs.append(RunSpec(run_name, method, mode, seed, dqn, env, g_steps,
                                         g["name"] or "main"))  # fmt: skip
+    # Seed by seed across the main group and the extras (a stable sort: each group's order
+    # within a seed stays), so a campaign cut short has seed 0 of every cell, extras included.
+    runs.sort(key=lambda r: r.seed)
     main_runs = [r for r in runs if r.group == "main"]
     factors, vary_runs = _parse_vary(spec, main_runs, where)
     runs += vary_runs

@@ -67,9 +67,10 @@ def test_runs_are_named_by_settings_seed_by_seed(tmp_path):
     )
     c = parse_spec(write(tmp_path, text), results=tmp_path / "results")
     names = [r.name for r in c.runs]
+    # seed by seed, extras included: a campaign cut short has seed 4 of every cell
     assert names == [
-        "dqn-plain-s4", "double-plain-s4", "dqn-plain-s5", "double-plain-s5",
-        "long-dqn-plain-s4", "long-dqn-plain-s5",
+        "dqn-plain-s4", "double-plain-s4", "long-dqn-plain-s4",
+        "dqn-plain-s5", "double-plain-s5", "long-dqn-plain-s5",
     ]  # fmt: skip
     assert c.root == tmp_path / "results" / "CartPole-v1" / "tiny"
     assert c.runs[-1].steps == 400 and c.runs[-1].dqn["seed"] == 5

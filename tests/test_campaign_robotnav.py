@@ -115,7 +115,8 @@ def test_main_modes_and_a_robot_study_reads_the_env_defaults(tmp_path):
     spec = SPEC.replace('part = "robotnav"', 'part = "robotnav"\nmethods = ["dqn"]\nseeds = [2]\n'
                         'main_modes = ["map"]')  # fmt: skip
     c = parse_spec(write(tmp_path, spec), results=tmp_path / "results")
-    assert [r.name for r in c.runs][0] == "dqn-map-s2"  # the main runs use only main_modes
+    # the main runs use only main_modes
+    assert [r.name for r in c.runs if r.group == "main"] == ["dqn-map-s2"]
     assert [r.mode for r in c.runs if r.group == "main"] == ["map"]
     bad = spec.replace('main_modes = ["map"]', "main_modes = []")
     with pytest.raises(ValueError, match=r"main_modes=\[\] must be a non-empty list"):
