@@ -1943,6 +1943,22 @@ def training_speed_line() -> str:
         f"Training speed on the 2-core CPU (median of {len(v)} benchmark runs, dqnlib, fast "
         f"renderer, 1 torch thread, `bench/results/train_throughput*.json`): {fps:.0f} env "
         f"frames/s, so about {per100k:.0f} min per 100,000 agent steps at action repeat 4."
+    ) + campaign_speed_text()
+
+
+def campaign_speed_text() -> str:
+    """The Part I campaign's own speed: env frames over training wall time of its finished
+    runs (validation included, test evaluation not; a run's wall time includes any time it
+    shared the CPU with another training or was paused)."""
+    done = [r for r in discover("carracing") if r.campaign == "part1" and r.completed]
+    wall = sum(r.wall_s() for r in done)
+    if not done or wall <= 0:
+        return ""
+    frames = sum(r.frames for r in done)
+    return (
+        f" The campaign's {len(done)} finished runs: {frames:,} env frames in "
+        f"{wall / 3600:.1f} h of training, {frames / wall:.0f} env frames/s (validation "
+        "included; a run's wall time includes time shared with another training or paused)."
     )
 
 
