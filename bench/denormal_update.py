@@ -13,7 +13,7 @@ flushing off, as the stock kernels train (a checkpoint written with flushing on 
 denormals: they were flushed to 0). The checkpoint's own denormal share is recorded too.
 Prints JSON.
 
-    python bench/denormal_update.py /tmp/bench_ckpt --rounds 3 \
+    python bench/denormal_update.py CKPT_DIR --rounds 3 \
         --out bench/results/denormal_update.json
 """
 
@@ -143,7 +143,8 @@ def main() -> None:
     summary["update_ratio_off_over_on"] = round(off["update_ms_median"] / on["update_ms_median"], 2)
     out = {
         "bench": "denormal_update",
-        "args": {k: str(v) for k, v in vars(a).items()},
+        # the checkpoint dir by its name only: no machine paths in committed results
+        "args": {k: (v.name if k == "ckpt_dir" else str(v)) for k, v in vars(a).items()},
         "checkpoint_step": ck["step"],
         "denormal_share_in_checkpoint": {k: round(v, 4) for k, v in loaded_share.items()},
         "prepare_seconds": round(prepare_s, 1),

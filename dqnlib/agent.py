@@ -125,9 +125,12 @@ class DQNAgent:
         """One gradient step on a replay batch; returns the loss value."""
         c = self.config
         with self._autocast():
-            self.online.train()  # dropout (config.dropout) in this pass only
+            drop = c.dropout > 0  # dropout in this pass only (no mode switch without it)
+            if drop:
+                self.online.train()
             q = self.online(batch.obs).gather(1, batch.actions.view(-1, 1)).squeeze(1)  # Q(s,a)
-            self.online.eval()
+            if drop:
+                self.online.eval()
             with torch.no_grad():  # a separate pass: fusing it with the grad pass was slower
                 next_q_target = self.target(batch.next_obs)
                 next_q_online = self.online(batch.next_obs) if c.double else None

@@ -25,31 +25,25 @@ from .wrappers import ActionRepeat, DiscreteActionSet, FixedSeedReset, NegativeR
 DISCRETE_ACTIONS = ("nothing", "right", "left", "gas", "brake")
 """Gymnasium's order for ``continuous=False``: steer +-0.6, gas 0.2, brake 0.8 inside the env."""
 
+# Gentler than full strength: half gas, and steering with a little gas so the car keeps moving
+# in turns.
+_SMOOTH7 = [
+    [0, 0, 0],
+    [0, 0.5, 0],
+    [0, 0, 0.6],
+    [-0.6, 0.2, 0],
+    [0.6, 0.2, 0],
+    [-1, 0, 0],
+    [1, 0, 0],
+]
+
 # Named discrete sets over the continuous [steer, gas, brake] (steer -1 = left, +1 = right).
 ACTION_SETS: dict[str, list[list[float]]] = {
     # The discrete env's five actions, but at the continuous env's full strength.
     "basic5": [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, 0, 0.8]],
-    # Gentler: half gas, and steering with a little gas so the car keeps moving in turns.
-    "smooth7": [
-        [0, 0, 0],
-        [0, 0.5, 0],
-        [0, 0, 0.6],
-        [-0.6, 0.2, 0],
-        [0.6, 0.2, 0],
-        [-1, 0, 0],
-        [1, 0, 0],
-    ],
+    "smooth7": _SMOOTH7,
     # smooth7 plus full gas (issue 13: at half gas the 1000-frame limit ends most laps unfinished).
-    "race8": [
-        [0, 0, 0],
-        [0, 1, 0],
-        [0, 0.5, 0],
-        [0, 0, 0.6],
-        [-0.6, 0.2, 0],
-        [0.6, 0.2, 0],
-        [-1, 0, 0],
-        [1, 0, 0],
-    ],
+    "race8": [_SMOOTH7[0], [0, 1, 0], *_SMOOTH7[1:]],
     # 3 steer x {gas, coast, brake}.
     "grid9": [
         [s, g, b] for s in (-1.0, 0.0, 1.0) for (g, b) in ((0.5, 0.0), (0.0, 0.0), (0.0, 0.6))

@@ -15,13 +15,13 @@ they are a runtime setting like ``torch.set_num_threads``, not a hyperparameter:
   step instead of a loop of elementwise ops.
 - Denormal floats flushed to zero on CPU (``torch.set_flush_denormal``; set when ``adam`` builds an
   optimiser on CPU). Adam's first moment of a weight whose gradient stays zero (an input unit that
-  ReLU keeps at 0) decays by beta1 = 0.9 per step into the denormal range (< 1.2e-38), where x86
-  arithmetic is ~100x slower: in a 60k-step CarRacing checkpoint 44-90 % of the head layers'
-  ``exp_avg`` entries were denormal, and one Adam step on that state took ~16 ms instead of
-  ~1.4 ms (session 5). A denormal moment moves its weight by at most lr * 1.2e-38 / eps, far
-  below a float32 weight's last bit, so flushing it leaves the weights unchanged
-  (tests/test_kernels_denormal.py checks that on such a state). It applies to the calling thread
-  (the loop's; with 1 torch thread that is all of the update).
+  ReLU keeps at 0) decays by beta1 = 0.9 per step into the denormal range (< 1.2e-38) and stays
+  there (0.9 x the smallest denormals rounds back to them), where x86 arithmetic is much slower;
+  bench/denormal_update.py measures the share and the update with and without flushing
+  (bench/results/denormal_update.json). A denormal moment moves its weight by at most
+  lr * 1.2e-38 / eps, far below a float32 weight's last bit, so flushing it leaves the weights
+  unchanged (tests/test_kernels_denormal.py checks that on such a state). It applies to the
+  calling thread (the loop's; with 1 torch thread that is all of the update).
 
 ``set_fast_kernels(False)`` (CLI: ``--stock-kernels``) turns all three off for the next agents
 built.

@@ -1354,21 +1354,26 @@ def cell_prefix(run: Run) -> str:
     return head if sep and seed.isdigit() else run.path.name
 
 
+def frozen_campaign(run: Run):
+    """The campaign of a run's dir from the frozen spec beside it, or None (none, unreadable)."""
+    from dqnlib.campaign import parse_spec
+
+    d = run.path.parent
+    spec = next((p for p in (d / "spec.toml", d / "spec.json") if p.exists()), None)
+    if spec is None:
+        return None
+    try:
+        return parse_spec(spec, results=RESULTS)
+    except (OSError, ValueError):
+        return None
+
+
 def car_planned(members: list[Run]) -> int:
     """How many seeds a Part I cell's campaign plans (its frozen spec beside the runs), or the
     runs on disk where there is no spec (a single run outside a campaign: 1)."""
-    from dqnlib.campaign import parse_spec
-
     r = members[0]
-    if not r.campaign:
-        return len(members)
-    d = r.path.parent
-    spec = next((p for p in (d / "spec.toml", d / "spec.json") if p.exists()), None)
-    if spec is None:
-        return len(members)
-    try:
-        c = parse_spec(spec, results=RESULTS)
-    except (OSError, ValueError):
+    c = frozen_campaign(r) if r.campaign else None
+    if c is None:
         return len(members)
     mine = cell_prefix(r)
     planned = sum(x.name.rpartition("-s")[0] == mine and c.trains(x) for x in c.runs)
@@ -1378,16 +1383,10 @@ def car_planned(members: list[Run]) -> int:
 def rn_planned(members: list[Run]) -> int:
     """How many seeds the configuration's campaign plans (its frozen spec beside the runs),
     or the runs on disk where there is no spec."""
-    from dqnlib.campaign import parse_spec
     from dqnlib.robotnav_eval import config_name
 
-    d = members[0].path.parent
-    spec = next((p for p in (d / "spec.toml", d / "spec.json") if p.exists()), None)
-    if spec is None:
-        return len(members)
-    try:
-        c = parse_spec(spec, results=RESULTS)
-    except (OSError, ValueError):
+    c = frozen_campaign(members[0])
+    if c is None:
         return len(members)
     mine = config_name(members[0].path.name)
     return max(len(members), sum(config_name(r.name) == mine and c.trains(r) for r in c.runs))
