@@ -81,3 +81,16 @@ def test_a_saved_dropout_policy_loads_in_eval_mode(tmp_path):
     assert not policy.net.training and _dropouts(policy.net) == [0.3, 0.3]
     obs = np.ones(6, dtype=np.float32)
     assert np.array_equal(policy.q_values(obs), policy.q_values(obs))
+
+
+@pytest.mark.parametrize("p", [0.0, 0.5])
+def test_the_update_drops_units_only_with_dropout(p):
+    # Two identical agents, one batch, different torch RNG draws: the losses differ only when
+    # the gradient pass applies dropout.
+    cfg = DQNConfig(hidden=(64,), dropout=p, double=True, dueling=True)
+    losses = []
+    for draw in (1, 2):
+        agent = DQNAgent((6,), 3, cfg, device="cpu")
+        torch.manual_seed(draw)
+        losses.append(agent.update(_batch()))
+    assert (losses[0] != losses[1]) == (p > 0)
