@@ -13,6 +13,15 @@ seeds) with the README results table and report rebuilt from the committed runs
     python scripts/commit_finished.py experiments/part1_matrix.toml --every 120  # loop
     python scripts/commit_finished.py experiments/part1_matrix.toml experiments/part2.toml \
         --every 120  # several specs
+    python scripts/commit_finished.py experiments/part1_matrix.toml --partial  # session end
+
+``--partial`` (once, at a session's end, after the campaign workers were stopped with SIGINT,
+which writes their checkpoints): commits every stopped run (state 'resume': config.json says
+``completed: false`` with its ``steps_done``) as it stands at its checkpoint, labelled by that
+config.json, with episodes.csv and validation.csv cut to the rows at or before ``steps_done``
+(a row logged after the checkpoint would be logged again on resume). The checkpoint and the
+replay stay local and uncommitted; a later ``campaign`` call resumes the run exactly, and the
+finished run replaces these files in its own commit.
 """
 
 from __future__ import annotations
@@ -44,26 +53,63 @@ def slim_model(path: Path, keep: list[str]) -> None:
     atomic_torch_save(blob, path)
 
 
+def cut_logs(run_dir: Path, steps_done: int) -> list[str]:
+    """Drop the rows of episodes.csv and validation.csv whose 'steps' is above ``steps_done``
+    (in place, atomically); returns the names of the files that changed."""
+    changed = []
+    for name in ("episodes.csv", "validation.csv"):
+        path = run_dir / name
+        if not path.exists():
+            continue
+        lines = path.read_text().splitlines(keepends=True)
+        if not lines:
+            continue
+        col = lines[0].rstrip("\r\n").split(",").index("steps")
+        keep = [lines[0]] + [ln for ln in lines[1:] if ln.strip()
+                             and int(ln.split(",")[col]) <= steps_done]  # fmt: skip
+        if len(keep) != len(lines):
+            tmp = path.with_suffix(".csv.tmp")
+            tmp.write_text("".join(keep))
+            tmp.replace(path)
+            changed.append(name)
+    return changed
+
+
 def git(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
 
 
-def once(spec: str, keep: list[str]) -> list[str]:
-    """Commit every finished, uncommitted run with the README table and report rebuilt from
-    the committed runs, all in ONE commit: a stop between two commits could otherwise leave a
-    committed run with a stale README table (which a test checks)."""
+def once(spec: str, keep: list[str], partial: bool = False) -> list[str]:
+    """Commit every finished, uncommitted run (``partial``: every stopped one, at its
+    checkpoint) with the README table and report rebuilt from the committed runs, all in ONE
+    commit: a stop between two commits could otherwise leave a committed run with a stale
+    README table (which a test checks)."""
+    from dqnlib.runs import load_json
+
     campaign = parse_spec(ROOT / spec, results=ROOT / "results")
-    done, rel = [], []
+    done, rel, labels = [], [], []
     for run in campaign.runs:
-        if not campaign.trains(run) or run_state(campaign, run)[0] != "done":
+        state = run_state(campaign, run)[0]
+        if not campaign.trains(run) or state != ("resume" if partial else "done"):
             continue  # a study's baseline run is its own campaign's to commit
         d = campaign.run_dir(run)
+        if partial:
+            try:
+                meta = load_json(d / "config.json")
+            except (OSError, ValueError):
+                continue  # killed before its first config.json: nothing to show
+            steps = meta.get("steps_done")
+            if meta.get("completed") or not isinstance(steps, int) or not (d / "model.pt").exists():
+                continue
+            cut_logs(d, steps)
+            label = f"{run.name} at {steps:,} of {run.steps:,} steps ({meta.get('stop_reason')})"
         paths = [d / f for f in FILES if (d / f).exists()] + sorted(d.glob("eval*.json"))
         files = [str(p.relative_to(ROOT)) for p in paths]
         if not git("status", "--porcelain", "--", *files).stdout.strip():
             continue  # committed already
         slim_model(d / "model.pt", keep)
         done.append(run.name)
+        labels.append(label if partial else run.name)
         rel += files
     if not done:
         return []
@@ -80,7 +126,12 @@ def once(spec: str, keep: list[str]) -> list[str]:
     report = ["README.md", "report/data.json", "report/report.pdf"]
     report += [str(p.relative_to(ROOT)) for p in sorted((ROOT / "report/figures").glob("report_*"))]
     report = [p for p in report if git("status", "--porcelain", "--", p).stdout.strip()]
-    msg = f"results: {campaign.name}/{', '.join(done)} (completed), README table and report"
+    if partial:
+        msg = (f"results: {campaign.name} runs stopped before their budget, committed at their "
+               f"checkpoints and labelled so: {'; '.join(labels)}; logs cut to the checkpoint "
+               "step; checkpoint and replay stay local for an exact resume")  # fmt: skip
+    else:
+        msg = f"results: {campaign.name}/{', '.join(done)} (completed), README table and report"
     for _ in range(10):  # another developer's commit may hold the index lock
         git("add", "--", *rel, *report)
         if git("commit", "-m", msg, "--", *rel, *report).returncode == 0:
@@ -95,12 +146,19 @@ def main(argv=None) -> int:
     p.add_argument("spec", nargs="+", help="campaign spec files")
     p.add_argument("--keep", default="best", help="policies kept in model.pt, comma-separated")
     p.add_argument("--every", type=float, default=0, help="seconds between passes (0: once)")
+    p.add_argument(
+        "--partial",
+        action="store_true",
+        help="commit the stopped runs at their checkpoints (once, at a session end)",
+    )
     a = p.parse_args(argv)
+    if a.partial and a.every:
+        p.error("--partial runs once; drop --every")
     keep = a.keep.split(",")
     while True:
         for spec in a.spec:
             try:
-                names = once(spec, keep)
+                names = once(spec, keep, a.partial)
             except (OSError, ValueError) as e:  # a spec being edited: say so, try again later
                 if not a.every:
                     raise

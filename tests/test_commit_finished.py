@@ -1,0 +1,43 @@
+"""scripts/commit_finished.py: the session-end commit of stopped runs cuts their logs to the
+checkpoint step, so that the committed files describe exactly the state a resume starts from."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def commit_finished():
+    path = ROOT / "scripts" / "commit_finished.py"
+    spec = importlib.util.spec_from_file_location("commit_finished", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_cut_logs_keeps_rows_up_to_the_checkpoint(tmp_path, commit_finished):
+    (tmp_path / "episodes.csv").write_text(
+        "episode,steps,frames,return\n0,40,160,1.5\n1,90,360,-3.0\n2,130,520,7.0\n"
+    )
+    (tmp_path / "validation.csv").write_text("steps,frames,mean\n50,200,10.0\n100,400,20.0\n")
+    changed = commit_finished.cut_logs(tmp_path, 90)
+    assert changed == ["episodes.csv", "validation.csv"]
+    # 90 is kept (the row of the episode that ended at the checkpoint step), 130 and 100 go
+    assert (tmp_path / "episodes.csv").read_text() == (
+        "episode,steps,frames,return\n0,40,160,1.5\n1,90,360,-3.0\n"
+    )
+    assert (tmp_path / "validation.csv").read_text() == "steps,frames,mean\n50,200,10.0\n"
+    assert commit_finished.cut_logs(tmp_path, 90) == []  # idempotent: nothing left to cut
+
+
+def test_cut_logs_without_logs_changes_nothing(tmp_path, commit_finished):
+    assert commit_finished.cut_logs(tmp_path, 10) == []
+
+
+def test_partial_and_every_are_exclusive(commit_finished, capsys):
+    with pytest.raises(SystemExit):
+        commit_finished.main(["experiments/part1_matrix.toml", "--partial", "--every", "60"])
+    assert "--partial runs once" in capsys.readouterr().err
