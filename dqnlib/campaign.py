@@ -638,7 +638,31 @@ def summary(campaign: Campaign) -> str:
             f"{totals['wall_s'] / 3600:.2f} h of training (validation included, test "
             f"evaluation not): {totals['frames'] / max(totals['wall_s'], 1e-9):.0f} env frames/s"
         )
+    left = frames_left(campaign, [r for r, row in zip(campaign.runs, rows, strict=True)
+                                  if row[1] in ("new", "resume", "running")])  # fmt: skip
+    if left and totals["wall_s"] > 0:
+        rate = totals["frames"] / totals["wall_s"]
+        lines.append(
+            f"  left to train: {left:,} env frames, ~{left / rate / 3600:.1f} h at that rate "
+            "on one worker (test evaluations not included)"
+        )
     return "\n".join(lines)
+
+
+def frames_left(campaign: Campaign, runs: list[RunSpec]) -> int:
+    """Env frames still to train for ``runs``: each run's budget (agent steps x its action
+    repeat) less the ``frames_done`` its config.json records (0 for a run not started)."""
+    from .runs import load_json
+
+    left = 0
+    for r in runs:
+        budget = r.steps * int(r.env.get("action_repeat", 1))
+        try:
+            done = int(load_json(campaign.run_dir(r) / "config.json").get("frames_done") or 0)
+        except (OSError, ValueError):
+            done = 0
+        left += max(budget - done, 0)
+    return left
 
 
 def compute_totals(campaign: Campaign, runs: list[RunSpec]) -> dict[str, Any]:

@@ -112,6 +112,37 @@ def test_campaign_runs_once_resumes_and_skips(tmp_path):
     line = summary(c).splitlines()[-1]
     assert line.startswith(f"  done runs: 2, {frames:,} env frames, {wall / 3600:.2f} h")
     assert line.endswith(f"{frames / wall:.0f} env frames/s")
+    assert "left to train" not in summary(c)  # nothing left
+
+
+def test_status_estimates_the_frames_and_hours_left(tmp_path):
+    """3 runs of 1000 agent steps at action repeat 4: one done (4000 frames in 2000 s of
+    training = 2 frames/s), one stopped at 1000 of its 4000 frames, one not started, so
+    3000 + 4000 = 7000 frames are left: 3500 s at 2 frames/s = 0.97 h."""
+    from dqnlib.campaign import frames_left
+    from dqnlib.runs import atomic_write_text
+
+    spec = tmp_path / "c.toml"
+    spec.write_text(
+        'name = "eta"\nenv = "carracing"\nsteps = 1000\nmethods = ["dqn"]\nseeds = [0, 1, 2]\n'
+        "[env_settings]\naction_repeat = 4\n[modes.discrete]\ncontinuous = false\n"
+    )
+    c = parse_spec(spec, results=tmp_path / "results")
+    done, stopped, new = c.runs
+    for run, frames, completed in ((done, 4000, True), (stopped, 1000, False)):
+        d = c.run_dir(run)
+        d.mkdir(parents=True)
+        meta = {"completed": completed, "steps_done": frames // 4, "frames_done": frames}
+        atomic_write_text(d / "config.json", json.dumps(meta))
+    atomic_write_text(c.run_dir(done) / "episodes.csv", "episode,frames,wall_time\n0,4000,2000\n")
+    for f in c.eval_files():
+        atomic_write_text(c.run_dir(done) / f, "{}")
+    assert [run_state(c, r)[0] for r in c.runs] == ["done", "resume", "new"]
+    assert frames_left(c, [stopped, new]) == 7000
+    assert summary(c).splitlines()[-1] == (
+        "  left to train: 7,000 env frames, ~1.0 h at that rate on one worker "
+        "(test evaluations not included)"
+    )
 
 
 def _rows(path, keys=("episode", "steps", "return", "length", "epsilon", "mean_loss")):
