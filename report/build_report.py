@@ -305,12 +305,36 @@ class Run:
         return float(self.episodes[-1]["wall_time"]) if self.episodes else 0.0
 
 
-COMMITTED_ONLY = False  # --committed: only runs whose config.json git tracks
+COMMITTED_ONLY = False  # --committed: results/ as git's index has it (set_committed)
+SNAPSHOT = ROOT / "build" / "committed"  # where set_committed(True) exports it (ignored)
+
+
+def set_committed(on: bool) -> None:
+    """``--committed``: read results/ as git's index holds it, from a fresh export of its
+    tracked files under build/committed/ (``git checkout-index``). A run not in git does not
+    show; a committed run that goes on training in this checkout (a resumed partial run) shows
+    its committed state, not the work tree's, so a README built now matches a clean clone."""
+    import shutil
+    import subprocess
+
+    global COMMITTED_ONLY, RESULTS
+    COMMITTED_ONLY = bool(on)
+    RESULTS = ROOT / "results"
+    if not on:
+        return
+    shutil.rmtree(SNAPSHOT, ignore_errors=True)
+    files = subprocess.run(["git", "ls-files", "-z", "--", "results"], cwd=ROOT,
+                           capture_output=True, check=True).stdout  # fmt: skip
+    subprocess.run(["git", "checkout-index", "-z", "--stdin", f"--prefix={SNAPSHOT}/"],
+                   input=files, cwd=ROOT, capture_output=True, check=True)  # fmt: skip
+    RESULTS = SNAPSHOT / "results"
 
 
 def tracked(paths: list[Path]) -> set[Path]:
     import subprocess
 
+    if COMMITTED_ONLY:  # the snapshot holds git's files only
+        return {p.resolve() for p in paths if p.exists()}
     out = subprocess.run(
         ["git", "ls-files", "-z", "--", *map(str, paths)],
         cwd=ROOT,
@@ -2083,10 +2107,8 @@ def compile_pdf(out: Path | None = None, data: dict | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    global COMMITTED_ONLY
     argv = argv or []
-    if "--committed" in argv:  # ignore runs not in git yet (e.g. one training right now)
-        COMMITTED_ONLY = True
+    set_committed("--committed" in argv)  # runs as committed (e.g. one training right now)
     data = build_data()
     text = json.dumps(data, indent=1, ensure_ascii=False) + "\n"
     path = REPORT / "data.json"

@@ -56,13 +56,13 @@ def test_readme_results_table_is_current():
         return
     # Runs not yet in git (another session's work in this checkout): the committed README is
     # right if it matches the committed runs (a clean clone has no others).
-    build_report.COMMITTED_ONLY = True
+    build_report.set_committed(True)
     try:
         assert build_report.readme_with_table(text) == text, (
-            "README results table is stale: run python report/build_report.py"
+            "README results table is stale: run python report/build_report.py --committed"
         )
     finally:
-        build_report.COMMITTED_ONLY = False
+        build_report.set_committed(False)
 
 
 def test_runs_that_stopped_early_are_labelled(data):
