@@ -651,16 +651,26 @@ def summary(campaign: Campaign) -> str:
 
 def frames_left(campaign: Campaign, runs: list[RunSpec]) -> int:
     """Env frames still to train for ``runs``: each run's budget (agent steps x its action
-    repeat) less the ``frames_done`` its config.json records (0 for a run not started)."""
+    repeat) less what it has done, the larger of config.json's ``frames_done`` (written at a
+    stop) and episodes.csv's last 'frames' (a run training now); 0 done for a new run."""
     from .runs import load_json
 
     left = 0
     for r in runs:
         budget = r.steps * int(r.env.get("action_repeat", 1))
+        d, done = campaign.run_dir(r), 0
         try:
-            done = int(load_json(campaign.run_dir(r) / "config.json").get("frames_done") or 0)
+            done = int(load_json(d / "config.json").get("frames_done") or 0)
         except (OSError, ValueError):
-            done = 0
+            pass
+        try:
+            with open(d / "episodes.csv", "rb") as f:  # the last row only: a long log
+                f.seek(max(f.seek(0, 2) - 4096, 0))
+                lines = f.read().decode(errors="replace").strip().splitlines()
+            header = (d / "episodes.csv").open().readline().strip().split(",")
+            done = max(done, int(lines[-1].split(",")[header.index("frames")]))
+        except (OSError, ValueError, IndexError):
+            pass
         left += max(budget - done, 0)
     return left
 

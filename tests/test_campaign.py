@@ -139,6 +139,10 @@ def test_status_estimates_the_frames_and_hours_left(tmp_path):
         atomic_write_text(c.run_dir(done) / f, "{}")
     assert [run_state(c, r)[0] for r in c.runs] == ["done", "resume", "new"]
     assert frames_left(c, [stopped, new]) == 7000
+    # a run training now: its episodes.csv is ahead of its config.json
+    atomic_write_text(c.run_dir(stopped) / "episodes.csv", "episode,frames,wall_time\n0,1200,9\n")
+    assert frames_left(c, [stopped]) == 2800
+    (c.run_dir(stopped) / "episodes.csv").unlink()
     assert summary(c).splitlines()[-1] == (
         "  left to train: 7,000 env frames, ~1.0 h at that rate on one worker "
         "(test evaluations not included)"
