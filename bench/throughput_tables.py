@@ -2,7 +2,8 @@
 
 Reads ``env_speed.jsonl`` (bench/env_speed.py's output lines), ``learner_update.json``,
 ``denormal_update.json``, ``recipe_kernels.json``, ``recipe_flush.json``,
-``recipe_throughput.json``, ``torch_compile.json`` and ``train_throughput_issue9.json`` where
+``recipe_throughput.json``, ``torch_compile.json``, ``train_throughput_issue9.json`` and
+``train_throughput_s6_t1.json`` / ``train_throughput_s6_sb3_t2.json`` where
 present, and replaces the text between the THROUGHPUT markers of bench/README.md:
 
     python bench/throughput_tables.py          # rewrite the section
@@ -115,22 +116,33 @@ def recipe_table(name: str = "recipe_throughput.json") -> list[str]:
     return lines
 
 
-def sb3_table() -> list[str]:
-    data = _load("train_throughput_issue9.json")
+def _sb3_medians(name: str) -> tuple[dict[tuple[str, str], float], dict] | None:
+    """(system, renderer) -> median env frames/s of a train_throughput file, and its args."""
+    data = _load(name)
     if not data:
-        return ["*train_throughput_issue9.json: not measured yet.*"]
+        return None
     recs = data["records"]
-    runs = [r for r in recs if "system" in r and "discarded" not in r]
     fps: dict[tuple[str, str], list[float]] = {}
-    for r in runs:
-        fps.setdefault((r["system"], r["renderer"]), []).append(r["frames_per_s"])
-    med = {k: statistics.median(v) for k, v in fps.items()}
-    a = recs[0]["args"]
+    for r in recs:
+        if "system" in r and "discarded" not in r:
+            fps.setdefault((r["system"], r["renderer"]), []).append(r["frames_per_s"])
+    return {k: statistics.median(v) for k, v in fps.items()}, recs[0]["args"]
+
+
+def _goal4(ratio: float) -> str:
+    return f"{ratio:.2f}x (goal >= 4x: {'met' if ratio >= 4 else 'missed'})"
+
+
+def sb3_table() -> list[str]:
+    got = _sb3_medians("train_throughput_issue9.json")
+    if not got:
+        return ["*train_throughput_issue9.json: not measured yet.*"]
+    med, a = got
     lines = [
         f"**dqnlib vs SB3** (`train_throughput_issue9.json`: Nature DQN, batch 32, train every 4,"
         f" buffer 50k, {a['steps']} agent steps, {a['threads']} torch threads; 'fast' is "
         "dqnlib's default env: fast renderer + render skip; dqnlib ran with the env worker on, "
-        "its default when this was measured):",
+        "its default when this was measured, before dqnlib.kernels and denormal flushing):",
         "",
         "| system | renderer | env frames/s |",
         "|---|---|---|",
@@ -139,8 +151,41 @@ def sb3_table() -> list[str]:
         lines.append(f"| {sysname} | {rend} | {v:.1f} |")
     if ("dqnlib", "fast") in med and ("sb3", "stock") in med:
         ratio = med[("dqnlib", "fast")] / med[("sb3", "stock")]
-        lines += ["", f"dqnlib default / SB3 stock = {ratio:.2f}x (goal >= 4x: "
-                  f"{'met' if ratio >= 4 else 'missed'})."]  # fmt: skip
+        lines += ["", f"dqnlib default / SB3 stock = {_goal4(ratio)}."]
+    return lines
+
+
+def sb3_now_table() -> list[str]:
+    """Session 6's re-measurement with today's defaults (fast kernels, denormal flushing, no
+    env worker): both systems at 1 torch thread in one run (``train_throughput_s6_t1.json``),
+    SB3 again at 2 threads right after (``train_throughput_s6_sb3_t2.json``)."""
+    got = _sb3_medians("train_throughput_s6_t1.json")
+    if not got:
+        return ["*train_throughput_s6_t1.json: not measured yet.*"]
+    med, a = got
+    rows = [(sysname, rend, a["threads"], v) for (sysname, rend), v in sorted(med.items())]
+    two = _sb3_medians("train_throughput_s6_sb3_t2.json")
+    if two:
+        rows += [(s, r, two[1]["threads"], v) for (s, r), v in sorted(two[0].items()) if s == "sb3"]
+    lines = [
+        "**dqnlib vs SB3, today's defaults** (`train_throughput_s6_t1.json`, then "
+        "`train_throughput_s6_sb3_t2.json` right after: the same settings as above, "
+        f"{a['steps']} agent steps, {a['rounds']} round(s); dqnlib with dqnlib.kernels, denormal "
+        "flushing and no env worker, its defaults since sessions 4-5; SB3 also at 2 torch "
+        "threads, its default on 2 cores):",
+        "",
+        "| system | renderer | torch threads | env frames/s |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {s} | {r} | {t} | {v:.1f} |" for s, r, t, v in rows]
+    fast = med.get(("dqnlib", "fast"))
+    if fast:
+        sb3 = [(t, v) for s, r, t, v in rows if s == "sb3" and r == "stock"]
+        if sb3:
+            lines.append("")
+            lines += [f"dqnlib default (1 thread) / SB3 stock at {t} thread(s) = {_goal4(fast / v)}"
+                      + (" (same run)." if t == a["threads"] else " (the run after).")
+                      for t, v in sb3]  # fmt: skip
     return lines
 
 
@@ -174,7 +219,7 @@ def denormal_table() -> list[str]:
 def section() -> str:
     parts = [env_table(), learner_table(), denormal_table(), recipe_table(),
              recipe_table("recipe_kernels.json"), recipe_table("recipe_flush.json"),
-             sb3_table()]  # fmt: skip
+             sb3_table(), sb3_now_table()]  # fmt: skip
     body = "\n\n".join("\n".join(p) for p in parts)
     note = "<!-- generated by bench/throughput_tables.py from bench/results/ -->"
     return f"{BEGIN}\n{note}\n\n{body}\n\n{END}"

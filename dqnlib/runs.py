@@ -733,6 +733,10 @@ class TrainingRun:
         if resume:
             saved, keep_replay = self._resume(meta)
             meta["total_steps"] = max(self.total_steps, saved.get("total_steps", 0))
+            # Every resume on record: an exact one (replay restored) or not (replay refilled
+            # with the current policy, or a restart from step 0 when no checkpoint existed).
+            meta["resumes"] = [*saved.get("resumes", []), {"step": self.step,
+                               "replay": self._resume_kind}]  # fmt: skip
         else:
             held = run_dir_contents(run_dir)
             if held and not overwrite:
@@ -787,6 +791,7 @@ class TrainingRun:
                 f"{ckpt_path}: no checkpoint yet (the run stopped before its first one): "
                 "starting over from step 0"
             )
+            self._resume_kind = "restart"
             return saved, None
         ck = safe_load(ckpt_path, map_location=agent.device)
         missing = [k for k in self.CHECKPOINT_KEYS if not (isinstance(ck, dict) and k in ck)]
@@ -825,7 +830,9 @@ class TrainingRun:
         where = f"resumed at step {self.step}, episode {self.episode}"
         if replay_state is not None:
             self.log(f"{where}; replay restored ({len(self.replay)})")
+            self._resume_kind = "restored"
             return saved, replay_file
+        self._resume_kind = "refilled"
         self.log(
             f"{where}; replay was not saved: refilling "
             f"{self.config.learning_starts} transitions before updates continue"

@@ -506,6 +506,8 @@ def test_2_3_kill_before_the_first_checkpoint_restarts_cleanly(tmp_path, capsys)
     out = capsys.readouterr().out
     assert rc == 0 and "no checkpoint" in out and "from step 0" in out
     assert not [p.name for p in run_dir.iterdir() if p.name.endswith(".tmp")]
+    resumes = json.loads((run_dir / "config.json").read_text())["resumes"]
+    assert resumes == [{"step": 0, "replay": "restart"}]  # on record as a restart
     api_train(tmp_path / "ref", 400, save_replay=True, checkpoint_every=300)
     assert columns(run_dir) == columns(tmp_path / "ref")
 

@@ -31,6 +31,7 @@ from dqnlib.runs import (
     atomic_torch_save,
     atomic_write_bytes,
     load_into,
+    load_json,
     load_policy,
     read_episodes,
     safe_load,
@@ -181,6 +182,8 @@ def test_resume_continues_steps_episodes_and_epsilon(tmp_path):
     # Replay was not saved: the resumed run refilled 64 transitions first, so its updates are
     # at steps 468, 472, ..., 800: 84 more.
     assert ck2["agent"]["updates"] == updates_first + (2 * N - (N + 68)) // 4 + 1 == 168
+    # config.json keeps the resume on record: not exact (the replay was refilled)
+    assert load_json(tmp_path / "config.json")["resumes"] == [{"step": N, "replay": "refilled"}]
 
 
 def test_resume_refuses_a_different_config_or_no_checkpoint(tmp_path):
@@ -308,6 +311,8 @@ def test_resume_with_saved_frame_replay(tmp_path, budget, saved):
     assert res.steps == 60
     restored = any("replay restored (28)" in m for m in logs)
     assert restored is saved
+    kind = "restored" if saved else "refilled"
+    assert load_json(tmp_path / "config.json")["resumes"] == [{"step": budget, "replay": kind}]
 
 
 # --- safe loading ------------------------------------------------------------------------------
