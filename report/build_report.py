@@ -382,10 +382,25 @@ def seeds_budget_txt(members: list[Run]) -> str:
 
 
 def budget_txt(run: Run) -> str:
+    inexact = inexact_resumes_txt(run)
     if run.completed:
-        return f"{run.steps:,} (complete)"
+        return f"{run.steps:,} (complete{'; ' + inexact if inexact else ''})"
     share = run.steps / run.budget if run.budget else 0
-    return f"{run.steps:,} of {run.budget:,}: stopped at {share:.0%}"
+    return f"{run.steps:,} of {run.budget:,}: stopped at {share:.0%}" + (
+        f" ({inexact})" if inexact else ""
+    )
+
+
+def inexact_resumes_txt(run: Run) -> str:
+    """The resumes config.json records that did not continue the run exactly (the replay
+    refilled with the current policy, or a restart from step 0), or ''."""
+    rs = [r for r in run.meta.get("resumes", []) or []
+          if isinstance(r, dict) and r.get("replay") in ("refilled", "restart")]  # fmt: skip
+    if not rs:
+        return ""
+    what = {"refilled": "replay refilled", "restart": "restarted from 0"}
+    return "resumed " + ", ".join(f"at {int(r.get('step', 0)):,} ({what[r['replay']]})"
+                                  for r in rs)  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- Part I

@@ -303,3 +303,25 @@ def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
     assert d["text"][2].startswith("No measurable difference") and "gamma = 0.95" in d["text"][2]
     assert d["figure"] == {"file": "figures/report_study.png", "missing": None}
     assert (tmp_path / "figures" / "report_study.png").is_file()
+
+
+def test_budget_text_labels_inexact_resumes():
+    root = build_report.RESULTS / "carracing"
+    eps = [{"steps": 1000, "frames": 4000, "length": 50, "return": 1.0}]
+
+    def run(**meta):
+        return build_report.Run(root / "x", "carracing", {"total_steps": 1000, **meta}, eps)
+
+    assert build_report.budget_txt(run(completed=True)) == "1,000 (complete)"
+    exact = run(completed=True, resumes=[{"step": 300, "replay": "restored"}])
+    assert build_report.budget_txt(exact) == "1,000 (complete)"  # an exact resume: no label
+    both = run(completed=True, resumes=[{"step": 300, "replay": "restored"},
+                                        {"step": 8915, "replay": "refilled"},
+                                        {"step": 0, "replay": "restart"}])  # fmt: skip
+    assert build_report.budget_txt(both) == (
+        "1,000 (complete; resumed at 8,915 (replay refilled), at 0 (restarted from 0))"
+    )
+    stopped = run(total_steps=4000, completed=False, resumes=[{"step": 500, "replay": "refilled"}])
+    assert build_report.budget_txt(stopped) == (
+        "1,000 of 4,000: stopped at 25% (resumed at 500 (replay refilled))"
+    )
