@@ -509,6 +509,44 @@ def action_set_pilot() -> dict | None:
     }  # fmt: skip
 
 
+def mode_scale_sentence(cells: dict[str, list[Run]]) -> str:
+    """For scale: the pilot's scripted driver through each mode's action set against the best
+    part1 cell of that mode (standard colours, completed seeds) on the standard-colour tracks of
+    the larger test set; '' when either side is missing."""
+    pilot = load(RESULTS / "carracing" / "action_set_pilot.json")
+    if not isinstance(pilot, dict) or "summary" not in pilot:
+        return ""
+    shared = pilot["summary"]["shared"]
+    best: dict[str, tuple] = {}  # mode -> (estimate, cell, seeds, tracks per seed, pilot set)
+    for cell, members in cells.items():
+        r = members[0]
+        if r.campaign != "part1" or r.env.get("randomize"):
+            continue
+        groups = eval_groups([m for m in members if m.completed], "large", "best", "static")
+        pset = r.env.get("action_set") or "basic5" if r.env.get("continuous") else "discrete"
+        if not groups or pset not in shared:
+            continue
+        mode = "continuous" if r.env.get("continuous") else "discrete"
+        est = estimate(groups, f"{cell}|scale")
+        if mode not in best or est[0] > best[mode][0][0]:
+            best[mode] = (est, cell.split(" [")[0], len(groups), len(groups[0]), pset)
+    if not best:
+        return ""
+    modes = [m for m in ("discrete", "continuous") if m in best]
+    n = shared[best[modes[0]][4]]["tracks"]
+    sets = " and ".join(
+        f"{ci_txt((shared[best[m][4]]['mean_return'], *shared[best[m][4]]['ci95']))} through "
+        f"`{best[m][4]}`" for m in modes)  # fmt: skip
+    agents = " and ".join(
+        f"{ci_txt(best[m][0])} in {m} mode ({esc(best[m][1])}, {best[m][2]} seed(s) x "
+        f"{best[m][3]} tracks)" for m in modes)  # fmt: skip
+    return (
+        f"For scale, the pilot's scripted driver (privileged car state and track line, no "
+        f"learning, {n} pilot tracks) scores {sets}; the best learned cells score {agents} on "
+        "the standard-colour tracks of the larger test set (other tracks: a scale, not a bound)."
+    )
+
+
 def group_cells(runs: list[Run]) -> dict[str, list[Run]]:
     cells: dict[str, list[Run]] = {}
     for r in runs:
@@ -551,6 +589,7 @@ def part1_data() -> dict:
         "rows": rows,
     }
     d["pilot"] = action_set_pilot()
+    d["mode_scale"] = mode_scale_sentence(cells)
 
     # runs table
     rows = []

@@ -218,7 +218,7 @@ learning $V(s)$ once serves them all). Whether that shows in our runs is decided
 comparisons above, each stated as a difference only when its interval excludes zero. Between the
 control modes, the discrete mode's fixed actions are weak (@tab:actions: gas 0.2), while the
 continuous set gives more gas and steering with a little gas; the mode comparison above shows what
-that choice did in our runs.
+that choice did in our runs. #md(p1.mode_scale)
 
 == Effects of the hyperparameters
 #paras(p1.study.text)

@@ -325,3 +325,24 @@ def test_budget_text_labels_inexact_resumes():
     assert build_report.budget_txt(stopped) == (
         "1,000 of 4,000: stopped at 25% (resumed at 500 (replay refilled))"
     )
+
+
+def test_mode_scale_sentence_quotes_the_pilot_and_the_best_cell_of_each_mode():
+    runs = [r for r in build_report.discover("carracing") if not build_report.is_study(r)]
+    cells = build_report.group_cells(runs)
+    text = build_report.mode_scale_sentence(cells)
+    pilot = build_report.load(build_report.RESULTS / "carracing" / "action_set_pilot.json")
+    if pilot is None or not text:
+        pytest.skip("no pilot or no completed part1 run in this checkout")
+    shared = pilot["summary"]["shared"]
+    assert f"{round(shared['discrete']['mean_return']):,} [" in text
+    # the discrete mode's best cell: the highest mean over seeds of the 50 static tracks
+    means = []
+    for members in cells.values():
+        r = members[0]
+        if r.campaign == "part1" and not r.env.get("continuous") and not r.env.get("randomize"):
+            groups = build_report.eval_groups([m for m in members if m.completed], "large",
+                                              "best", "static")  # fmt: skip
+            if groups:
+                means.append(sum(sum(g) / len(g) for g in groups) / len(groups))
+    assert f" score {round(max(means)):,} [" in text.split("the best learned cells")[1]
