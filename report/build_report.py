@@ -562,7 +562,6 @@ def part1_data() -> dict:
     from dqnlib.carracing import ACTION_SETS, DEFAULTS, DISCRETE_ACTIONS
 
     runs = [r for r in discover("carracing") if not is_study(r)]
-    study = [r for r in discover("carracing") if is_study(r)]
     cells = group_cells(runs)
     d: dict = {"n_runs": len(runs), "n_cells": len(cells)}
 
@@ -575,19 +574,20 @@ def part1_data() -> dict:
         "gas": (0, 0.2, 0),
         "brake": (0, 0, 0.8),
     }
+
+    def vec(v) -> str:
+        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+
     rows = [
-        ["discrete (env's own)", str(i), n, *map(str, inside[n])]
-        for i, n in enumerate(DISCRETE_ACTIONS)
-    ]
-    for name in used:
-        rows += [
-            [f"continuous, {name}", str(i), "", *(f"{v:g}" for v in vec)]
-            for i, vec in enumerate(ACTION_SETS[name])
+        [
+            "discrete (env's own)",
+            "; ".join(f"{i} {n} {vec(inside[n])}" for i, n in enumerate(DISCRETE_ACTIONS)),
         ]
-    d["actions"] = {
-        "header": ["mode / set", "index", "name", "steer", "gas", "brake"],
-        "rows": rows,
-    }
+    ]
+    rows += [[f"continuous, {name}", "; ".join(f"{i} {vec(v)}"
+                                               for i, v in enumerate(ACTION_SETS[name]))]
+             for name in used]  # fmt: skip
+    d["actions"] = {"header": ["mode / set", "actions: index [steer, gas, brake]"], "rows": rows}
     d["pilot"] = action_set_pilot()
     d["mode_scale"] = mode_scale_sentence(cells)
 
@@ -703,17 +703,18 @@ def part1_data() -> dict:
     )  # fmt: skip
     d["train_vs_eval"] = train_vs_eval(runs)
     d["kernels_text"] = kernels_text(runs)
-    d["randomized"] = randomized_sentences(cells)
+    d["randomized"] = randomized_data(cells)
     d["goal900"] = goal900_sentences(cells)
     d["conclusion"] = (  # the pairwise comparisons stay in the body (page limit)
         [d["goal_text"]]
         + d["goal900"]
         + [t for t in d["eval_text"] if "is noisy" not in t][:1]
-        + [t for t in d["randomized"] if "larger test set" in t and "not on equal terms" not in t]
+        + d["randomized"]["summary"]
     )
     d["study"] = study_spec_data()
-    d["hp"] = hp_table(runs + study, image=True)
-    d["env_settings"] = env_table(runs + study, DEFAULTS)
+    # the study's runs differ from their baseline in one setting each: its own table shows it
+    d["hp"] = hp_table(runs, image=True)
+    d["env_settings"] = env_table(runs, DEFAULTS)
     d["n_evaluated"] = sum(1 for r in runs if carracing_evals(r))
     return d
 
@@ -1084,46 +1085,81 @@ def train_vs_eval(runs: list[Run]) -> list[str]:
     ]
 
 
-def randomized_sentences(cells: dict[str, list[Run]]) -> list[str]:
-    """Each random-colour training cell against its standard-colour twin (same method and
-    control; the same campaign where there is one), on each kind of test track; a caveat when
-    the two are not on equal terms (budgets, runs stopped early)."""
+def randomized_pairs(cells: dict[str, list[Run]]) -> list[tuple[str, str, list[str]]]:
+    """Each random-colour training cell with its standard-colour twin (same method and
+    control; the same campaign where there is one) and why they are not on equal terms
+    (budgets, runs stopped early), if they are not."""
     pairs = []
     for c, m in cells.items():
-        if m[0].env.get("randomize"):
-            twins = [c2 for c2, m2 in cells.items() if not m2[0].env.get("randomize")
-                     and m2[0].method == m[0].method and control_of(m2[0]) == control_of(m[0])]  # fmt: skip
-            twins.sort(key=lambda c2: cells[c2][0].campaign != m[0].campaign)
-            if twins:
-                pairs.append((c, twins[0]))
-    if not pairs:
-        return ["No run trained with random colours is committed yet."]
-    out = []
-    for rnd, std in pairs:
-        ra, rb = cells[rnd], cells[std]
+        if not m[0].env.get("randomize"):
+            continue
+        twins = [c2 for c2, m2 in cells.items() if not m2[0].env.get("randomize")
+                 and m2[0].method == m[0].method and control_of(m2[0]) == control_of(m[0])]  # fmt: skip
+        twins.sort(key=lambda c2: cells[c2][0].campaign != m[0].campaign)
+        if not twins:
+            continue
+        ra, rb = m, cells[twins[0]]
         budgets = sorted({r.budget for r in ra}), sorted({r.budget for r in rb})
         stopped = [r.name for r in ra + rb if not r.completed]
-        head = f"*{esc(rnd)}* against *{esc(std)}*"
-        if budgets[0] != budgets[1] or stopped:
-            why = []
-            if budgets[0] != budgets[1]:
-                why.append(f"budgets {'/'.join(f'{b:,}' for b in budgets[0])} vs "
-                           f"{'/'.join(f'{b:,}' for b in budgets[1])} agent steps")  # fmt: skip
-            if stopped:
-                why.append("stopped before the budget: " + ", ".join(code(n) for n in stopped))
-            head += " (not on equal terms: " + "; ".join(why) + ")"
-        out.append(head + ".")
-        for proto, what in (("large", "the larger test set"), ("brief", "the 10 scenarios")):
-            for kind, kind_txt in (("static", "standard-colour"), ("randomized", "random-colour")):
-                ga, gb = (
-                    eval_groups(ra, proto, "best", kind),
-                    eval_groups(rb, proto, "best", kind),
+        why = []
+        if budgets[0] != budgets[1]:
+            why.append(f"budgets {'/'.join(f'{b:,}' for b in budgets[0])} vs "
+                       f"{'/'.join(f'{b:,}' for b in budgets[1])} agent steps")  # fmt: skip
+        if stopped:
+            why.append("stopped before the budget: " + ", ".join(code(n) for n in stopped))
+        pairs.append((c, twins[0], why))
+    return pairs
+
+
+RANDOM_KINDS = (("randomized", "random"), ("static", "standard"))
+
+
+def randomized_data(cells: dict[str, list[Run]]) -> dict:
+    """Random-colour training against its standard-colour twin: one table row per pair, test
+    set and test colours (means, the difference with its 95 % bootstrap CI, the verdict); one
+    sentence per pair for the body (on equal terms or why not) and one per pair on equal terms
+    for the conclusion (the larger test set)."""
+    pairs = randomized_pairs(cells)
+    if not pairs:
+        return {"text": ["No run trained with random colours is committed yet."],
+                "table": None, "summary": []}  # fmt: skip
+    rows, text, summary = [], [], []
+    for rnd, std, why in pairs:
+        ra, rb = cells[rnd], cells[std]
+        what = f"{METHOD_NAMES[ra[0].method]}, {control_of(ra[0])}"
+        camps = f"{ra[0].campaign or '–'} / {rb[0].campaign or '–'}"
+        text.append(f"@tab:random compares *{esc(rnd)}* with *{esc(std)}*"
+                    + (" (not on equal terms: " + "; ".join(why) + ")" if why else "") + ".")  # fmt: skip
+        parts = []
+        for proto, proto_txt in (("large", "larger test set"), ("brief", "10 scenarios")):
+            for kind, kind_txt in RANDOM_KINDS:
+                ga, gb = eval_groups(ra, proto, "best", kind), eval_groups(rb, proto, "best", kind)
+                if not (ga and gb):
+                    continue
+                xa, xb, lo, hi = difference(rnd, ga, std, gb, f"{kind} tracks of the {proto_txt}")
+                verdict = (
+                    "random higher" if lo > 0 else "random lower" if hi < 0 else "not told apart"
                 )
-                if ga and gb:
-                    out[-1] += " " + esc(compare("The random-colour training", ga,
-                                                 "the standard-colour training", gb,
-                                                 f"on the {kind_txt} tracks of {what}"))  # fmt: skip
-    return out
+                rows.append([f"{what} [{camps}]", proto_txt, kind_txt, f"{len(ga)} / {len(gb)}",
+                             fmt(xa), fmt(xb), f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]",
+                             verdict])  # fmt: skip
+                if proto == "large":
+                    word = {"random higher": "higher", "random lower": "lower",
+                            "not told apart": "not told apart"}[verdict]  # fmt: skip
+                    parts.append(f"{kind_txt}-colour tracks {fmt(xa)} vs {fmt(xb)}, "
+                                 f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]: {word}")  # fmt: skip
+        if parts and not why:
+            summary.append(f"Training with random colours ({esc(what)}, {esc(camps)}) against "
+                           f"the same recipe on standard colours, larger test set: "
+                           + "; ".join(parts) + ".")  # fmt: skip
+    table = {"header": ["method, control [campaigns: random / standard]", "test set",
+                        "test colours", "seeds", "random-colour training",
+                        "standard-colour training", "difference [95 % CI]", "verdict"],
+             "rows": rows} if rows else None  # fmt: skip
+    if table is None:  # no pair has evaluations on both sides
+        text = [t.replace("@tab:random compares", "No test evaluation yet to compare", 1)
+                for t in text]  # fmt: skip
+    return {"text": text, "table": table, "summary": summary}
 
 
 # ----------------------------------------------------------------------------- hyperparameters
@@ -1987,18 +2023,14 @@ def bench_data() -> dict:
     files = sorted(base.glob("*.json")) if base.is_dir() else []
     if not files:
         return {"text": "No benchmark results are committed yet.", "rows": []}
+    merged: dict[tuple, list[float]] = {}  # same tracks or not: the same work per frame
+    for (system, renderer, threads, _same), v in throughput().items():
+        merged.setdefault((system, renderer, threads), []).extend(v)
     rows = [
-        [
-            system,
-            renderer,
-            str(threads),
-            "yes" if same else "no",
-            str(len(v)),
-            fmt(float(np.median(v))),
-            f"{fmt(min(v))}–{fmt(max(v))}",
-        ]
-        for (system, renderer, threads, same), v in sorted(throughput().items(), key=str)
-    ]
+        [system, renderer, str(threads), str(len(v)), fmt(float(np.median(v))),
+         f"{fmt(min(v))}–{fmt(max(v))}"]
+        for (system, renderer, threads), v in sorted(merged.items(), key=str)
+    ]  # fmt: skip
     return {
         "text": "Training throughput of a short DQN run on CarRacing pixels (3,000 agent steps, the "
         "same settings in both libraries), dqnlib against Stable-Baselines3 as a reference, on the "

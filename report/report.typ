@@ -9,7 +9,7 @@
 #let paras(list) = for s in list [#md(s) #parbreak()]
 
 #set document(title: "Deep Q-learning from pixels and for a mobile robot", date: none)
-#set page(paper: "a4", margin: (x: 1.7cm, y: 1.5cm), numbering: "1")
+#set page(paper: "a4", margin: (x: 1.6cm, y: 1.3cm), numbering: "1")
 #set text(font: "New Computer Modern", size: 9.5pt)
 #set par(justify: true)
 #set heading(numbering: "1.1")
@@ -19,6 +19,8 @@
 #show raw: set text(font: "DejaVu Sans Mono", size: 8pt)
 #show figure.caption: set text(size: 8.5pt)
 #show figure.where(kind: table): set figure.caption(position: top)
+// Long tables continue on the next page instead of leaving the rest of this one blank.
+#show figure.where(kind: table): set block(breakable: true)
 #set figure(gap: 0.5em)
 
 // A data table: header row in bold, small type; columns share the page width, long cells wrap.
@@ -120,7 +122,7 @@ early episodes; evaluation never cuts.
 
 #fig(data.fig.car_obs, [A raw frame and the stacked, preprocessed frames the network sees.]) <fig:obs>
 
-#figure(tbl(p1.actions, size: 6.5pt), caption: [Action sets of the committed runs. The
+#figure(tbl(p1.actions, size: 6.5pt, cols: (auto, 1fr)), caption: [Action sets of the committed runs. The
 discrete env's actions are fixed vectors inside the env (its gas is weak); the continuous sets are
 ours.]) <tab:actions>
 
@@ -151,6 +153,8 @@ per sample over actions only.
 == Hyperparameters
 @tab:hp-car lists every agent setting of the committed runs and @tab:env-car every environment
 setting, including those left at their defaults; where runs differ, the value is given per run.
+The hyperparameter study's runs (@sec-study) are left out of both: each differs from its
+baseline in the one setting its factor names.
 
 #figure(tbl(p1.hp, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the CarRacing runs.]) <tab:hp-car>
 #figure(tbl(p1.env_settings, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Environment settings of the CarRacing runs.]) <tab:env-car>
@@ -220,7 +224,7 @@ control modes, the discrete mode's fixed actions are weak (@tab:actions: gas 0.2
 continuous set gives more gas and steering with a little gas; the mode comparison above shows what
 that choice did in our runs. #md(p1.mode_scale)
 
-== Effects of the hyperparameters
+== Effects of the hyperparameters <sec-study>
 #paras(p1.study.text)
 #if p1.study.table != none [
   #figure(tbl(p1.study.table, size: 6.5pt), caption: [One-factor-at-a-time study: per value the
@@ -233,7 +237,13 @@ that choice did in our runs. #md(p1.mode_scale)
 ]
 
 == Retraining with random colours
-#paras(p1.randomized)
+#paras(p1.randomized.text)
+#if p1.randomized.table != none [
+  #figure(tbl(p1.randomized.table, size: 6.5pt), caption: [Random-colour training against the
+  same recipe trained on standard colours: best policies' mean test return per test set and
+  test colours (seeds: random / standard), the difference with its 95 % bootstrap CI over seeds
+  and tracks.]) <tab:random>
+]
 A policy trained only on the standard grey road and green grass meets a new input distribution
 when the colours change; training with `randomize` shows it that variation, at the price of a
 harder learning problem within the same budget.
@@ -330,10 +340,10 @@ The library, the notebooks and this report are generated from one set of committ
 sections that say data is missing fill themselves when the method × mode campaign, the
 hyperparameter study and further robot runs are committed.
 
-#bibliography("refs.yml", title: "References", style: "ieee")
+#[#set text(size: 8.5pt); #bibliography("refs.yml", title: "References", style: "ieee")]
 
 #heading(numbering: none)[Appendix: benchmarks]
 #md(data.bench.text)
 #if data.bench.rows.len() > 0 [
-  #figure(tbl((header: ("system", "renderer", "threads", "same tracks", "runs", "median env frames/s", "range"), rows: data.bench.rows), size: 6pt), caption: [Training throughput, env frames per second.]) <tab:bench>
+  #figure(tbl((header: ("system", "renderer", "threads", "runs", "median env frames/s", "range"), rows: data.bench.rows), size: 6pt), caption: [Training throughput, env frames per second.]) <tab:bench>
 ]
