@@ -346,3 +346,15 @@ def test_mode_scale_sentence_quotes_the_pilot_and_the_best_cell_of_each_mode():
             if groups:
                 means.append(sum(sum(g) / len(g) for g in groups) / len(groups))
     assert f" score {round(max(means)):,} [" in text.split("the best learned cells")[1]
+
+
+def test_the_report_fits_the_page_limit_once_every_planned_run_is_in():
+    """scripts/report_pages_full.py fills a temporary copy's results/ with stand-ins for every
+    run the Part I specs plan (copies of finished runs) and builds the report there: the
+    finished campaigns must fit the brief's 15 pages too, not only today's runs."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "report_pages_full.py")],
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stdout + out.stderr[-2000:]
+    assert "limit 15" in out.stdout
