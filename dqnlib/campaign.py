@@ -606,7 +606,9 @@ def _own_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
     if not cfg_path.exists():
         return "new", ""
     if run_dir_is_locked(d):
-        return "running", "another process holds its lock"
+        last = last_logged(d)
+        at = f": {int(last['steps']):,} of {run.steps:,} steps logged" if last else ""
+        return "running", f"another process holds its lock{at}"
     try:
         meta = load_json(cfg_path)
     except (OSError, ValueError):
@@ -663,16 +665,26 @@ def frames_left(campaign: Campaign, runs: list[RunSpec]) -> int:
             done = int(load_json(d / "config.json").get("frames_done") or 0)
         except (OSError, ValueError):
             pass
-        try:
-            with open(d / "episodes.csv", "rb") as f:  # the last row only: a long log
-                f.seek(max(f.seek(0, 2) - 4096, 0))
-                lines = f.read().decode(errors="replace").strip().splitlines()
-            header = (d / "episodes.csv").open().readline().strip().split(",")
-            done = max(done, int(lines[-1].split(",")[header.index("frames")]))
-        except (OSError, ValueError, IndexError):
-            pass
+        last = last_logged(d)
+        if last:
+            done = max(done, int(last["frames"]))
         left += max(budget - done, 0)
     return left
+
+
+def last_logged(run_dir: Path) -> dict[str, float] | None:
+    """The last row of a run's episodes.csv as numbers (read from the file's end: a long log),
+    or None (no log yet, or unreadable)."""
+    path = Path(run_dir) / "episodes.csv"
+    try:
+        with open(path, "rb") as f:
+            header = f.readline().decode().strip().split(",")
+            f.seek(max(f.seek(0, 2) - 4096, 0))
+            lines = f.read().decode(errors="replace").strip().splitlines()
+        row = dict(zip(header, lines[-1].split(","), strict=True))
+        return {k: float(row[k]) for k in ("steps", "frames")}
+    except (OSError, ValueError, IndexError, KeyError):
+        return None
 
 
 def compute_totals(campaign: Campaign, runs: list[RunSpec]) -> dict[str, Any]:
@@ -859,7 +871,17 @@ def run_one(campaign: Campaign, run: RunSpec, progress: bool = False, log=print,
         gone = remove_replays(campaign.run_dir(run))
         if gone:
             log(f"{run.name}: trained; removed {', '.join(gone)}")
-    evaluate_run(campaign, run, log=log)
+    from .runs import RunLockedError, lock_run_dir, unlock_run_dir
+
+    try:  # the test evaluation holds the run's lock too: a second worker skips it
+        lock = lock_run_dir(campaign.run_dir(run))
+    except RunLockedError:
+        log(f"{run.name}: another process is evaluating it; skipped")
+        return "skipped"
+    try:
+        evaluate_run(campaign, run, log=log)
+    finally:
+        unlock_run_dir(lock)
     log(f"{run.name}: done")
     return "done"
 

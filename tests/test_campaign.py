@@ -140,7 +140,9 @@ def test_status_estimates_the_frames_and_hours_left(tmp_path):
     assert [run_state(c, r)[0] for r in c.runs] == ["done", "resume", "new"]
     assert frames_left(c, [stopped, new]) == 7000
     # a run training now: its episodes.csv is ahead of its config.json
-    atomic_write_text(c.run_dir(stopped) / "episodes.csv", "episode,frames,wall_time\n0,1200,9\n")
+    atomic_write_text(
+        c.run_dir(stopped) / "episodes.csv", "episode,steps,frames,wall_time\n0,300,1200,9\n"
+    )
     assert frames_left(c, [stopped]) == 2800
     (c.run_dir(stopped) / "episodes.csv").unlink()
     assert summary(c).splitlines()[-1] == (
@@ -243,3 +245,26 @@ def test_a_run_another_process_just_took_is_skipped_not_fatal(tmp_path):
         assert not (c.root / run.name / "config.json").exists()
     finally:
         unlock_run_dir(fd)
+
+
+def test_a_run_being_evaluated_by_another_worker_is_skipped(tmp_path, monkeypatch):
+    """The test evaluation holds the run dir's lock: a second worker that sees the run in the
+    'evaluate' state a moment before skips it instead of evaluating it twice."""
+    import dqnlib.campaign as C
+    from dqnlib.runs import lock_run_dir, run_dir_is_locked, unlock_run_dir
+
+    spec = tmp_path / "c.toml"
+    spec.write_text('name = "lk"\nenv = "CartPole-v1"\nsteps = 10\nmethods = ["dqn"]\n'
+                    'seeds = [0]\n')  # fmt: skip
+    c = parse_spec(spec, results=tmp_path / "results")
+    (run,) = c.runs
+    calls = []
+    monkeypatch.setattr(C, "run_state", lambda *a: ("evaluate", "missing eval.json"))
+    monkeypatch.setattr(C, "evaluate_run", lambda *a, **k: calls.append(a))
+    held = lock_run_dir(c.run_dir(run))  # "the other worker", evaluating it now
+    try:
+        assert C.run_one(c, run, log=quiet) == "skipped" and calls == []
+    finally:
+        unlock_run_dir(held)
+    assert C.run_one(c, run, log=quiet) == "done" and len(calls) == 1
+    assert not run_dir_is_locked(c.run_dir(run))  # released after the evaluation
