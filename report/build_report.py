@@ -790,7 +790,7 @@ def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
     best, proto, scored = best_cell(camp or cells)
     if best is None:
         return ["No run has an evaluation yet."]
-    among = f"among the {len(camp)} cells of the campaign, " if camp else ""
+    among = f"among the {len(camp)} standard-colour cells of the campaigns, " if camp else ""
     tracks = (
         "the brief's 10 scenarios"
         if proto == "brief"
