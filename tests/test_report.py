@@ -358,3 +358,31 @@ def test_the_report_fits_the_page_limit_once_every_planned_run_is_in():
                          capture_output=True, text=True, timeout=600)  # fmt: skip
     assert out.returncode == 0, out.stdout + out.stderr[-2000:]
     assert "limit 15" in out.stdout
+
+
+def test_committed_mode_reads_the_runs_as_git_has_them(tmp_path, monkeypatch):
+    """--committed: a run dir's committed (or staged) files, never the work tree's newer ones
+    (a committed partial run training on here), and no file git does not track."""
+    import subprocess
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    run = tmp_path / "results" / "carracing" / "r"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text('{"steps_done": 100}')
+    git("init", "-q")
+    git("add", "results")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "run")
+    (run / "config.json").write_text('{"steps_done": 900}')  # training on, not committed
+    (run / "episodes.csv").write_text("episode\n")  # not in git
+    for name in ("ROOT", "SNAPSHOT", "RESULTS", "COMMITTED_ONLY"):
+        monkeypatch.setattr(build_report, name, getattr(build_report, name))
+    build_report.ROOT = tmp_path
+    build_report.SNAPSHOT = tmp_path / "build" / "committed"
+    build_report.set_committed(True)
+    got = build_report.RESULTS / "carracing" / "r"
+    assert got != run and (got / "config.json").read_text() == '{"steps_done": 100}'
+    assert not (got / "episodes.csv").exists()
+    build_report.set_committed(False)
+    assert build_report.RESULTS == tmp_path / "results" and not build_report.COMMITTED_ONLY
