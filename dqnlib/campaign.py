@@ -606,8 +606,8 @@ def _own_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
     if not cfg_path.exists():
         return "new", ""
     if run_dir_is_locked(d):
-        last = last_logged(d)
-        at = f": {int(last['steps']):,} of {run.steps:,} steps logged" if last else ""
+        last = last_logged(d) or {}
+        at = f": {int(last['steps']):,} of {run.steps:,} steps logged" if "steps" in last else ""
         return "running", f"another process holds its lock{at}"
     try:
         meta = load_json(cfg_path)
@@ -665,16 +665,15 @@ def frames_left(campaign: Campaign, runs: list[RunSpec]) -> int:
             done = int(load_json(d / "config.json").get("frames_done") or 0)
         except (OSError, ValueError):
             pass
-        last = last_logged(d)
-        if last:
-            done = max(done, int(last["frames"]))
+        last = last_logged(d) or {}
+        done = max(done, int(last.get("frames", 0)))
         left += max(budget - done, 0)
     return left
 
 
 def last_logged(run_dir: Path) -> dict[str, float] | None:
     """The last row of a run's episodes.csv as numbers (read from the file's end: a long log),
-    or None (no log yet, or unreadable)."""
+    or None (no row yet, or unreadable)."""
     path = Path(run_dir) / "episodes.csv"
     try:
         with open(path, "rb") as f:
@@ -682,8 +681,8 @@ def last_logged(run_dir: Path) -> dict[str, float] | None:
             f.seek(max(f.seek(0, 2) - 4096, 0))
             lines = f.read().decode(errors="replace").strip().splitlines()
         row = dict(zip(header, lines[-1].split(","), strict=True))
-        return {k: float(row[k]) for k in ("steps", "frames")}
-    except (OSError, ValueError, IndexError, KeyError):
+        return {k: float(v) for k, v in row.items()}
+    except (OSError, ValueError, IndexError):
         return None
 
 
@@ -695,15 +694,13 @@ def compute_totals(campaign: Campaign, runs: list[RunSpec]) -> dict[str, Any]:
     frames = wall = n = 0
     for r in runs:
         d = campaign.run_dir(r)
+        last = last_logged(d)
         try:
             meta = load_json(d / "config.json")
-            lines = (d / "episodes.csv").read_text().strip().splitlines()
-            header = lines[0].split(",")
-            last = dict(zip(header, lines[-1].split(","), strict=True))
             frames += int(meta.get("frames_done") or last["frames"])
-            wall += float(last["wall_time"])
+            wall += last["wall_time"]
             n += 1
-        except (OSError, ValueError, KeyError, IndexError):
+        except (OSError, ValueError, KeyError, TypeError):
             continue
     return {"runs": n, "frames": frames, "wall_s": wall}
 

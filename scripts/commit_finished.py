@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dqnlib.campaign import parse_spec, run_state  # noqa: E402
-from dqnlib.runs import atomic_torch_save, safe_load  # noqa: E402
+from dqnlib.runs import atomic_torch_save, safe_load, truncate_rows  # noqa: E402
 
 FILES = ("config.json", "episodes.csv", "validation.csv", "model.pt")
 SLIM_ABOVE = 1_000_000
@@ -55,22 +55,15 @@ def slim_model(path: Path, keep: list[str]) -> None:
 
 def cut_logs(run_dir: Path, steps_done: int) -> list[str]:
     """Drop the rows of episodes.csv and validation.csv whose 'steps' is above ``steps_done``
-    (in place, atomically); returns the names of the files that changed."""
+    (dqnlib.runs.truncate_rows, as a resume does); returns the names of the files that changed."""
     changed = []
     for name in ("episodes.csv", "validation.csv"):
         path = run_dir / name
         if not path.exists():
             continue
-        lines = path.read_text().splitlines(keepends=True)
-        if not lines:
-            continue
-        col = lines[0].rstrip("\r\n").split(",").index("steps")
-        keep = [lines[0]] + [ln for ln in lines[1:] if ln.strip()
-                             and int(ln.split(",")[col]) <= steps_done]  # fmt: skip
-        if len(keep) != len(lines):
-            tmp = path.with_suffix(".csv.tmp")
-            tmp.write_text("".join(keep))
-            tmp.replace(path)
+        before = path.read_bytes()
+        truncate_rows(path, lambda r: int(r["steps"]) <= steps_done)
+        if path.read_bytes() != before:
             changed.append(name)
     return changed
 

@@ -19,17 +19,20 @@ def commit_finished():
 
 
 def test_cut_logs_keeps_rows_up_to_the_checkpoint(tmp_path, commit_finished):
-    (tmp_path / "episodes.csv").write_text(
-        "episode,steps,frames,return\n0,40,160,1.5\n1,90,360,-3.0\n2,130,520,7.0\n"
+    # the logs as the trainer writes them (csv's \r\n line ends)
+    (tmp_path / "episodes.csv").write_bytes(
+        b"episode,steps,frames,return\r\n0,40,160,1.5\r\n1,90,360,-3.0\r\n2,130,520,7.0\r\n"
     )
-    (tmp_path / "validation.csv").write_text("steps,frames,mean\n50,200,10.0\n100,400,20.0\n")
+    (tmp_path / "validation.csv").write_bytes(
+        b"steps,frames,mean\r\n50,200,10.0\r\n100,400,20.0\r\n"
+    )
     changed = commit_finished.cut_logs(tmp_path, 90)
     assert changed == ["episodes.csv", "validation.csv"]
     # 90 is kept (the row of the episode that ended at the checkpoint step), 130 and 100 go
-    assert (tmp_path / "episodes.csv").read_text() == (
-        "episode,steps,frames,return\n0,40,160,1.5\n1,90,360,-3.0\n"
+    assert (tmp_path / "episodes.csv").read_bytes() == (
+        b"episode,steps,frames,return\r\n0,40,160,1.5\r\n1,90,360,-3.0\r\n"
     )
-    assert (tmp_path / "validation.csv").read_text() == "steps,frames,mean\n50,200,10.0\n"
+    assert (tmp_path / "validation.csv").read_bytes() == b"steps,frames,mean\r\n50,200,10.0\r\n"
     assert commit_finished.cut_logs(tmp_path, 90) == []  # idempotent: nothing left to cut
 
 
