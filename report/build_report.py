@@ -1144,10 +1144,9 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
                              fmt(xa), fmt(xb), f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]",
                              verdict])  # fmt: skip
                 if proto == "large":
-                    word = {"random higher": "higher", "random lower": "lower",
-                            "not told apart": "not told apart"}[verdict]  # fmt: skip
                     parts.append(f"{kind_txt}-colour tracks {fmt(xa)} vs {fmt(xb)}, "
-                                 f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]: {word}")  # fmt: skip
+                                 f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]: "
+                                 f"{verdict.removeprefix('random ')}")  # fmt: skip
         if parts and not why:
             summary.append(f"Training with random colours ({esc(what)}, {esc(camps)}) against "
                            f"the same recipe on standard colours, larger test set: "

@@ -386,3 +386,44 @@ def test_committed_mode_reads_the_runs_as_git_has_them(tmp_path, monkeypatch):
     assert not (got / "episodes.csv").exists()
     build_report.set_committed(False)
     assert build_report.RESULTS == tmp_path / "results" and not build_report.COMMITTED_ONLY
+
+
+def test_random_colour_table_rows_follow_the_eval_files():
+    """Each row of the random-colour table: the means are the seeds' mean of the per-seed means
+    of the eval file's returns of that kind, and the verdict follows the CI's sign."""
+    import json
+
+    runs = [r for r in build_report.discover("carracing") if not build_report.is_study(r)]
+    cells = build_report.group_cells(runs)
+    table = build_report.randomized_data(cells)["table"]
+    pairs = build_report.randomized_pairs(cells)
+    if table is None:
+        pytest.skip("no random-colour training with a standard-colour twin in this checkout")
+
+    def mean_of(members, kind):
+        seeds = []
+        for m in members:
+            f = m.path / "eval_100.json"
+            if f.exists():
+                r = json.loads(f.read_text())[kind]["returns"]
+                seeds.append(sum(r) / len(r))
+        return sum(seeds) / len(seeds) if seeds else None
+
+    checked = 0
+    for rnd, std, _ in pairs:
+        ra, rb = cells[rnd][0], cells[std][0]
+        name = (f"{build_report.METHOD_NAMES[ra.method]}, {build_report.control_of(ra)} "
+                f"[{ra.campaign or '–'} / {rb.campaign or '–'}]")  # fmt: skip
+        for row in table["rows"]:
+            if row[0] != name or row[1] != "larger test set":
+                continue
+            kind = "randomized" if row[2] == "random" else "static"
+            a, b = mean_of(cells[rnd], kind), mean_of(cells[std], kind)
+            if a is None or b is None:  # that pair's larger test set is not eval_100.json
+                continue
+            assert row[4] == build_report.fmt(a) and row[5] == build_report.fmt(b)
+            lo, hi = (float(x.replace("−", "-")) for x in row[6].split("[")[1][:-1].split(", "))
+            assert row[7] == ("random higher" if lo > 0 else "random lower" if hi < 0
+                              else "not told apart")  # fmt: skip
+            checked += 1
+    assert checked, "no row was checked against its eval files"
