@@ -642,10 +642,14 @@ def summary(campaign: Campaign) -> str:
         )
     left = frames_left(campaign, [r for r, row in zip(campaign.runs, rows, strict=True)
                                   if row[1] in ("new", "resume", "running")])  # fmt: skip
-    if left and totals["wall_s"] > 0:
-        rate = totals["frames"] / totals["wall_s"]
+    # The rate of the campaign's own done runs where it has any: a study's reused baseline
+    # runs may have been trained by older, slower code.
+    own = compute_totals(campaign, [r for r in done if campaign.trains(r)])
+    basis, which = (own, "the rate of its own done runs") if own["runs"] else (totals, "that rate")
+    if left and basis["wall_s"] > 0:
+        rate = basis["frames"] / basis["wall_s"]
         lines.append(
-            f"  left to train: {left:,} env frames, ~{left / rate / 3600:.1f} h at that rate "
+            f"  left to train: {left:,} env frames, ~{left / rate / 3600:.1f} h at {which} "
             "on one worker (test evaluations not included)"
         )
     return "\n".join(lines)

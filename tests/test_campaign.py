@@ -146,7 +146,8 @@ def test_status_estimates_the_frames_and_hours_left(tmp_path):
     assert frames_left(c, [stopped]) == 2800
     (c.run_dir(stopped) / "episodes.csv").unlink()
     assert summary(c).splitlines()[-1] == (
-        "  left to train: 7,000 env frames, ~1.0 h at that rate on one worker "
+        "  left to train: 7,000 env frames, ~1.0 h at the rate of its own done runs on one "
+        "worker "
         "(test evaluations not included)"
     )
 

@@ -184,6 +184,42 @@ def test_a_baseline_in_another_campaign_is_reused_never_retrained(tmp_path):
     assert (study.run_dir(base_runs[0]) / "episodes.csv").stat().st_mtime_ns == stamp
 
 
+def test_status_estimates_the_time_left_from_the_studys_own_runs(tmp_path):
+    """The baseline's runs trained fast (200 frames in 36 s each), the study's done run slowly
+    (200 frames in 3600 s): its 200 frames left take 1.0 h at the study's own rate (0.3 h at
+    the rate of all three runs, 600 frames in 3672 s)."""
+    import csv
+
+    results = tmp_path / "results"
+    base = parse_spec(write(tmp_path, BASE, "base.toml"), results=results)
+    assert run_campaign(base, log=quiet) == 0
+    for r in base.runs:  # the baseline's wall time: 36 s per run
+        path = base.run_dir(r) / "episodes.csv"
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        rows[-1]["wall_time"] = "36"
+        with open(path, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    text = BASE.replace('name = "base"', 'name = "st"\nbaseline = "base"')
+    text += '[[vary]]\nfactor = "gamma"\ndqn = { gamma = [0.9] }\n'
+    study = parse_spec(write(tmp_path, text), results=results)
+    own_done = next(r for r in study.runs if study.trains(r))
+    d = study.run_dir(own_done)
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(
+        json.dumps({"completed": True, "steps_done": 200, "frames_done": 200})
+    )
+    (d / "eval_4.json").write_text("{}")
+    (d / "episodes.csv").write_text("episode,frames,wall_time\n0,200,3600\n")
+    assert [run_state(study, r)[0] for r in study.runs] == ["done", "done", "done", "new"]
+    assert summary(study).splitlines()[-1] == (
+        "  left to train: 200 env frames, ~1.0 h at the rate of its own done runs on one "
+        "worker (test evaluations not included)"
+    )
+
+
 def test_baseline_errors(tmp_path):
     with pytest.raises(ValueError, match="baseline='a b' must be a campaign name"):
         parse_spec(write(tmp_path, BASE.replace('name = "base"', 'name = "x"\nbaseline = "a b"')))
