@@ -554,6 +554,11 @@ def group_cells(runs: list[Run]) -> dict[str, list[Run]]:
     return cells
 
 
+def cell_label(cell: str, members: list[Run]) -> str:
+    """A cell's name in a table, marked when one of its runs stopped before its budget."""
+    return cell + ("" if all(r.completed for r in members) else " (stopped early)")
+
+
 def is_study(run: Run) -> bool:
     return any(w in run.campaign.lower() for w in ("study", "sweep", "hparam", "ablation"))
 
@@ -649,8 +654,7 @@ def part1_data() -> dict:
                     row.append(ci_txt(estimate(g, f"{cell}|{pol}|{proto}|{kind}")) if g else "–")
                 g = eval_groups(members, proto, pol)
                 row.append(n_txt(g).removeprefix("n = ") if g else "–")
-            done = all(r.completed for r in members)
-            row[0] = cell + ("" if done else " (stopped early)")
+            row[0] = cell_label(cell, members)
             rows.append(row)
     d["eval"] = {
         "header": [
@@ -671,7 +675,8 @@ def part1_data() -> dict:
         if not evs:
             continue
         scen = np.mean([e["static"]["returns"] + e["randomized"]["returns"] for e in evs], axis=0)
-        per.append([cell, str(len(evs)), *(fmt(float(v)) for v in scen), fmt(float(scen.mean()))])
+        scen_txt = [fmt(float(v)) for v in scen]
+        per.append([cell_label(cell, members), str(len(evs)), *scen_txt, fmt(float(scen.mean()))])
     d["per_scenario"] = {
         "header": [
             "cell",
@@ -975,7 +980,7 @@ def q_gap_table(cells: dict[str, list[Run]], last: int = 3) -> dict | None:
     for cell, g in q_gaps(cells, last).items():
         e = estimate(g, f"{cell}|qgap")
         sign = "over" if e[1] > 0 else ("under" if e[2] < 0 else None)
-        rows.append([cell, str(len(g)), ci_txt(e, 1),
+        rows.append([cell_label(cell, cells[cell]), str(len(g)), ci_txt(e, 1),
                      f"{sign}estimates" if sign else "not resolved (CI includes 0)"])  # fmt: skip
     if not rows:
         return None

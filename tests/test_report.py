@@ -78,6 +78,12 @@ def test_runs_that_stopped_early_are_labelled(data):
             assert row[0].endswith("-s*") and row[4] == ", ".join(str(m.seed) for m in members)
         stopped = any(not m.completed for m in members)
         assert ("stopped at" in " ".join(row)) == stopped, row[0]
+    # The per-cell evaluation, scenario and Q-bias tables mark such a cell too.
+    for key in ("eval", "per_scenario", "q_table"):
+        for row in (data["p1"][key] or {"rows": []})["rows"]:
+            members = cells[row[0].removesuffix(" (stopped early)")]
+            stopped = any(not m.completed for m in members)
+            assert row[0].endswith(" (stopped early)") == stopped, (key, row[0])
     # Part II: one row per configuration (its seeds); it says "stopped at" iff a seed did.
     rows = data["p2"]["runs"]["rows"]
     configs = build_report.rn_configs(build_report.discover("robotnav"))
