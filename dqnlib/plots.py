@@ -114,9 +114,12 @@ def network_diagram(
     Conv and linear layers are boxes (height grows with the layer's width); ReLU and Flatten are
     folded into the arrows. A dueling head is drawn as two branches (V and A) that join in eq. 7.
     """
+    from torch import nn
+
     from .networks import DuelingHead, layer_table
 
     rows = layer_table(net, obs_shape)
+    modules = dict(net.named_modules())
     dueling = any(isinstance(m, DuelingHead) for m in net.modules())
     if ax is None:
         _, ax = plt.subplots(figsize=(10, 3.2))
@@ -132,13 +135,17 @@ def network_diagram(
     x = 0.0
     box(x, 0, 1.0, 1.6, "input\n" + "x".join(map(str, obs_shape)), "#dddddd")
     x += 1.0
-    trunk = [r for r in rows if r["type"] in ("Conv2d",)]
-    head = [r for r in rows if r["type"] == "Linear"]
+    # isinstance, not the type's name: dqnlib.kernels.StridedConv2d is a Conv2d too
+    trunk = [r for r in rows if isinstance(modules[r["layer"]], nn.Conv2d)]
+    head = [r for r in rows if isinstance(modules[r["layer"]], nn.Linear)]
     for r in trunk:
         arrow(x, 0, x + 0.3, 0)
         x += 0.3
+        conv = modules[r["layer"]]
+        (k, _), (st, _) = conv.kernel_size, conv.stride
         c, h, w = r["output"][1:]
-        box(x, 0, 1.1, 1.2, f"conv {c}\n{h}x{w}\n{r['params']:,} p", "#9ecae1")
+        text = f"conv {c}, {k}x{k}/{st}\n-> {c}x{h}x{w}\n{r['params']:,} p"
+        box(x, 0, 1.1, 1.2, text, "#9ecae1")
         x += 1.1
     if dueling:
         v_rows = [r for r in head if ".value." in r["layer"]]

@@ -140,15 +140,17 @@ ours.]) <tab:actions>
 ]
 
 == Network architectures
-All CarRacing agents share one convolutional trunk (@fig:net; layers in @tab:hp-car, `conv`:
-output channels, kernel, stride per layer, each followed by a ReLU) that maps the frame stack,
-scaled to $[0, 1]$, to a feature vector. The plain head is a fully connected layer of `hidden`
+A CarRacing agent's convolutional trunk maps the frame stack, scaled to $[0, 1]$, to a feature
+vector (layers in @tab:hp-car, `conv`: output channels, kernel, stride per layer, each followed
+by a ReLU); @fig:net draws the campaigns' network, which their runs share (the study's network
+factor aside). The plain head is a fully connected layer of `hidden`
 units and one linear output per action. The dueling head feeds the same features to two such
 streams, one scalar $V(s)$ and one advantage per action, combined by @eq7 with the mean taken
 per sample over actions only.
 
-#fig(data.fig.car_network, [Q-networks for CarRacing: the plain head (top) and the dueling head
-(bottom), with output shapes and parameter counts.], width: 85%) <fig:net>
+#fig(data.fig.car_network, [The campaigns' Q-networks for CarRacing: the plain head (top) and
+the dueling head (bottom); per layer its kernel/stride, output shape and parameters.],
+width: 85%) <fig:net>
 
 == Hyperparameters
 @tab:hp-car lists every agent setting of the committed runs and @tab:env-car every environment

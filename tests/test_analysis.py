@@ -60,3 +60,41 @@ def test_cell_table_counts_completed_seeds_only(tmp_path):
     assert dqn["randomized"]["mean"] == pytest.approx(100.0)
     lo, hi = dqn["all"]["mean_ci"]
     assert lo <= 1800 / 8 <= hi
+
+
+@pytest.mark.parametrize(
+    ("conv", "boxes", "total"),
+    [
+        # Nature trunk: (84 - 8) / 4 + 1 = 20, (20 - 4) / 2 + 1 = 9, 9 - 3 + 1 = 7; params
+        # 4*32*64 + 32, 32*64*16 + 64, 64*64*9 + 64; head 3136*256 + 256 and 256*5 + 5.
+        (
+            [[32, 8, 4], [64, 4, 2], [64, 3, 1]],
+            [
+                "conv 32, 8x8/4\n-> 32x20x20\n8,224 p",
+                "conv 64, 4x4/2\n-> 64x9x9\n32,832 p",
+                "conv 64, 3x3/1\n-> 64x7x7\n36,928 p",
+            ],  # fmt: skip
+            8_224 + 32_832 + 36_928 + 803_072 + 1_285,
+        ),
+        # the campaign's trunk: 4*16*64 + 16, 16*32*16 + 32; head 2592*256 + 256, 256*5 + 5
+        (
+            [[16, 8, 4], [32, 4, 2]],
+            ["conv 16, 8x8/4\n-> 16x20x20\n4,112 p", "conv 32, 4x4/2\n-> 32x9x9\n8,224 p"],
+            4_112 + 8_224 + 663_808 + 1_285,
+        ),
+    ],
+)
+def test_network_diagram_draws_every_conv_layer(conv, boxes, total):
+    """One box per conv layer, strided ones included (dqnlib.kernels.StridedConv2d), with
+    kernel/stride, output shape and parameters; the title's total counts every layer."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from dqnlib.networks import build_qnet
+    from dqnlib.plots import network_diagram
+
+    net = build_qnet((4, 84, 84), 5, conv, (256,), False)
+    ax = network_diagram(net, (4, 84, 84))
+    texts = [t.get_text() for t in ax.texts]
+    assert [t for t in texts if t.startswith("conv")] == boxes
+    assert ax.get_title() == f"({total:,} parameters)"
