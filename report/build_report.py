@@ -1346,9 +1346,15 @@ def study_spec_data() -> dict:
         f"campaign's own). {len(done)} of its {len(planned)} runs are done; the baseline has "
         f"{len(base)} finished seed{'s' if len(base) != 1 else ''}."
     )
+    v = campaign.validation or {}
+    length = training_length_text(
+        [r["dir"] for r in runs if r["factor"] == "baseline" and r["completed"]],
+        main.steps, v.get("every", 10_000), v.get("tracks", 5),
+    )  # fmt: skip
     if not done:
         return {"text": [intro + " The table, the figure and the effect of each factor appear "
-                         "here when its runs are committed."], **empty}  # fmt: skip
+                         "here when its runs are committed.", *([length] if length else [])],
+                **empty}  # fmt: skip
     rows = [["(baseline)", "all at the baseline's value", str(len(base)),
              ci_txt(estimate(base, "study|baseline")) if base else "–",
              fmt(float(np.nanmean([r["val_auc"] for r in runs
@@ -1383,6 +1389,7 @@ def study_spec_data() -> dict:
             "No measurable difference from the baseline (the difference's 95 % CI includes 0): "
             + "; ".join(flat) + "."
         ))  # fmt: skip
+    text += [length] if length else []
     base_means = [float(np.mean(x)) for x in base]
     return {
         "text": text,
@@ -1392,6 +1399,45 @@ def study_spec_data() -> dict:
         },
         "figure": figure(study_figure(panels, base_means), "the study figure was not drawn"),
     }
+
+
+def training_length_text(dirs: list[Path], steps: int, every: int, tracks: int) -> str:
+    """Training length, read off the baseline's validation curves (the study gives it no runs
+    of its own): the seeds' mean validation return at each fifth of the budget (the validation
+    nearest to it, within half a validation interval), and what the last 40 % changed per seed.
+
+    >>> training_length_text([], 100, 20, 5)
+    ''
+    """
+    from dqnlib.runs import read_episodes
+
+    marks = [round(steps * k / 5) for k in range(1, 6)]
+    curves = []
+    for d in dirs:
+        try:
+            rows = read_episodes(Path(d) / "validation.csv")
+        except (OSError, ValueError, KeyError):
+            continue
+        at = []
+        for m in marks:
+            near = min(rows, key=lambda r: abs(r["steps"] - m), default=None)
+            at.append(near["mean"] if near and abs(near["steps"] - m) <= every / 2 else None)
+        if None not in at:
+            curves.append(at)
+    if not curves:
+        return ""
+    means = np.mean(curves, axis=0)
+    pts = ", ".join(f"{fmt(float(v))} at {m:,}" for v, m in zip(means, marks, strict=True))
+    gain = [c[-1] - c[2] for c in curves]
+    n = len(curves)
+    return (
+        f"Training length has no runs of its own: it is read off the baseline's validation "
+        f"curves ({n} seed{'s' if n != 1 else ''}, {tracks} validation tracks each time, "
+        f"@fig:curves for the training returns). Their mean validation return is {pts} agent "
+        f"steps; over the last 40 % of the budget ({marks[2]:,} to {marks[-1]:,} steps) it "
+        f"changed by {', '.join(signed(g) for g in gain)} per seed (mean "
+        f"{signed(float(np.mean(gain)))}), a reading on few seeds and tracks, not a test."
+    )
 
 
 def study_figure(panels, base_means: list[float]) -> str:

@@ -311,6 +311,28 @@ def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
     assert (tmp_path / "figures" / "report_study.png").is_file()
 
 
+def test_training_length_is_read_off_the_baseline_validation_curves(tmp_path):
+    """Budget 100 steps, validation every 20: the fifths are 20..100. Seed 0 validates 0, 100,
+    200, 300, 400 there, seed 1 100, 200, 300, 400, 600: means 50, 150, 250, 350, 500; from 60
+    to 100 steps seed 0 gains 400 - 200 = +200, seed 1 600 - 300 = +300 (mean +250). A seed
+    with a validation missing near a fifth (here none near 60) is left out."""
+    curves = {"s0": [0, 100, 200, 300, 400], "s1": [100, 200, 300, 400, 600]}
+    dirs = []
+    for name, ys in curves.items():
+        d = tmp_path / name
+        d.mkdir()
+        rows = [f"{s + 1},{y}" for s, y in zip((20, 40, 60, 80, 100), ys, strict=True)]
+        (d / "validation.csv").write_text("steps,mean\n" + "\n".join(rows) + "\n")
+        dirs.append(d)
+    gap = tmp_path / "gap"
+    gap.mkdir()
+    (gap / "validation.csv").write_text("steps,mean\n20,0\n40,0\n80,0\n100,0\n")
+    text = build_report.training_length_text([*dirs, gap], 100, 20, 5)
+    assert "(2 seeds, 5 validation tracks each time" in text
+    assert "is 50 at 20, 150 at 40, 250 at 60, 350 at 80, 500 at 100 agent steps" in text
+    assert "(60 to 100 steps) it changed by +200, +300 per seed (mean +250)" in text
+
+
 def test_budget_text_labels_inexact_resumes():
     root = build_report.RESULTS / "carracing"
     eps = [{"steps": 1000, "frames": 4000, "length": 50, "return": 1.0}]
