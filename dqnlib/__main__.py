@@ -1,4 +1,5 @@
-"""Command line: ``python -m dqnlib train | eval | plot`` drive the same functions as the notebooks.
+"""Command line: ``python -m dqnlib train | eval | plot | campaign`` drive the same functions as
+the notebooks.
 
 Examples::
 
@@ -7,6 +8,7 @@ Examples::
     python -m dqnlib train --run-dir results/carracing/ddqn_discrete --resume --steps 80000
     python -m dqnlib eval --run-dir results/carracing/ddqn_discrete            # 10 scenarios
     python -m dqnlib plot --run-dir results/carracing/ddqn_discrete --out curve.png
+    python -m dqnlib campaign experiments/part1_matrix.toml --status          # a spec's runs
 """
 
 from __future__ import annotations
