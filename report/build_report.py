@@ -2198,12 +2198,38 @@ def update_readme() -> bool:
 
 
 # ----------------------------------------------------------------------------- build
+def pending_text(specs: list[Path] | None = None) -> str:
+    """For the conclusion: per campaign spec in experiments/ with runs still to come, how many
+    of the runs it trains are done (trained and evaluated, in RESULTS: with --committed, the
+    committed ones)."""
+    from dqnlib.campaign import parse_spec, run_state
+
+    parts = []
+    for spec in specs if specs is not None else sorted((ROOT / "experiments").glob("*.toml")):
+        try:
+            c = parse_spec(spec, results=RESULTS)
+        except (OSError, ValueError) as e:
+            parts.append(f"{code(spec.name)} unreadable ({esc(str(e))})")
+            continue
+        own = [r for r in c.runs if c.trains(r)]
+        done = sum(run_state(c, r)[0] == "done" for r in own)
+        if done < len(own):
+            parts.append(f"{code(spec.name)}: {done} of {len(own)} runs done")
+    if not parts:
+        return "Every run that the campaign specs in `experiments/` plan is committed."
+    return (
+        "Runs still to come: " + "; ".join(parts) + ". The sections that say data is missing "
+        "fill themselves as they are committed."
+    )
+
+
 def build_data() -> dict:
     car = [r for r in discover("carracing") if not is_study(r)]
     rn = discover("robotnav")
     data = {
         "p1": part1_data(),
         "p2": part2_data(),
+        "pending": pending_text(),
         "bench": bench_data(),
         "fig": {
             "car_network": notebook_figure("carracing_network.png"),

@@ -338,9 +338,8 @@ progress reward with a small time penalty.
 = Conclusion
 #paras(p1.conclusion)
 #paras(p2.summary)
-The library, the notebooks and this report are generated from one set of committed runs; the
-sections that say data is missing fill themselves when the method × mode campaign, the
-hyperparameter study and further robot runs are committed.
+The library, the notebooks and this report are generated from one set of committed runs.
+#md(data.pending)
 
 #[#set text(size: 8.5pt); #bibliography("refs.yml", title: "References", style: "ieee")]
 

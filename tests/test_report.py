@@ -333,6 +333,30 @@ def test_training_length_is_read_off_the_baseline_validation_curves(tmp_path):
     assert "(60 to 100 steps) it changed by +200, +300 per seed (mean +250)" in text
 
 
+def test_conclusion_says_which_planned_runs_are_still_to_come(monkeypatch, tmp_path):
+    """A spec of 2 runs with one trained and evaluated: '1 of 2 runs done'; both done: none."""
+    import json
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text('name = "tiny"\nenv = "CartPole-v1"\nsteps = 10\nmethods = ["dqn"]\n'
+                    "seeds = [0, 1]\n[modes.plain]\n")  # fmt: skip
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path / "results")
+
+    def finish(seed):
+        d = tmp_path / "results" / "CartPole-v1" / "tiny" / f"dqn-plain-s{seed}"
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps({"completed": True, "steps_done": 10}))
+        (d / "eval.json").write_text("{}")
+
+    finish(0)
+    assert build_report.pending_text([spec]) == (
+        "Runs still to come: `tiny.toml`: 1 of 2 runs done. The sections that say data is "
+        "missing fill themselves as they are committed."
+    )
+    finish(1)
+    assert build_report.pending_text([spec]).startswith("Every run that the campaign specs")
+
+
 def test_budget_text_labels_inexact_resumes():
     root = build_report.RESULTS / "carracing"
     eps = [{"steps": 1000, "frames": 4000, "length": 50, "return": 1.0}]
