@@ -1037,6 +1037,22 @@ def fig_q_estimates(runs: list[Run]) -> str | None:
     return savefig(fig, "report_carracing_q_estimates.png")
 
 
+def fig_campaign_curves(runs: list[Run]) -> str | None:
+    """dqnlib.analysis.plot_campaign_curves (training and validation return, mean over seeds
+    with a min-max band, per mode and method) for the method x mode campaign: the first
+    campaign whose runs log validation, its standard-colour runs, completed ones only."""
+    roots = sorted({r.path.parent for r in runs if r.campaign and validation_rows(r)})
+    if not roots:
+        return None
+    try:
+        from dqnlib.analysis import plot_campaign_curves
+    except ImportError:
+        return None
+    fig = plot_campaign_curves(roots[0], completed_only=True)
+    fig.set_size_inches(12, 3.0)
+    return savefig(fig, "report_carracing_campaign_curves.png")
+
+
 def kernels_text(runs: list[Run]) -> str:
     """Which runs trained on dqnlib.kernels' faster CPU kernels (config.json 'runtime'; runs
     from before that file field used torch's stock kernels)."""
@@ -2072,16 +2088,24 @@ def bench_data() -> dict:
     base = ROOT / "bench" / "results"
     files = sorted(base.glob("*.json")) if base.is_dir() else []
     if not files:
-        return {"text": "No benchmark results are committed yet.", "rows": []}
+        return {"text": "No benchmark results are committed yet.", "header": [], "rows": []}
     merged: dict[tuple, list[float]] = {}  # same tracks or not: the same work per frame
     for (system, renderer, threads, _same), v in throughput().items():
         merged.setdefault((system, renderer, threads), []).extend(v)
-    rows = [
-        [system, renderer, str(threads), str(len(v)), fmt(float(np.median(v))),
-         f"{fmt(min(v))}–{fmt(max(v))}"]
-        for (system, renderer, threads), v in sorted(merged.items(), key=str)
-    ]  # fmt: skip
+    systems = sorted({k[0] for k in merged})
+    rows = []  # one row per (renderer, threads), the systems side by side
+    for renderer, threads in sorted({k[1:] for k in merged}, key=str):
+        row = [renderer, str(threads)]
+        for system in systems:
+            v = merged.get((system, renderer, threads))
+            row += ([str(len(v)), fmt(float(np.median(v))), f"{fmt(min(v))}–{fmt(max(v))}"]
+                    if v else ["–"] * 3)  # fmt: skip
+        rows.append(row)
+    header = ["renderer", "threads"]
+    for system in systems:
+        header += [f"{system}: runs", "median env frames/s", "range"]
     return {
+        "header": header,
         "text": "Training throughput of a short DQN run on CarRacing pixels (3,000 agent steps, the "
         "same settings in both libraries), dqnlib against Stable-Baselines3 as a reference, on the "
         f"2-core CPU the runs used; {len(files)} result files in {code('bench/results/')}, settings "
@@ -2238,6 +2262,7 @@ def build_data() -> dict:
             "car_eval": figure(fig_eval(car), "no CarRacing run evaluated yet"),
             "car_eps": figure(fig_epsilon(car), "no CarRacing run committed yet"),
             "car_q": figure(fig_q_estimates(car), "no run logs Q estimates yet"),
+            "car_campaign": figure(fig_campaign_curves(car), "no campaign run logs validation yet"),
             "rn_network": figure(fig_rn_network(rn), "no robot run committed yet"),
             "rn_scenarios": notebook_figure("robotnav_scenarios.png"),
             "rn_curves": notebook_figure("robotnav_learning_curves.png"),

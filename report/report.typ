@@ -190,10 +190,8 @@ larger test set where a cell has it, else on the 10 scenarios.], width: 62%) <fi
 
 #paras(p1.eval_text)
 #paras(p1.train_vs_eval)
-Training returns differ from test returns for known reasons: training episodes include
-$epsilon$-greedy actions and are cut by the early stop, while test episodes are greedy and always
-run for 1000 frames; and the best snapshot is chosen on a short, noisy window of training
-returns, so part of its training score is luck.
+(Training episodes include $epsilon$-greedy actions and the early stop; test episodes are
+greedy and run 1000 frames.)
 
 == Method comparison
 #if p1.campaign_table != none [
@@ -201,6 +199,11 @@ returns, so part of its training score is luck.
   episode of the reported (validation-chosen) policies, seeds pooled; the mean and the
   interquartile mean over the larger test set (standard and random colours), 95 % bootstrap CI
   over seeds, then tracks (with one seed, over tracks only).]) <tab:campaign>
+]
+#if data.fig.car_campaign.file != none [
+  #fig(data.fig.car_campaign, [The campaign's learning curves per control mode and method:
+  training return (20-episode rolling mean, solid) and validation return (dashed), mean over
+  the seeds with their min–max band; dotted: the brief's 200.], width: 72%) <fig:campaign>
 ]
 #paras(p1.method_text)
 #if p1.method_table != none [
@@ -346,5 +349,7 @@ The library, the notebooks and this report are generated from one set of committ
 #heading(numbering: none)[Appendix: benchmarks]
 #md(data.bench.text)
 #if data.bench.rows.len() > 0 [
-  #figure(tbl((header: ("system", "renderer", "threads", "runs", "median env frames/s", "range"), rows: data.bench.rows), size: 6pt), caption: [Training throughput, env frames per second.]) <tab:bench>
+  #figure(tbl((header: data.bench.header, rows: data.bench.rows), size: 6pt), caption: [Training
+  throughput, env frames per second: per renderer and torch threads, each system's runs, their
+  median and range.]) <tab:bench>
 ]
