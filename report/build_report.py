@@ -1023,17 +1023,21 @@ def q_gap_sentences(cells: dict[str, list[Run]], last: int = 3) -> list[str]:
     return [txt + "."]
 
 
+def validated_campaign_root(runs: list[Run]) -> Path | None:
+    """The first campaign directory (by name: part1) whose runs log validation."""
+    roots = sorted({r.path.parent for r in runs if r.campaign and validation_rows(r)})
+    return roots[0] if roots else None
+
+
 def fig_q_estimates(runs: list[Run]) -> str | None:
     """dqnlib.analysis.plot_q_estimates for the first campaign whose runs log validation."""
-    roots = sorted({r.path.parent for r in runs if r.campaign and validation_rows(r)})
-    if not roots:
+    from dqnlib.analysis import plot_q_estimates
+
+    root = validated_campaign_root(runs)
+    if root is None:
         return None
-    try:
-        from dqnlib.analysis import plot_q_estimates
-    except ImportError:
-        return None
-    names = [r.path.name for r in runs if r.path.parent == roots[0]]  # --committed: only those
-    fig = plot_q_estimates(roots[0], completed_only=True, names=names)  # none still training
+    names = [r.path.name for r in runs if r.path.parent == root]  # --committed: only those
+    fig = plot_q_estimates(root, completed_only=True, names=names)  # none still training
     return savefig(fig, "report_carracing_q_estimates.png")
 
 
@@ -1041,14 +1045,12 @@ def fig_campaign_curves(runs: list[Run]) -> str | None:
     """dqnlib.analysis.plot_campaign_curves (training and validation return, mean over seeds
     with a min-max band, per mode and method) for the method x mode campaign: the first
     campaign whose runs log validation, its standard-colour runs, completed ones only."""
-    roots = sorted({r.path.parent for r in runs if r.campaign and validation_rows(r)})
-    if not roots:
+    from dqnlib.analysis import plot_campaign_curves
+
+    root = validated_campaign_root(runs)
+    if root is None:
         return None
-    try:
-        from dqnlib.analysis import plot_campaign_curves
-    except ImportError:
-        return None
-    fig = plot_campaign_curves(roots[0], completed_only=True)
+    fig = plot_campaign_curves(root, completed_only=True)
     fig.set_size_inches(12, 3.0)
     return savefig(fig, "report_carracing_campaign_curves.png")
 
