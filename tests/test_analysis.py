@@ -98,3 +98,49 @@ def test_network_diagram_draws_every_conv_layer(conv, boxes, total):
     texts = [t.get_text() for t in ax.texts]
     assert [t for t in texts if t.startswith("conv")] == boxes
     assert ax.get_title() == f"({total:,} parameters)"
+
+
+def _curve_run(root, name, seed, *, completed=True, randomize=False, val=(), train=()):
+    d = root / name
+    d.mkdir(parents=True)
+    cfg = {"dqn": {"double": True, "dueling": False, "seed": seed}, "seed": seed,
+           "env": {"name": "carracing", "continuous": False, "randomize": randomize},
+           "completed": completed}  # fmt: skip
+    (d / "config.json").write_text(json.dumps(cfg))
+    (d / "validation.csv").write_text(
+        "frames,mean\n" + "".join(f"{f},{m}\n" for f, m in val))  # fmt: skip
+    (d / "episodes.csv").write_text(
+        "frames,return\n" + "".join(f"{f},{r}\n" for f, r in train))  # fmt: skip
+
+
+def test_campaign_curves_plot_the_seed_mean_and_band_of_completed_runs(tmp_path):
+    """Validation return: seed 0 rises 0 -> 600 over 0..600 frames, seed 1 is 200 flat, so at
+    x the mean is (x + 200) / 2 and the band is [min, max]; an unfinished seed (900 flat) and
+    a random-colour run (-50 flat) are left out. Training return: rolling 20 of a constant is
+    that constant, so the train line is the mean of 100 and 300."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from dqnlib.analysis import plot_campaign_curves
+
+    flat = [(0, 200), (600, 200)]
+    _curve_run(tmp_path, "double-discrete-s0", 0, val=[(0, 0), (600, 600)],
+               train=[(f, 100) for f in range(0, 601, 100)])  # fmt: skip
+    _curve_run(tmp_path, "double-discrete-s1", 1, val=flat,
+               train=[(f, 300) for f in range(0, 601, 100)])  # fmt: skip
+    _curve_run(tmp_path, "double-discrete-s2", 2, completed=False, val=[(0, 900), (900, 900)])
+    _curve_run(tmp_path, "randomized-double-discrete-s0", 0, randomize=True,
+               val=[(0, -50), (600, -50)])  # fmt: skip
+    fig = plot_campaign_curves(tmp_path, completed_only=True)
+    (ax,) = fig.axes
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert set(lines) == {"double train (2/2 done)", "double validation", "200 (the brief's bar)"}
+    x, y = lines["double validation"].get_data()
+    assert x.max() == 600  # the unfinished seed's 900 frames are not on the grid
+    assert np.allclose(y, (x + 200) / 2)
+    assert np.allclose(lines["double train (2/2 done)"].get_data()[1], 200)
+    assert len(ax.collections) == 2  # the min-max bands: training, then validation
+    verts = ax.collections[1].get_paths()[0].vertices
+    at_450 = verts[np.isclose(verts[:, 0], 450, atol=600 / 199 / 2)][:, 1]
+    assert at_450.min() == pytest.approx(200, abs=4) and at_450.max() == pytest.approx(450, abs=4)
+    assert ax.get_title() == "discrete mode"

@@ -479,3 +479,26 @@ def test_random_colour_table_rows_follow_the_eval_files():
                               else "not told apart")  # fmt: skip
             checked += 1
     assert checked, "no row was checked against its eval files"
+
+
+def test_bench_table_puts_the_systems_side_by_side_per_renderer_and_threads(monkeypatch, tmp_path):
+    """One row per (renderer, threads), same-track and other runs pooled, each system's run
+    count, median and range; a system without runs in a row shows dashes."""
+    import json
+
+    res = tmp_path / "bench" / "results"
+    res.mkdir(parents=True)
+    recs = [{"system": "dqnlib", "renderer": "fast", "threads": 1, "frames_per_s": f, **same}
+            for f, same in ((300.0, {}), (100.0, {"same_tracks": True}), (200.0, {}))]  # fmt: skip
+    recs.append({"system": "sb3", "renderer": "fast", "threads": 1, "frames_per_s": 120.0})
+    recs.append({"system": "dqnlib", "renderer": "stock", "threads": 2, "frames_per_s": 50.5})
+    (res / "train_throughput_x.json").write_text(json.dumps({"records": [{"args": {}}, *recs]}))
+    monkeypatch.setattr(build_report, "ROOT", tmp_path)
+    d = build_report.bench_data()
+    assert d["header"] == ["renderer", "threads", "dqnlib: runs", "median env frames/s", "range",
+                           "sb3: runs", "median env frames/s", "range"]  # fmt: skip
+    assert d["rows"] == [
+        ["fast", "1", "3", "200", "100–300", "1", "120", "120–120"],
+        ["stock", "2", "1", "50", "50–50", "–", "–", "–"],
+    ]
+    assert "1 result files" in d["text"]
