@@ -15,7 +15,7 @@ import torch.nn.functional as F
 
 from . import kernels
 from .config import DQNConfig
-from .networks import build_qnet
+from .networks import ConvQNet, build_qnet, scale_pixels
 
 
 def default_device() -> torch.device:
@@ -132,8 +132,11 @@ class DQNAgent:
             if drop:
                 self.online.eval()
             with torch.no_grad():  # a separate pass: fusing it with the grad pass was slower
-                next_q_target = self.target(batch.next_obs)
-                next_q_online = self.online(batch.next_obs) if c.double else None
+                # Double feeds next_obs to both nets: scale its pixels once, not in each net
+                pixels = c.double and isinstance(self.online, ConvQNet)
+                next_obs = scale_pixels(batch.next_obs) if pixels else batch.next_obs
+                next_q_target = self.target(next_obs)
+                next_q_online = self.online(next_obs) if c.double else None
         q = q.float()
         with torch.no_grad():
             next_q_online = next_q_online.float() if next_q_online is not None else None

@@ -94,6 +94,13 @@ class MLPQNet(nn.Module):
         return self.head(obs.float().flatten(1))
 
 
+def scale_pixels(obs: torch.Tensor) -> torch.Tensor:
+    """uint8 pixels to float32 in [0, 1] (other dtypes unchanged): replay stores bytes, the
+    conv nets see [0, 1]. Idempotent, so a caller that feeds one batch to two nets can scale
+    it once (:meth:`dqnlib.agent.DQNAgent.update`) and get bit for bit the same Q-values."""
+    return obs.float().div_(255.0) if obs.dtype == torch.uint8 else obs
+
+
 class ConvQNet(nn.Module):
     """Q-net for stacked images: conv trunk (configurable) -> flatten -> MLP or dueling head.
 
@@ -136,8 +143,7 @@ class ConvQNet(nn.Module):
         self.head = _head(n_features, n_actions, hidden, dueling, dropout)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        if obs.dtype == torch.uint8:
-            obs = obs.float().div_(255.0)  # easy to miss: replay stores bytes, the net sees [0, 1]
+        obs = scale_pixels(obs)
         if obs.dim() == 5:  # (B, S, H, W, 3) -> (B, 3S, H, W)
             b, s, h, w, c = obs.shape
             obs = obs.permute(0, 1, 4, 2, 3).reshape(b, s * c, h, w)

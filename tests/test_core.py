@@ -547,3 +547,34 @@ def test_bf16_autocast_updates_with_the_fast_conv_in_place():
     obs = torch.randint(0, 255, (4, 2, 12, 12), dtype=torch.uint8)
     batch = Batch(obs, torch.tensor([0, 1, 2, 0]), torch.ones(4), obs.clone(), torch.zeros(4))
     assert math.isfinite(agent.update(batch))
+
+
+@pytest.mark.parametrize("double", [False, True])
+def test_double_update_scales_next_obs_once_with_the_same_loss(double):
+    """Double DQN feeds next_obs to both nets and scales its pixels once: the loss must be bit
+    for bit the one of each net scaling its own uint8 input (the nets' own forward)."""
+    from dqnlib.agent import td_target
+
+    cfg = DQNConfig(conv=((4, 4, 2),), hidden=(8,), batch_size=4, double=double, gamma=0.9)
+    agent = DQNAgent((2, 12, 12), 3, cfg, device="cpu")
+    g = torch.Generator().manual_seed(3)
+    obs, nxt = (torch.randint(0, 256, (4, 2, 12, 12), dtype=torch.uint8, generator=g)
+                for _ in range(2))  # fmt: skip
+    batch = Batch(obs, torch.tensor([0, 1, 2, 0]), torch.tensor([1.0, 0.0, -1.0, 2.0]), nxt,
+                  torch.tensor([0.0, 0.0, 1.0, 0.0]))  # fmt: skip
+    with torch.no_grad():  # before the step: the nets on the raw uint8 batch
+        q = agent.online(obs).gather(1, batch.actions.view(-1, 1)).squeeze(1)
+        online_next = agent.online(nxt) if double else None
+        y = td_target(batch.rewards, batch.terminated, agent.target(nxt), 0.9, online_next)
+        expected = torch.nn.functional.smooth_l1_loss(q, y).item()
+    assert agent.update(batch) == expected
+
+
+def test_an_mlp_is_not_given_scaled_pixels():
+    cfg = DQNConfig(hidden=(4,), batch_size=2, double=True)
+    agent = DQNAgent((3,), 2, cfg, device="cpu")
+    seen = []
+    agent.target.register_forward_pre_hook(lambda _m, args: seen.append(args[0].dtype))
+    x = torch.tensor([[1, 2, 3], [4, 5, 6]], dtype=torch.uint8)
+    agent.update(Batch(x, torch.tensor([0, 1]), torch.zeros(2), x, torch.zeros(2)))
+    assert seen == [torch.uint8]  # the MLP's own float() sees the raw values, as before
