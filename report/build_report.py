@@ -367,7 +367,8 @@ def discover(part: str) -> list[Run]:
 
 def seeds_budget_txt(members: list[Run]) -> str:
     """A cell's (or configuration's) budgets in one short text: the run's own for one run,
-    else how many seeds completed their budget and the stopped ones' steps."""
+    else how many seeds completed their budget, the stopped ones' steps and the completed
+    ones' inexact resumes."""
     if len(members) == 1:
         return budget_txt(members[0])
     done = [m for m in members if m.completed]
@@ -375,9 +376,13 @@ def seeds_budget_txt(members: list[Run]) -> str:
     text = f"{len(done)} of {len(members)} complete"
     if len(budgets) == 1:
         text += f" ({budgets[0]:,} each)"
-    stopped = [m for m in members if not m.completed]
-    if stopped:
-        text += "; " + "; ".join(f"seed {m.seed}: {budget_txt(m)}" for m in stopped)
+    # the stopped seeds, and the completed ones that were not continued exactly
+    shown = [m for m in members if not m.completed or inexact_resumes_txt(m)]
+    if shown:
+        text += "; " + "; ".join(
+            f"seed {m.seed}: {budget_txt(m) if not m.completed else inexact_resumes_txt(m)}"
+            for m in shown
+        )
     return text
 
 

@@ -377,6 +377,14 @@ def test_budget_text_labels_inexact_resumes():
     assert build_report.budget_txt(stopped) == (
         "1,000 of 4,000: stopped at 25% (resumed at 500 (replay refilled))"
     )
+    # a cell of seeds: the completed seed's inexact resume is named, the exact one is not
+    seeds = [run(completed=True, seed=0, resumes=[{"step": 33275, "replay": "refilled"}]),
+             run(completed=True, seed=1, resumes=[{"step": 300, "replay": "restored"}]),
+             run(total_steps=4000, completed=False, seed=2)]  # fmt: skip
+    assert build_report.seeds_budget_txt(seeds) == (
+        "2 of 3 complete; seed 0: resumed at 33,275 (replay refilled); "
+        "seed 2: 1,000 of 4,000: stopped at 25%"
+    )
 
 
 def test_mode_scale_sentence_quotes_the_pilot_and_the_best_cell_of_each_mode():
