@@ -760,7 +760,11 @@ def goal900_sentences(cells: dict[str, list[Run]]) -> list[str]:
             f"Issue 13's {colours} goal ({fmt(goal)} on 100 unseen {colours} tracks): "
             f"`part1_900` trained {'with' if randomized else 'without'} random colours scores "
             f"{ci_txt((m, lo, hi))} ({n_txt(g)}; per seed {seeds}): {verdict}"
-            + ("" if len(done) >= 3 else f"; only {len(done)} of its 3 seeds are done")
+            + (
+                ""
+                if len(done) >= 3
+                else f"; only {len(done)} of its 3 seeds {'is' if len(done) == 1 else 'are'} done"
+            )
             + "."
         )
     return out
