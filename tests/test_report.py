@@ -215,6 +215,46 @@ def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(monkeypatch, tm
     assert rows[1][5].startswith("250 [") and rows[1][6].startswith("0 [") and rows[1][7] == "–"
 
 
+def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(monkeypatch, tmp_path):
+    import json
+
+    # Two seeds of one campaign cell (static 100 / 300, random 0 / 20: means 200 and 10) and a
+    # study with two values of one factor, seed 0 each (static all 500 / all 700). The study's
+    # values share method, mode and colours, yet each is a row of its own: never pooled as seeds.
+    def run(campaign, name, static, randomized):
+        d = tmp_path / "carracing" / campaign / name
+        d.mkdir(parents=True)
+        meta = {"env": {"name": "carracing", "continuous": False}, "seed": int(name[-1]),
+                "dqn": {"double": True, "dueling": True}, "total_steps": 10, "steps_done": 10,
+                "completed": True}  # fmt: skip
+        (d / "config.json").write_text(json.dumps(meta))
+        (d / "episodes.csv").write_text(
+            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
+        )
+        ev = {"static": {"returns": static}, "randomized": {"returns": randomized},
+              "policy": "best"}  # fmt: skip
+        (d / "eval_100.json").write_text(json.dumps(ev))
+
+    run("part1", "double_dueling-discrete-s0", [100.0] * 50, [0.0] * 50)
+    run("part1", "double_dueling-discrete-s1", [300.0] * 50, [20.0] * 50)
+    run("part1_study", "gamma=0.9-double_dueling-discrete-s0", [500.0] * 50, [5.0] * 50)
+    run("part1_study", "gamma=0.95-double_dueling-discrete-s0", [700.0] * 50, [7.0] * 50)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    cells = build_report.readme_cells(build_report.discover("carracing"))
+    assert list(cells) == [
+        "part1/double_dueling-discrete",
+        "part1_study/gamma=0.9-double_dueling-discrete",
+        "part1_study/gamma=0.95-double_dueling-discrete",
+    ]
+    rows = [line for line in build_report.readme_table().splitlines() if line.startswith("| I ")]
+    assert len(rows) == 3
+    assert "(2 of 2 seeds done)" in rows[0]
+    both = "200 [100, 300] standard; 10 [0, 20] random colours (100 + 100 tracks, 2 seeds)"
+    assert both in rows[0]
+    assert "500 [500, 500] standard; 5 [5, 5] random colours (50 + 50 tracks)" in rows[1]
+    assert "700 [700, 700] standard" in rows[2]
+
+
 def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     import json
 
