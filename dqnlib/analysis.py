@@ -284,28 +284,66 @@ def study_runs(campaign, eval_name: str | None = None) -> list[dict[str, Any]]:
     the baseline's included wherever its dir is: factor ('baseline' for the main runs), value
     label, seed, completed, test returns (``eval_name``, default the largest test set of the
     spec, e.g. eval_100.json) and the areas under its validation and training curves
-    (:func:`curve_auc` over agent steps, up to the run's budget)."""
+    (:func:`curve_auc` over agent steps, up to the run's budget).
+
+    A baseline reused from another campaign (``baseline = "part1"``) brings that campaign's
+    further finished seeds of the same cell too (``extra_seed``: True): runs it trained anyway,
+    whose config.json equals the listed baseline run's but for the seed."""
     from .campaign import eval_file
 
     eval_name = eval_name or eval_file(max(campaign.test_per_kind))
     factors = {f.name for f in campaign.factors}
     out = []
-    for r in campaign.runs:
-        if r.group != "main" and r.factor not in factors:
-            continue  # an [[extra]] run: not part of the one-factor-at-a-time design
-        d = campaign.run_dir(r)
+
+    def add(name, d, r, seed, extra=False):
         meta = _read_json(d / "config.json") or {}
         ev = _read_json(d / eval_name)
         done = bool(meta.get("completed")) and (meta.get("steps_done") or 0) >= r.steps
+        if extra and not (done and ev is not None):
+            return  # another campaign's seed: counted once it is finished and evaluated
         out.append({
-            "name": r.name, "dir": d, "factor": r.factor or "baseline",
-            "label": r.label or "baseline", "seed": r.seed, "steps": r.steps,
+            "name": name, "dir": d, "factor": r.factor or "baseline",
+            "label": r.label or "baseline", "seed": seed, "steps": r.steps,
             "completed": done and ev is not None,
             "returns": list(ev["returns"]) if ev else [],
             "val_auc": _curve_auc_file(d / "validation.csv", "mean", r.steps),
             "train_auc": _curve_auc_file(d / "episodes.csv", "return", r.steps),
+            **({"extra_seed": True} if extra else {}),
         })  # fmt: skip
+
+    for r in campaign.runs:
+        if r.group != "main" and r.factor not in factors:
+            continue  # an [[extra]] run: not part of the one-factor-at-a-time design
+        add(r.name, campaign.run_dir(r), r, r.seed)
+    seen = {r.name for r in campaign.runs}
+    for r in campaign.runs:
+        if r.group != "main" or r.root is None:
+            continue
+        ref = _read_json(campaign.run_dir(r) / "config.json")
+        prefix = r.name.rpartition("-s")[0]
+        for d in sorted(Path(r.root).glob(f"{prefix}-s*")):
+            seed = d.name.removeprefix(f"{prefix}-s")
+            if d.name in seen or not seed.isdigit() or ref is None:
+                continue
+            if _same_but_seed(_read_json(d / "config.json") or {}, ref):
+                seen.add(d.name)
+                add(d.name, d, r, int(seed), extra=True)
     return out
+
+
+def _same_but_seed(meta: dict[str, Any], ref: dict[str, Any]) -> bool:
+    """Two runs' config.json: the same agent (DQNConfig but its seed; fields added later read
+    as their defaults), env and budget."""
+
+    def key(m: dict[str, Any]):
+        try:
+            dqn = DQNConfig.from_dict(m.get("dqn") or {}).to_dict()
+        except (TypeError, ValueError):
+            return None
+        dqn.pop("seed", None)
+        return dqn, m.get("env"), m.get("total_steps")
+
+    return bool(meta) and key(meta) is not None and key(meta) == key(ref)
 
 
 def _setting_row(sel: list[dict[str, Any]]) -> dict[str, Any]:

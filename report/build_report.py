@@ -1365,13 +1365,21 @@ def study_spec_data() -> dict:
     done = [r for r in planned if r["completed"]]
     base = [r["returns"] for r in runs if r["factor"] == "baseline" and r["completed"]]
     n_values = sum(len(f.labels) for f in campaign.factors)
+    extra = sorted(r["seed"] for r in runs if r.get("extra_seed") and r["completed"])
+    extra_txt = (
+        f" (seed{'s' if len(extra) > 1 else ''} {', '.join(map(str, extra))} beyond the "
+        f"study's own: the campaign trained {'them' if len(extra) > 1 else 'it'} with the same "
+        "settings)"
+        if extra
+        else ""
+    )
     intro = (
         f"The study ({code('experiments/part1_study.toml')}) varies one factor at a time around "
         f"the campaign's {recipe} ({len(campaign.factors)} factors, {n_values} values besides "
         f"the baseline's, seeds {', '.join(map(str, sorted({r['seed'] for r in planned})))}, "
         f"each run with the campaign's budget, validation and test; the baseline's runs are the "
         f"campaign's own). {len(done)} of its {len(planned)} runs are done; the baseline has "
-        f"{len(base)} finished seed{'s' if len(base) != 1 else ''}."
+        f"{len(base)} finished seed{'s' if len(base) != 1 else ''}{extra_txt}."
     )
     v = campaign.validation or {}
     length = training_length_text(

@@ -290,6 +290,37 @@ def test_study_table_and_figures_from_run_dirs(tmp_path):
         plot_factor(study, "gama", rows)
 
 
+def test_a_reused_baseline_brings_its_campaigns_further_seeds_of_the_same_settings(tmp_path):
+    # The baseline campaign trained seeds 0-3 of the cell; the study lists seeds 0 and 1. Seed 2
+    # has the same settings but the seed (a field added later, dropout, missing: its default):
+    # it counts as a baseline seed. Seed 3's lr differs and seed 4 is unfinished: left out.
+    results = tmp_path / "results"
+    study_text = BASE.replace('name = "base"', 'name = "st"\nbaseline = "base"') + (
+        '[[vary]]\nfactor = "gamma"\ndqn = { gamma = [0.9] }\n'
+    )
+    study = parse_spec(write(tmp_path, study_text), results=results)
+    base = results / "CartPole-v1" / "base"
+    dqn = {"lr": 1e-4, "gamma": 0.99, "hidden": [16], "dropout": 0.0}
+    for seed, returns, change, done in ((0, [10] * 4, {}, True), (1, [20] * 4, {}, True),
+                                        (2, [60] * 4, {"dropout": None}, True),
+                                        (3, [90] * 4, {"lr": 1e-3}, True),
+                                        (4, [90] * 4, {}, False)):  # fmt: skip
+        _fake_run(base / f"dqn-plain-s{seed}", returns, completed=done)
+        mine = {k: v for k, v in {**dqn, **change, "seed": seed}.items() if v is not None}
+        meta = {"dqn": mine, "env": {"name": "CartPole-v1"}, "total_steps": 200,
+                "completed": done, "steps_done": 200 if done else 100}  # fmt: skip
+        (base / f"dqn-plain-s{seed}" / "config.json").write_text(json.dumps(meta))
+    runs = study_runs(study)
+    baseline = [(r["name"], r["completed"], r.get("extra_seed", False))
+                for r in runs if r["factor"] == "baseline"]  # fmt: skip
+    assert baseline == [("dqn-plain-s0", True, False), ("dqn-plain-s1", True, False),
+                        ("dqn-plain-s2", True, True)]  # fmt: skip
+    row = study_table(study, runs)[0]
+    assert row["is_baseline"] and row["seeds"] == 3 and row["unfinished"] == 0
+    assert row["seed_means"] == [10.0, 20.0, 60.0]
+    assert row["mean"] == pytest.approx(30.0)
+
+
 def test_a_factor_may_run_on_some_of_the_seeds_only(tmp_path):
     text = BASE.replace('"base"', '"st"') + VARY.replace(
         "dqn = { gamma = [0.9, 0.95] }", "dqn = { gamma = [0.9, 0.95] }\nseeds = [1]"
