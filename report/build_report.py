@@ -832,7 +832,7 @@ def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
             f"(up to {max(len(m) for m in cells.values())} seed(s) per cell), "
             "so differences of that size between two runs are not evidence; "
             + (
-                "the 100-track evaluations (@tab:eval) narrow them."
+                "the larger test sets (@tab:eval) narrow them."
                 if proto == "large"
                 else "a larger test set is needed to rank the methods."
             )
@@ -876,7 +876,7 @@ def method_table(cells: dict[str, list[Run]]) -> dict | None:
             continue
         xa, xb, lo, hi = difference(a, ga, b, gb, f"in {ctx} mode, on {PROTO_TXT[pr]}")
         verdict = "A higher" if lo > 0 else "A lower" if hi < 0 else "not told apart"
-        rows.append([ctx, a, b, "100 tracks" if pr == "large" else "10 scenarios",
+        rows.append([ctx, a, b, f"{len(ga[0])} tracks" if pr == "large" else "10 scenarios",
                      f"{len(ga)} / {len(gb)}", fmt(xa), fmt(xb),
                      f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]", verdict])  # fmt: skip
     if not rows:
@@ -921,7 +921,7 @@ def campaign_table(cells: dict[str, list[Run]]) -> dict | None:
     if not rows:
         return None
     return {"header": ["campaign", "method", "control", "training colours", "seeds finished",
-                       "100 tracks: mean [95 % CI]", "IQM [95 % CI]",
+                       "larger test set: mean [95 % CI]", "IQM [95 % CI]",
                        "10 scenarios: mean [95 % CI]"], "rows": rows}  # fmt: skip
 
 
@@ -1018,16 +1018,20 @@ def q_gap_sentences(cells: dict[str, list[Run]], last: int = 3) -> list[str]:
     cell_of_runs = {id(m): c for c, m in cells.items()}
     pairs = [(ctx, cell_of_runs[id(ma)], cell_of_runs[id(mb)], a, b)
              for ctx, a, b, ma, mb in method_pairs(cells)]  # fmt: skip
-    pairs = [p for p in pairs if p[1] in gaps and p[2] in gaps]
+    # on equal terms: the runs that used their whole budget (a stopped run's last validations
+    # are from earlier in training)
+    done = q_gaps({c: [r for r in m if r.completed] for c, m in cells.items()}, last)
+    pairs = [p for p in pairs if p[1] in done and p[2] in done]
     sure = []
     for ctx, ca, cb, a, b in pairs:
-        _, _, lo, hi = difference(ca, gaps[ca], cb, gaps[cb], "in Q-estimate bias")
+        _, _, lo, hi = difference(ca, done[ca], cb, done[cb], "in Q-estimate bias")
         if lo > 0 or hi < 0:
             where = ctx.split(": ", 1)[-1]
             sure.append(esc(f"{a} {'above' if lo > 0 else 'below'} {b} ({where})"))
     if pairs:
-        txt += (f". Of the {len(pairs)} equal-terms pairs of @tab:methods, {len(sure)} differ "
-                "in this bias (95 % CI of the difference excludes 0)")  # fmt: skip
+        txt += (f". Of the {len(pairs)} equal-terms pairs of @tab:methods (their runs that "
+                f"finished their budget), {len(sure)} differ in this bias (95 % CI of the "
+                "difference excludes 0)")  # fmt: skip
         txt += (": " + "; ".join(sure)) if sure else ""
     return [txt + "."]
 
@@ -1160,8 +1164,8 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
         ra, rb = cells[rnd], cells[std]
         what = f"{METHOD_NAMES[ra[0].method]}, {control_of(ra[0])}"
         camps = f"{ra[0].campaign or '–'} / {rb[0].campaign or '–'}"
-        text.append(f"@tab:random compares *{esc(rnd)}* with *{esc(std)}*"
-                    + (" (not on equal terms: " + "; ".join(why) + ")" if why else "") + ".")  # fmt: skip
+        text.append(f"*{esc(rnd)}* with *{esc(std)}*"
+                    + (" (not on equal terms: " + "; ".join(why) + ")" if why else ""))  # fmt: skip
         parts = []
         for proto, proto_txt in (("large", "larger test set"), ("brief", "10 scenarios")):
             for kind, kind_txt in RANDOM_KINDS:
@@ -1187,10 +1191,14 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
                         "test colours", "seeds", "random-colour training",
                         "standard-colour training", "difference [95 % CI]", "verdict"],
              "rows": rows} if rows else None  # fmt: skip
-    if table is None:  # no pair has evaluations on both sides
-        text = [t.replace("@tab:random compares", "No test evaluation yet to compare", 1)
-                for t in text]  # fmt: skip
-    return {"text": text, "table": table, "summary": summary}
+    # one paragraph: each random-colour cell and its standard-colour twin
+    head = (
+        "@tab:random compares each random-colour training cell with its standard-colour twin: "
+        if table is not None  # else no pair has evaluations on both sides
+        else "No test evaluation yet to compare each random-colour training cell with its "
+        "standard-colour twin: "
+    )
+    return {"text": [head + "; ".join(text) + "."], "table": table, "summary": summary}
 
 
 # ----------------------------------------------------------------------------- hyperparameters

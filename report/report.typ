@@ -107,7 +107,7 @@ highest greedy mean return on a fixed set of validation tracks, disjoint from tr
 tracks; for the others it]#if not p1.has_validation [*Best*] is the snapshot at the highest
 20-episode rolling mean of training returns. Tables say which one they evaluate. *Evaluation.* Greedy actions, full 1000-frame episodes without the early stop, on
 test seeds disjoint from the training seeds: the brief's 5 random tracks with standard colours
-plus 5 with random colours, and, where committed, 50 + 50 more.
+plus 5 with random colours, and, where committed, a larger test set: 50 + 50 more (100 + 100 for the 900 recipe).
 
 = Part I: CarRacing from pixels <sec-p1>
 == Environment, preprocessing and action sets <sec-env>
@@ -181,7 +181,7 @@ scenarios one by one; @fig:eval draws the same intervals.
 
 #figure(tbl(p1.eval, size: 6.3pt), caption: [Test return per episode, mean [95 % bootstrap CI],
 per cell (method, control, training colours) and snapshot. _10-scen._: the brief's 5 + 5 tracks;
-_large_: 50 + 50 further test tracks where committed; _n_: seeds × tracks.]) <tab:eval>
+_large_: the larger test set where committed (50 + 50 further tracks; 100 + 100 for part1\_900); _n_: seeds × tracks.]) <tab:eval>
 #figure(tbl(p1.per_scenario, size: 6.5pt), caption: [The brief's ten scenarios, return per
 episode of the best policy, averaged over a cell's seeds: S1–S5 standard colours, R1–R5 random
 colours (the same test tracks for every run; each run's own returns are in its `eval.json`).]) <tab:scen>

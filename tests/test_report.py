@@ -255,6 +255,37 @@ def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(monkeypa
     assert "700 [700, 700] standard" in rows[2]
 
 
+def test_q_bias_pairs_count_only_runs_that_finished_their_budget(monkeypatch, tmp_path):
+    import json
+
+    # One campaign, discrete mode: DQN's Q(s0) sits 50 above the discounted return at its last
+    # 3 validations, Double DQN's 50 below, both complete: one pair, DQN above. Dueling DQN also
+    # sits 50 below, but it stopped before its budget: its pairs are not on equal terms.
+    def run(name, double, dueling, gap, completed=True):
+        d = tmp_path / "carracing" / "camp" / name
+        d.mkdir(parents=True)
+        meta = {"env": {"name": "carracing", "continuous": False}, "seed": 0,
+                "dqn": {"double": double, "dueling": dueling}, "total_steps": 30,
+                "steps_done": 30 if completed else 10, "completed": completed}  # fmt: skip
+        (d / "config.json").write_text(json.dumps(meta))
+        (d / "episodes.csv").write_text(
+            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
+        )
+        rows = [f"{k * 10},100,{100 + gap},100" for k in range(1, 4)]
+        (d / "validation.csv").write_text("steps,mean,q_start,g_start\n" + "\n".join(rows) + "\n")
+
+    run("dqn-discrete-s0", False, False, 50.0)
+    run("double-discrete-s0", True, False, -50.0)
+    run("dueling-discrete-s0", False, True, -50.0, completed=False)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    assert len(build_report.method_pairs(cells)) == 3
+    (text,) = build_report.q_gap_sentences(cells)
+    assert "Of the 1 equal-terms pairs" in text and "1 differ in this bias" in text
+    assert "DQN above Double DQN (discrete, standard colours)" in text
+    assert "Dueling" not in text.split("@tab:methods", 1)[1]
+
+
 def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     import json
 
