@@ -748,7 +748,8 @@ def goal900_sentences(cells: dict[str, list[Run]]) -> list[str]:
         if not evs:
             continue
         g = [e[kind]["returns"] for e in evs]
-        m, lo, hi = estimate(g, f"{cell}|goal900|{kind}")
+        # the same bootstrap draws as the evaluation table's cell (@tab:eval)
+        m, lo, hi = estimate(g, f"{cell}|best|large|{kind}")
         goal = GOAL900[kind]
         verdict = (
             "met" if lo >= goal else "not settled (the interval straddles it)" if hi >= goal
@@ -766,8 +767,36 @@ def goal900_sentences(cells: dict[str, list[Run]]) -> list[str]:
                 else f"; only {len(done)} of its 3 seeds {'is' if len(done) == 1 else 'are'} done"
             )
             + "."
+            + goal900_scale(done, evs, kind)
         )
     return out
+
+
+def goal900_scale(done: list[Run], evs: list[dict], kind: str) -> str:
+    """What limits the 900 runs' score: how many test episodes ended before the 1000-frame
+    limit, and (standard colours) the action-set pilot's scripted driver through the runs'
+    action set, for scale."""
+    lengths = [x for e in evs for x in e[kind].get("lengths", [])]
+    limit = 1000 / max(1, int(done[0].env.get("action_repeat", 4)))  # decisions per episode
+    text = ""
+    if lengths:
+        early = sum(x < limit for x in lengths)
+        text += (f" {early} of its {len(lengths)} test episodes end before the 1000-frame "
+                 "limit (a finished lap, or the car off the playfield); the others run out of "
+                 "time with part of the lap still to drive.")  # fmt: skip
+    pilot = load(RESULTS / "carracing" / "action_set_pilot_900.json")
+    aset = done[0].env.get("action_set")
+    if kind == "static" and isinstance(pilot, dict) and aset:
+        b = pilot.get("summary", {}).get("shared", {}).get(aset)
+        ref = pilot.get("summary", {}).get("per_set", {}).get("exact_continuous")
+        if b:
+            text += (f" For scale, the pilot's scripted driver (privileged state, no learning, "
+                     f"{b['tracks']} other tracks) scores {ci_txt((b['mean_return'], *b['ci95']))}"
+                     f" through `{aset}`"
+                     + (f" and {fmt(ref['mean_return'], 0)} with the exact continuous command"
+                        if ref else "")
+                     + ": a scale, not a bound.")  # fmt: skip
+    return text
 
 
 def best_cell(cells: dict[str, list[Run]]):

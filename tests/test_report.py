@@ -303,10 +303,19 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
         (d / "episodes.csv").write_text(
             "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
         )
-        ev = {"static": {"returns": static}, "randomized": {"returns": randomized},
-              "policy": "best"}  # fmt: skip
+        # episode lengths in decisions (action repeat 4: 250 = the 1000-frame limit): seed 0
+        # ends 30 of its 100 static episodes early, seed 1 none
+        ends = [200] * 30 + [250] * 70 if name.endswith("s0") else [250] * 100
+        ev = {"static": {"returns": static, "lengths": ends},
+              "randomized": {"returns": randomized}, "policy": "best"}  # fmt: skip
         (d / "eval_200.json").write_text(json.dumps(ev))
 
+    # the action-set pilot's scripted driver, for scale
+    pilot = {"summary": {"shared": {"race8": {"tracks": 20, "mean_return": 880.0,
+                                              "ci95": [860.0, 900.0]}},
+                         "per_set": {"exact_continuous": {"mean_return": 905.0}}}}  # fmt: skip
+    (tmp_path / "carracing").mkdir(parents=True)
+    (tmp_path / "carracing" / "action_set_pilot_900.json").write_text(json.dumps(pilot))
     run("double_dueling-continuous-s0", [950.0] * 100, [500.0] * 100)
     run("double_dueling-continuous-s1", [880.0] * 100, [500.0] * 100)
     run("randomized-double_dueling-continuous-s0", [900.0] * 100, [820.0] * 100, True)
@@ -317,6 +326,9 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "per seed 950, 880" in static and "not settled" in static
     assert "only 2 of its 3 seeds" in static and "n = 2 seeds × 100 tracks" in static
     assert "random-colour goal (800" in rand and "820 [820, 820]" in rand and ": met" in rand
+    assert "30 of its 200 test episodes end before the 1000-frame limit" in static
+    assert "scores 880 [860, 900] through `race8` and 905 with the exact continuous" in static
+    assert "scripted driver" not in rand
 
 
 STUDY_SPEC_TEXT = """
