@@ -106,6 +106,24 @@ class DQNAgent:
         c = self.config
         return linear_epsilon(step, c.eps_start, c.eps_end, c.eps_decay_steps)
 
+    def learning_rate(self, step: int) -> float:
+        """The config's learning rate at agent step ``step``: ``lr``, or its linear decay to
+        ``lr_end`` over ``lr_decay_steps`` steps (the same schedule shape as epsilon's)."""
+        c = self.config
+        if c.lr_end is None:
+            return c.lr
+        return linear_epsilon(step, c.lr, c.lr_end, c.lr_decay_steps)
+
+    def set_step(self, step: int) -> None:
+        """Bring the step-dependent optimizer settings (the learning rate) to agent step
+        ``step``; the training loop calls it before each update, so a resumed run continues
+        the schedule where it was."""
+        if self.config.lr_end is None:
+            return
+        lr = self.learning_rate(step)
+        for g in self.optimizer.param_groups:
+            g["lr"] = lr
+
     @torch.inference_mode()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q(s, .) of the online net for one observation."""

@@ -33,6 +33,11 @@ class DQNConfig:
     """Discount factor in eq. 3-5, in [0, 1]."""
     lr: float = 1e-4
     """Adam learning rate, > 0."""
+    lr_end: float | None = None
+    """Final learning rate of a linear decay from ``lr`` over ``lr_decay_steps`` agent steps,
+    > 0; None (the default): ``lr`` throughout."""
+    lr_decay_steps: int = 0
+    """Agent steps of that decay, >= 1 when ``lr_end`` is set (then flat at ``lr_end``)."""
     batch_size: int = 32
     """Transitions per gradient step (N_b in the brief), >= 1."""
     buffer_size: int = 100_000
@@ -107,6 +112,12 @@ class DQNConfig:
             if not is_real(v):
                 raise ValueError(f"{name}={v!r} is not allowed: must be a finite number")
             object.__setattr__(self, name, float(v))
+        if self.lr_end is not None:
+            if not is_real(self.lr_end):
+                raise ValueError(
+                    f"lr_end={self.lr_end!r} is not allowed: must be a number > 0 or None"
+                )
+            object.__setattr__(self, "lr_end", float(self.lr_end))
         if self.grad_clip is not None:
             if not is_real(self.grad_clip):
                 raise ValueError(
@@ -121,6 +132,7 @@ class DQNConfig:
             "gradient_steps",
             "target_update",
             "eps_decay_steps",
+            "lr_decay_steps",
             "seed",
         ):
             v = getattr(self, name)
@@ -133,6 +145,12 @@ class DQNConfig:
                 raise bad(name, "must be in [0, 1]")
         if not self.lr > 0:
             raise bad("lr", "must be a finite number > 0")
+        if self.lr_end is not None and not self.lr_end > 0:
+            raise bad("lr_end", "must be a finite number > 0, or None for a constant lr")
+        if self.lr_decay_steps < 0:
+            raise bad("lr_decay_steps", "must be an integer >= 0")
+        if self.lr_end is not None and self.lr_decay_steps < 1:
+            raise bad("lr_decay_steps", f"must be >= 1 when lr_end is set ({self.lr_end})")
         if not (0.0 < self.tau <= 1.0):
             raise bad("tau", "must be in (0, 1]")
         if not (0.0 <= self.dropout < 1.0):

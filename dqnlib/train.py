@@ -141,6 +141,7 @@ def train(
             action = agent.act(obs, epsilon)
             env.step_async(action)  # with overlap, the env steps in its worker process...
             if run.should_update(len(replay)):
+                agent.set_step(run.step)  # the lr schedule, if any
                 for _ in range(c.gradient_steps):  # ...while we learn (else it steps next)
                     if not run.log_loss(agent.update(replay.sample(c.batch_size))):
                         return TrainResult(run.episodes, run.stop_reason, run.step, run.frames,

@@ -186,6 +186,47 @@ def test_resume_continues_steps_episodes_and_epsilon(tmp_path):
     assert load_json(tmp_path / "config.json")["resumes"] == [{"step": N, "replay": "refilled"}]
 
 
+def test_the_learning_rate_decays_linearly_and_a_resume_continues_it(tmp_path):
+    # lr 1e-3 -> 1e-4 over 2N = 800 agent steps. An update uses the rate of the decision it
+    # runs beside, whose epsilon is that of step index t = steps done so far (0-based), like
+    # epsilon's. The first run's last update is at t = N - 1 = 399:
+    # 1e-3 + (1e-4 - 1e-3) * 399 / 800 = 5.51125e-4; the resumed run's last at t = 799:
+    # 1e-3 - 9e-4 * 799 / 800 = 1.01125e-4.
+    cfg = small(lr=1e-3, lr_end=1e-4, lr_decay_steps=2 * N)
+    run(tmp_path, N, cfg)
+    groups = safe_load(tmp_path / "checkpoint.pt")["agent"]["optimizer"]["param_groups"]
+    assert [g["lr"] for g in groups] == [pytest.approx(5.51125e-4, rel=1e-12)]
+    second = run(tmp_path, 2 * N, cfg, resume=True)
+    lrs = [g["lr"] for g in second.agent.optimizer.param_groups]
+    assert lrs == [pytest.approx(1.01125e-4, rel=1e-12)]
+    agent = second.agent
+    assert [agent.learning_rate(t) for t in (0, 200, 800, 5000)] == pytest.approx(
+        [1e-3, 7.75e-4, 1e-4, 1e-4]
+    )
+    # without lr_end the rate stays lr
+    const = DQNAgent((4,), 2, small(lr=3e-4))
+    const.set_step(10_000)
+    assert const.learning_rate(10_000) == 3e-4
+    assert const.optimizer.param_groups[0]["lr"] == 3e-4
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"lr_end": 0.0, "lr_decay_steps": 10}, r"lr_end=0.0 is out of range: must be a finite"),
+        ({"lr_end": "low", "lr_decay_steps": 10}, r"lr_end='low' is not allowed"),
+        ({"lr_end": 1e-5}, r"lr_decay_steps=0 is out of range: must be >= 1 when lr_end is set"),
+        ({"lr_decay_steps": -1}, r"lr_decay_steps=-1 is out of range"),
+        ({"lr_end": 1e-5, "lr_decay_steps": 2.5}, r"lr_decay_steps=2.5 is not allowed"),
+    ],
+)
+def test_a_bad_learning_rate_schedule_names_the_value(kwargs, message):
+    from dqnlib.config import DQNConfig
+
+    with pytest.raises(ValueError, match=message):
+        DQNConfig(**kwargs)
+
+
 def test_resume_refuses_a_different_config_or_no_checkpoint(tmp_path):
     run(tmp_path / "a", 100)
     with pytest.raises(ValueError, match=r"config differs .*\['lr'\]"):
