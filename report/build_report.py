@@ -717,11 +717,12 @@ def part1_data() -> dict:
     d["goal900"] = goal900_sentences(cells)
     d["conclusion"] = (  # the pairwise comparisons stay in the body (page limit)
         [d["goal_text"]]
-        + d["goal900"]
+        + goal900_sentences(cells, scale=False)
         + [t for t in d["eval_text"] if "is noisy" not in t][:1]
         + d["randomized"]["summary"]
     )
     d["study"] = study_spec_data()
+    d["r900"] = r900_data(runs, d["goal900"])
     # the study's runs differ from their baseline in one setting each: its own table shows it
     d["hp"] = hp_table(runs, image=True)
     d["env_settings"] = env_table(runs, DEFAULTS)
@@ -729,11 +730,109 @@ def part1_data() -> dict:
     return d
 
 
+R900_SPEC = ROOT / "experiments" / "part1_900.toml"
+
+
+def r900_data(runs: list[Run], goal900: list[str]) -> dict:
+    """Issue 13's section: the recipe as its spec sets it, the goal sentences, and one table
+    row per lever of the issue with what of it is measured, each status read from the
+    committed runs and the specs (which runs use the setting, how many study runs are done)."""
+    from dqnlib.campaign import parse_spec, run_state
+
+    try:
+        c = parse_spec(R900_SPEC, results=RESULTS)
+    except (OSError, ValueError) as e:
+        return {"text": [esc(f"{R900_SPEC.name} could not be read: {e}")], "levers": None}
+    main = next(r for r in c.runs if r.group == "main")
+    dq, env = main.dqn, main.env
+    rep = int(env.get("action_repeat", 4))
+    own = [r for r in c.runs if c.trains(r)]
+    done = sum(run_state(c, r)[0] == "done" for r in own)
+    v = c.validation or {}
+    text = [
+        f"The 900 recipe ({code('experiments/part1_900.toml')}) trains "
+        f"{METHOD_NAMES[main.method]} in {main.mode} mode through {code(env.get('action_set'))} "
+        f"for {main.steps:,} agent steps ({main.steps * rep:,} env frames at action repeat "
+        f"{rep}) with a {dq.get('buffer_size', 0):,}-transition replay, $epsilon$ decayed over "
+        f"{dq.get('eps_decay_steps', 0):,} steps and {v.get('tracks', '?')} validation tracks "
+        f"every {v.get('every', 0):,} steps, and tests on {max(c.test_per_kind)} + "
+        f"{max(c.test_per_kind)} tracks; seeds {', '.join(map(str, sorted({r.seed for r in own})))}"
+        f", each also trained with random colours. {done} of its {len(own)} runs "
+        f"{'is' if done == 1 else 'are'} done (@fig:curves, @tab:eval).",
+        *goal900,
+    ]
+    car = [r for r in runs if r.part == "carracing"]
+
+    def users(pred) -> str:
+        names = [r.name for r in car if pred(r)]
+        if not names:
+            return "not measured: no committed run uses it"
+        return f"used by {len(names)} run{'s' if len(names) > 1 else ''} (" + ", ".join(
+            code(n) for n in names[:3]) + (", ..." if len(names) > 3 else "") + "), not compared"  # fmt: skip
+
+    study = {}
+    try:
+        from dqnlib.analysis import study_runs
+
+        sc = parse_spec(STUDY_SPEC, results=RESULTS)
+        for r in study_runs(sc):
+            if r["factor"] != "baseline":
+                n, k = study.get(r["factor"], (0, 0))
+                study[r["factor"]] = (n + 1, k + bool(r["completed"]))
+    except (OSError, ValueError):
+        pass
+
+    def factor(*names: str) -> str:
+        have = [(f, study[f]) for f in names if f in study]
+        if not have:
+            return "not a study factor"
+        return "factor of the hyperparameter study (discrete baseline): " + "; ".join(
+            f"{f} {k} of {n} runs done" for f, (n, k) in have)  # fmt: skip
+
+    def dqn(r: Run, key: str, default):
+        return r.dqn.get(key, default)
+
+    from gymnasium.envs.box2d.car_racing import FPS
+
+    pilot = action_set_pilot_900()
+    rows = [
+        ["action set (full gas)", "`action_set`",
+         "in the recipe (race8), chosen by the action-set pilot's scripted driver"
+         + (" (race8 ranked first)" if "ranks `race8` first" in pilot else "")],
+        ["6x training, 2x replay, longer ε decay", "spec `steps`, `[dqn]`",
+         "in the recipe, changed together: measured as a whole against part1 (the evaluation "
+         "table), not one by one"],
+        ["early stop after negative rewards", "`early_stop_patience`",
+         f"in every run (training only, patience {env.get('early_stop_patience')}); "
+         "never switched off, so not measured"],
+        ["skip the zoom-in", "not built",
+         f"the zoom ({FPS} frames) is visual only, the car drives from frame 0; skipping "
+         "those decisions costs driving time, and the test episodes run out of time (above)"],
+        ["crop the indicator bar", "`crop_bar`", users(lambda r: r.env.get("crop_bar"))],
+        ["frame stack, action repeat", "`frame_stack`, `action_repeat`",
+         factor("frame_stack", "action_repeat")],
+        ["network depth/width", "`conv`, `hidden`", factor("network")],
+        ["dropout", "`dropout`", users(lambda r: (dqn(r, "dropout", 0) or 0) > 0)],
+        ["replay size", "`buffer_size`", factor("buffer_size")],
+        ["target update", "`target_update`, `tau`",
+         factor("target_update") + "; Polyak (`tau` < 1): "
+         + users(lambda r: (dqn(r, "tau", 1.0) or 1.0) < 1)],
+        ["learning-rate schedule", "`lr_end`, `lr_decay_steps`",
+         users(lambda r: dqn(r, "lr_end", None) is not None)],
+        ["gradient steps per decision", "`gradient_steps`",
+         users(lambda r: (dqn(r, "gradient_steps", 1) or 1) > 1)],
+        ["n-step returns, prioritized replay", "not built", "extras beyond the brief"],
+    ]  # fmt: skip
+    rows = [[a, b.replace("`", ""), t.replace("`", "")] for a, b, t in rows]  # plain cells
+    text.append("@tab:levers lists the issue's levers and what of each is measured.")
+    return {"text": text, "levers": {"header": ["lever", "in dqnlib", "status"], "rows": rows}}
+
+
 GOAL900 = {"static": 900.0, "randomized": 800.0}
 """Issue 13's goals: the mean over 100 unseen tracks of each colour kind."""
 
 
-def goal900_sentences(cells: dict[str, list[Run]]) -> list[str]:
+def goal900_sentences(cells: dict[str, list[Run]], scale: bool = True) -> list[str]:
     """Issue 13's goals against the part1_900 campaign's completed runs: per colour kind the
     pooled mean over seeds x 100 test tracks with its two-level bootstrap CI, the per-seed
     means, and whether the goal is met (the whole CI at or above it)."""
@@ -767,7 +866,7 @@ def goal900_sentences(cells: dict[str, list[Run]]) -> list[str]:
                 else f"; only {len(done)} of its 3 seeds {'is' if len(done) == 1 else 'are'} done"
             )
             + "."
-            + goal900_scale(done, evs, kind)
+            + (goal900_scale(done, evs, kind) if scale else " (@sec-900)")
         )
     return out
 
@@ -2055,7 +2154,11 @@ def fig_epsilon(runs: list[Run]) -> str | None:
     for (s0, s1, n), members in sched.items():
         end = max(r.steps for r in members)
         xs = np.linspace(0, end, 400)
-        names = ", ".join(r.name for r in members)
+        camps: dict[str, int] = {}
+        for r in members:  # a campaign's runs by count, a single run by name
+            camps[r.campaign or r.name] = camps.get(r.campaign or r.name, 0) + 1
+        names = ", ".join(f"{c} ({k} runs)" if k > 1 or c != members[0].name else c
+                          for c, k in camps.items())  # fmt: skip
         (line,) = ax.plot(
             xs,
             [linear_epsilon(int(x), s0, s1, n) for x in xs],

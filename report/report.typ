@@ -168,7 +168,7 @@ schedule, ending at the last logged step; dots are the $epsilon$ logged at episo
 episode (20-episode rolling mean) against environment frames. #md(p1.unfinished) #md(p1.goal_text)
 #md(p1.kernels_text)
 
-#figure(tbl(p1.runs, size: 6.3pt), caption: [CarRacing training runs, one row per cell (its
+#figure(tbl(p1.runs, size: 6.3pt, cols: (1.5fr, 1fr, 1fr, 0.9fr, auto, 2.2fr, 1fr, 0.8fr, 0.7fr, 0.8fr, 0.8fr)), caption: [CarRacing training runs, one row per cell (its
 seeds' runs; frames, episodes and wall time summed, 20-episode means averaged over the seeds).
 Best/last 20-episode means are training returns (with exploration and early stop), not test
 scores.]) <tab:runs>
@@ -252,6 +252,13 @@ that choice did in our runs. #md(p1.mode_scale)
 A policy trained only on the standard grey road and green grass meets a new input distribution
 when the colours change; training with `randomize` shows it that variation, at the price of a
 harder learning problem within the same budget.
+
+== Towards 900 (issue 13) <sec-900>
+#paras(p1.r900.text)
+#if p1.r900.levers != none [
+  #figure(tbl(p1.r900.levers, size: 6.5pt, cols: (auto, auto, 1fr)), caption: [The levers of
+  issue 13 and what of each is measured, read from the committed runs and the specs.]) <tab:levers>
+]
 
 = Part II: robot navigation <sec-p2>
 == The environment

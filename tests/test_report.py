@@ -286,6 +286,36 @@ def test_q_bias_pairs_count_only_runs_that_finished_their_budget(monkeypatch, tm
     assert "Dueling" not in text.split("@tab:methods", 1)[1]
 
 
+def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
+    monkeypatch, tmp_path
+):
+    import json
+
+    # No 900 run is committed (an empty results tree) but one run that uses dropout and an lr
+    # schedule: those two levers say so, the others that no run uses them.
+    d = tmp_path / "carracing" / "camp" / "dqn-discrete-s0"
+    d.mkdir(parents=True)
+    meta = {"env": {"name": "carracing", "continuous": False}, "seed": 0, "total_steps": 10,
+            "dqn": {"double": False, "dueling": False, "dropout": 0.2, "lr_end": 1e-5,
+                    "lr_decay_steps": 10}, "completed": True}  # fmt: skip
+    (d / "config.json").write_text(json.dumps(meta))
+    (d / "episodes.csv").write_text(
+        "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
+    )
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    out = build_report.r900_data(build_report.discover("carracing"), ["The goal sentence."])
+    intro = out["text"][0]
+    assert "Double DQN in continuous mode through `race8` for 750,000 agent steps" in intro
+    assert "(3,000,000 env frames at action repeat 4)" in intro
+    assert "0 of its 6 runs are done" in intro and out["text"][1] == "The goal sentence."
+    status = {row[0]: row[2] for row in out["levers"]["rows"]}
+    assert status["dropout"] == "used by 1 run (camp/dqn-discrete-s0), not compared"
+    assert status["learning-rate schedule"].startswith("used by 1 run")
+    assert status["gradient steps per decision"] == "not measured: no committed run uses it"
+    assert "frame_stack 0 of 4 runs done" in status["frame stack, action repeat"]
+    assert all("`" not in cell for row in out["levers"]["rows"] for cell in row)
+
+
 def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     import json
 
