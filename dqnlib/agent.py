@@ -27,7 +27,7 @@ def td_target(
     rewards: torch.Tensor,
     terminated: torch.Tensor,
     next_q_target: torch.Tensor,
-    gamma: float,
+    gamma: float | torch.Tensor,
     next_q_online: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Bootstrapped target y for a batch.
@@ -40,7 +40,7 @@ def td_target(
         terminated: (B,) 1.0 where s' is terminal. Truncation (a time limit) is *not* termination:
             pass 0 there so the target still bootstraps.
         next_q_target: (B, A) target-net values Q(s', .; theta').
-        gamma: discount factor.
+        gamma: discount factor, or (B,) per-sample discounts (n-step: gamma**m).
         next_q_online: (B, A) online-net values Q(s', .; theta) for Double DQN; None for DQN.
     """
     if next_q_online is None:
@@ -158,8 +158,9 @@ class DQNAgent:
         q = q.float()
         with torch.no_grad():
             next_q_online = next_q_online.float() if next_q_online is not None else None
+            gamma = c.gamma if batch.discount is None else batch.discount  # n-step: gamma**m
             y = td_target(
-                batch.rewards, batch.terminated, next_q_target.float(), c.gamma, next_q_online
+                batch.rewards, batch.terminated, next_q_target.float(), gamma, next_q_online
             )
         loss = F.smooth_l1_loss(q, y) if c.loss == "huber" else F.mse_loss(q, y)
         self.optimizer.zero_grad(set_to_none=True)

@@ -51,6 +51,11 @@ class DQNConfig:
     """Gradient steps per update, >= 1."""
     target_update: int = 1_000
     """Agent steps between target-network syncs, >= 1."""
+    n_step: int = 1
+    """Multi-step returns, an extra beyond the brief (1, the default: eq. 4/5 as written):
+    y = sum_{k<m} gamma^k r_{t+k} + gamma^m (1 - terminated) Q(s_{t+m}, .), with m = n_step,
+    or fewer where the episode ends (terminated or truncated) or the replay's newest
+    transition comes first; >= 1."""
     tau: float = 1.0
     """Sync weight, in (0, 1]: 1.0 hard copy; < 1 Polyak: theta' <- tau*theta + (1-tau)*theta'.
     The sync (hard or Polyak) runs once every ``target_update`` agent steps, not every step
@@ -131,6 +136,7 @@ class DQNConfig:
             "train_every",
             "gradient_steps",
             "target_update",
+            "n_step",
             "eps_decay_steps",
             "lr_decay_steps",
             "seed",
@@ -155,7 +161,7 @@ class DQNConfig:
             raise bad("tau", "must be in (0, 1]")
         if not (0.0 <= self.dropout < 1.0):
             raise bad("dropout", "must be in [0, 1)")
-        for name in ("batch_size", "train_every", "gradient_steps", "target_update"):
+        for name in ("batch_size", "train_every", "gradient_steps", "target_update", "n_step"):
             if getattr(self, name) < 1:
                 raise bad(name, "must be an integer >= 1")
         for name in ("learning_starts", "eps_decay_steps"):

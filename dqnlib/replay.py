@@ -39,6 +39,9 @@ class Batch(NamedTuple):
         rewards: ``(B,)`` float32.
         next_obs: ``(B, *obs_shape)``, same dtype as ``obs``.
         terminated: ``(B,)`` float32, ``1.0`` = terminal (do not bootstrap).
+        discount: ``(B,)`` float32 ``gamma**m`` of each n-step transition (``rewards`` is
+            then its m-step return and ``next_obs`` the state m steps on), or None for
+            one-step transitions (the agent's gamma).
     """
 
     obs: torch.Tensor
@@ -46,6 +49,7 @@ class Batch(NamedTuple):
     rewards: torch.Tensor
     next_obs: torch.Tensor
     terminated: torch.Tensor
+    discount: torch.Tensor | None = None
 
 
 def _check_capacity(capacity: int) -> int:
@@ -79,9 +83,36 @@ class _Base:
     device: torch.device
     rng: np.random.Generator
 
-    def _init_common(self, device: str | torch.device, seed: int | None) -> None:
+    def _init_common(
+        self, device: str | torch.device, seed: int | None, n_step: int = 1, gamma: float = 0.99
+    ) -> None:
         self.device = torch.device(device)
         self.rng = np.random.default_rng(seed)
+        if isinstance(n_step, bool) or int(n_step) != n_step or n_step < 1:
+            raise ValueError(f"n_step must be an integer >= 1, got {n_step!r}")
+        if not 0.0 <= float(gamma) <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        self.n_step = int(n_step)
+        self.gamma = float(gamma)
+
+    def _n_step_window(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For the transitions at slots ``idx``: their m-step returns, ``gamma**m`` and the
+        slot of each window's last transition. A window takes up to ``n_step`` transitions
+        of one episode in time order and stops after one that is terminated or truncated, or
+        at the newest stored transition (the next slot in the ring is ``pos``)."""
+        ret = np.zeros(len(idx), dtype=np.float64)
+        disc = np.ones(len(idx), dtype=np.float64)
+        last = idx.copy()
+        j = idx.copy()
+        alive = np.ones(len(idx), dtype=bool)
+        for _ in range(self.n_step):
+            ret[alive] += disc[alive] * self.rewards[j[alive]]
+            disc[alive] *= self.gamma
+            last[alive] = j[alive]
+            nxt = (j + 1) % self.capacity
+            alive &= (self.terminated[j] == 0) & ~self.truncated[j] & (nxt != self.pos)
+            j = np.where(alive, nxt, j)
+        return ret.astype(np.float32), disc.astype(np.float32), last
 
     def _to(self, array: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(array).to(self.device, non_blocking=True)
@@ -124,6 +155,8 @@ class ReplayBuffer(_Base):
         obs_dtype: numpy dtype used to store observations.
         device: Torch device (str or ``torch.device``) that ``sample`` returns tensors on.
         seed: Seed of the sampling rng (``numpy.random.default_rng``).
+        n_step: > 1: batches hold n-step transitions (``Batch.discount``); 1: one-step.
+        gamma: The discount of the n-step returns (used only when ``n_step > 1``).
 
     Example:
         >>> buf = ReplayBuffer(capacity=3, obs_shape=(2,), seed=0)
@@ -147,11 +180,13 @@ class ReplayBuffer(_Base):
         obs_dtype: Any = np.float32,
         device: str | torch.device = "cpu",
         seed: int | None = None,
+        n_step: int = 1,
+        gamma: float = 0.99,
     ) -> None:
         self.capacity = _check_capacity(capacity)
         self.obs_shape = _check_shape(obs_shape, "obs_shape")
         self.obs_dtype = np.dtype(obs_dtype)
-        self._init_common(device, seed)
+        self._init_common(device, seed, n_step, gamma)
         n = self.capacity
         self.obs = np.zeros((n, *self.obs_shape), dtype=self.obs_dtype)
         self.next_obs = np.zeros((n, *self.obs_shape), dtype=self.obs_dtype)
@@ -238,6 +273,16 @@ class ReplayBuffer(_Base):
             The transitions as a :class:`Batch` on the buffer's device.
         """
         idx = np.asarray(indices, dtype=np.int64)
+        if self.n_step > 1:
+            ret, disc, last = self._n_step_window(idx)
+            return Batch(
+                obs=self._to(self.obs[idx]),
+                actions=self._to(self.actions[idx]),
+                rewards=self._to(ret),
+                next_obs=self._to(self.next_obs[last]),
+                terminated=self._to(self.terminated[last]),
+                discount=self._to(disc),
+            )
         return Batch(
             obs=self._to(self.obs[idx]),
             actions=self._to(self.actions[idx]),
@@ -330,6 +375,9 @@ class FrameReplayBuffer(_Base):
         stack: Number of stacked frames, >= 1.
         device: Torch device (str or ``torch.device``) that ``sample`` returns tensors on.
         seed: Seed of the sampling rng (``numpy.random.default_rng``).
+        n_step: > 1: batches hold n-step transitions (``Batch.discount``; ``next_obs`` is
+            rebuilt from the window's last transition); 1: one-step.
+        gamma: The discount of the n-step returns (used only when ``n_step > 1``).
 
     Example:
         >>> buf = FrameReplayBuffer(capacity=100, frame_shape=(1, 1), stack=3, seed=0)
@@ -357,6 +405,8 @@ class FrameReplayBuffer(_Base):
         stack: int,
         device: str | torch.device = "cpu",
         seed: int | None = None,
+        n_step: int = 1,
+        gamma: float = 0.99,
     ) -> None:
         self.capacity = _check_capacity(capacity)
         self.frame_shape = _check_shape(frame_shape, "frame_shape")
@@ -364,7 +414,7 @@ class FrameReplayBuffer(_Base):
             raise ValueError(f"stack must be an integer >= 1, got {stack!r}")
         self.stack = int(stack)
         self.obs_shape = (self.stack, *self.frame_shape)
-        self._init_common(device, seed)
+        self._init_common(device, seed, n_step, gamma)
         n = self.capacity
         self.n_frames = n + self.stack + 1 + n // 20
         self.frames = np.zeros((self.n_frames, *self.frame_shape), dtype=np.uint8)
@@ -507,6 +557,8 @@ class FrameReplayBuffer(_Base):
             ``(B, stack, *frame_shape)`` uint8.
         """
         idx = np.asarray(indices, dtype=np.int64)
+        if self.n_step > 1:
+            return self._n_step_batch(idx)
         frame_nums = np.maximum(
             self.next_frame[idx, None] + self._offsets, self.episode_start[idx, None]
         )
@@ -521,6 +573,24 @@ class FrameReplayBuffer(_Base):
             rewards=self._to(self.rewards[idx]),
             next_obs=self._to(block[1]),
             terminated=self._to(self.terminated[idx]),
+        )
+
+    def _n_step_batch(self, idx: np.ndarray) -> Batch:
+        """The n-step batch: ``obs`` of each slot's transition, ``next_obs`` of its window's
+        last one (same episode, so the same clamping to its first frame)."""
+        ret, disc, last = self._n_step_window(idx)
+        first = np.maximum(self.next_frame[idx, None] + self._offsets[:-1],
+                           self.episode_start[idx, None])  # fmt: skip
+        after = np.maximum(self.next_frame[last, None] + self._offsets[1:],
+                           self.episode_start[last, None])  # fmt: skip
+        block = self.frames[np.stack((first, after)) % self.n_frames]
+        return Batch(
+            obs=self._to(block[0]),
+            actions=self._to(self.actions[idx]),
+            rewards=self._to(ret),
+            next_obs=self._to(block[1]),
+            terminated=self._to(self.terminated[last]),
+            discount=self._to(disc),
         )
 
     def sample(self, batch_size: int) -> Batch:

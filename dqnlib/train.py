@@ -55,12 +55,12 @@ def make_replay(env: gym.Env, config: DQNConfig, device: torch.device):
     """A frame-sharing buffer behind a uint8 FrameStackObservation, else a plain ring."""
     space = env.observation_space
     seed = config.seed + 1
+    steps = {"n_step": config.n_step, "gamma": config.gamma}
     if find_frame_stack(env) is not None and space.dtype == np.uint8:
-        return FrameReplayBuffer(
-            config.buffer_size, tuple(space.shape[1:]), space.shape[0], device=device, seed=seed
-        )
+        return FrameReplayBuffer(config.buffer_size, tuple(space.shape[1:]), space.shape[0],
+                                 device=device, seed=seed, **steps)  # fmt: skip
     return ReplayBuffer(
-        config.buffer_size, tuple(space.shape), space.dtype, device=device, seed=seed
+        config.buffer_size, tuple(space.shape), space.dtype, device=device, seed=seed, **steps
     )
 
 

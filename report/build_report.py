@@ -821,7 +821,9 @@ def r900_data(runs: list[Run], goal900: list[str]) -> dict:
          users(lambda r: dqn(r, "lr_end", None) is not None)],
         ["gradient steps per decision", "`gradient_steps`",
          users(lambda r: (dqn(r, "gradient_steps", 1) or 1) > 1)],
-        ["n-step returns, prioritized replay", "not built", "extras beyond the brief"],
+        ["n-step returns (an extra)", "`n_step`",
+         users(lambda r: (dqn(r, "n_step", 1) or 1) > 1)],
+        ["prioritized replay (an extra)", "not built", "not measured"],
     ]  # fmt: skip
     rows = [[a, b.replace("`", ""), t.replace("`", "")] for a, b, t in rows]  # plain cells
     text.append("@tab:levers lists the issue's levers and what of each is measured.")

@@ -47,14 +47,15 @@ def test_vector_buffer_wraparound_and_sample():
     assert buf.valid_indices().tolist() == [3, 4, 0, 1, 2]
 
     batches = [buf.sample(5) for _ in range(40)]  # batch_size may not exceed len == 5
-    b = Batch(*(torch.cat(fields) for fields in zip(*batches, strict=True)))
+    b = Batch(*(torch.cat(f) if f[0] is not None else None for f in zip(*batches, strict=True)))
     assert isinstance(batches[0], Batch)
     assert batches[0].obs.shape == (5, 3) and batches[0].next_obs.shape == (5, 3)
     assert b.actions.shape == b.rewards.shape == b.terminated.shape == (200,)
     assert b.obs.dtype == torch.float32 and b.next_obs.dtype == torch.float32
     assert b.actions.dtype == torch.int64
     assert b.rewards.dtype == torch.float32 and b.terminated.dtype == torch.float32
-    assert all(x.device == torch.device("cpu") for x in batches[0])
+    assert all(x.device == torch.device("cpu") for x in batches[0] if x is not None)
+    assert batches[0].discount is None  # one-step transitions: the agent's gamma
 
     seen = set()
     for k in range(200):
@@ -359,6 +360,9 @@ def test_unchained_add_raises():
 
 def _assert_batches_equal(a: Batch, b: Batch):
     for x, y in zip(a, b, strict=True):
+        if x is None or y is None:  # a one-step batch's discount
+            assert x is y is None
+            continue
         assert x.dtype == y.dtype and torch.equal(x, y)
 
 
@@ -394,3 +398,92 @@ def test_state_dict_round_trip_frames():
     assert np.array_equal(c.frames, sd["frames"]) and c.frames.any()
     with pytest.raises(ValueError, match="frames"):
         FrameReplayBuffer(21, FRAME, 4).load_state_dict(sd)
+
+
+# ---------------------------------------------------------------------------
+# n-step transitions (an extra beyond the brief)
+# ---------------------------------------------------------------------------
+
+
+def _nstep_vec(n_step: int, capacity: int = 10) -> ReplayBuffer:
+    # Episode A: t = 0..3 with rewards 1, 2, 3, 4, terminated at t = 3. Episode B: t = 4, 5
+    # with rewards 5, 6, truncated at t = 5. Then t = 6 (reward 7), the newest so far.
+    buf = ReplayBuffer(capacity, (1,), seed=0, n_step=n_step, gamma=0.5)
+    for t in range(7):
+        buf.add([t], t % 2, float(t + 1), [t + 1], terminated=t == 3, truncated=t == 5)
+    return buf
+
+
+def test_n_step_returns_stop_at_episode_ends_and_at_the_newest_transition():
+    b = _nstep_vec(3).batch_at(np.arange(7))
+    # gamma 0.5, n 3, by hand:
+    #   t=0: 1 + .5*2 + .25*3 = 2.75, next = s3 (next_obs of t=2), gamma^3, not terminal
+    #   t=1: 2 + .5*3 + .25*4 = 4.5, window t=1..3 ends terminated: next s4, terminal
+    #   t=2: 3 + .5*4 = 5, stops at the termination (t=3): gamma^2, terminal
+    #   t=3: 4, gamma, terminal
+    #   t=4: 5 + .5*6 = 8, stops at the truncation (t=5): next s6, gamma^2, bootstrapped
+    #   t=5: 6, gamma, bootstrapped; t=6: 7, gamma (the newest: nothing after it yet)
+    assert b.rewards.tolist() == [2.75, 4.5, 5.0, 4.0, 8.0, 6.0, 7.0]
+    assert b.discount.tolist() == [0.125, 0.125, 0.25, 0.5, 0.25, 0.5, 0.5]
+    assert b.next_obs[:, 0].tolist() == [3, 4, 4, 4, 6, 6, 7]
+    assert b.terminated.tolist() == [0, 1, 1, 1, 0, 0, 0]
+    assert b.obs[:, 0].tolist() == list(range(7)) and b.actions.tolist() == [0, 1, 0, 1, 0, 1, 0]
+    # n_step = 1 keeps the one-step batch exactly, without a discount field
+    one = _nstep_vec(1).batch_at(np.arange(7))
+    assert one.discount is None and one.rewards.tolist() == [1, 2, 3, 4, 5, 6, 7]
+
+
+def test_n_step_windows_follow_the_ring_across_its_wrap():
+    # capacity 4, 7 adds: slots hold t = 4, 5, 6, 3 (pos 3). From t=3 (slot 3) the window
+    # runs on through t=4, 5 (slots 0, 1) and stops at the truncation (t=5); from t=6
+    # (slot 2) the next slot is pos: t=6 is the newest, a one-step window.
+    buf = _nstep_vec(3, capacity=4)
+    assert buf.pos == 3
+    b = buf.batch_at(np.array([3, 0, 2]))
+    assert b.obs[:, 0].tolist() == [3, 4, 6]
+    assert b.rewards.tolist() == [4.0, 8.0, 7.0]  # t=3 terminated: its window is itself
+    assert b.next_obs[:, 0].tolist() == [4, 6, 7]
+
+
+def test_n_step_frame_buffer_rebuilds_next_obs_from_the_windows_last_transition():
+    # stack 2, frames valued by their time: episode frames f0, f1, ..., f5, terminated at
+    # t = 4 (its next_obs is [f4, f5]); gamma 0.5, n 2, rewards t + 1.
+    buf = FrameReplayBuffer(100, (1, 1), stack=2, seed=0, n_step=2, gamma=0.5)
+    f = lambda v: np.full((1, 1), v, dtype=np.uint8)  # noqa: E731
+    obs = np.stack([f(0)] * 2)
+    for t in range(5):
+        nxt = np.concatenate([obs[1:], f(t + 1)[None]])
+        buf.add(obs, 0, float(t + 1), nxt, terminated=t == 4, truncated=False)
+        obs = nxt
+    b = buf.batch_at(buf.valid_indices())
+    assert b.obs.flatten(1).tolist() == [[0, 0], [0, 1], [1, 2], [2, 3], [3, 4]]
+    # t=0: 1 + .5*2 = 2, next = next_obs of t=1 = [f1, f2]; ... t=3: 4 + .5*5 = 6.5, next
+    # [f4, f5], terminal (t=4 in the window); t=4: 5, [f4, f5], terminal
+    assert b.next_obs.flatten(1).tolist() == [[1, 2], [2, 3], [3, 4], [4, 5], [4, 5]]
+    assert b.rewards.tolist() == [2.0, 3.5, 5.0, 6.5, 5.0]
+    assert b.discount.tolist() == [0.25, 0.25, 0.25, 0.25, 0.5]
+    assert b.terminated.tolist() == [0, 0, 0, 1, 1]
+
+
+def test_n_step_agent_target_uses_the_batch_discount():
+    from dqnlib.agent import DQNAgent
+    from dqnlib.config import DQNConfig
+
+    # A discount of 0 leaves the target at the return, exactly as a terminal transition does:
+    # the same loss from two identical agents.
+    x = torch.tensor([[0.1, -0.2], [0.3, 0.4]])
+    kw = dict(obs=x, actions=torch.tensor([0, 1]), rewards=torch.tensor([1.0, 2.0]), next_obs=x)
+    cfg = DQNConfig(hidden=(8,), batch_size=2, learning_starts=2, seed=3)
+    a, b = DQNAgent((2,), 2, cfg), DQNAgent((2,), 2, cfg)
+    zero = a.update(Batch(**kw, terminated=torch.zeros(2), discount=torch.zeros(2)))
+    term = b.update(Batch(**kw, terminated=torch.ones(2)))
+    assert zero == term
+
+
+def test_bad_n_step_names_the_value():
+    with pytest.raises(ValueError, match="n_step must be an integer >= 1, got 0"):
+        ReplayBuffer(4, (1,), n_step=0)
+    from dqnlib.config import DQNConfig
+
+    with pytest.raises(ValueError, match="n_step=0 is out of range"):
+        DQNConfig(n_step=0)

@@ -210,6 +210,19 @@ def test_the_learning_rate_decays_linearly_and_a_resume_continues_it(tmp_path):
     assert const.optimizer.param_groups[0]["lr"] == 3e-4
 
 
+def test_n_step_returns_train_and_resume(tmp_path):
+    # an extra beyond the brief: 3-step targets through the same loop; the run trains, its
+    # losses are finite, and the config round-trips with the run
+    cfg = small(n_step=3)
+    first = run(tmp_path, N, cfg)
+    assert first.stop_reason == "budget"
+    assert load_json(tmp_path / "config.json")["dqn"]["n_step"] == 3
+    second = run(tmp_path, N + 100, cfg, resume=True)
+    assert second.steps == N + 100 and second.agent.config.n_step == 3
+    losses = [float(r["mean_loss"]) for r in read_episodes(tmp_path) if r["mean_loss"] != ""]
+    assert losses and all(np.isfinite(x) for x in losses if x == x)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
