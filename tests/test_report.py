@@ -21,6 +21,24 @@ def data():
     return build_report.build_data()
 
 
+ONE_EPISODE = "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
+
+
+def car_run(d: Path, meta: dict, evals: dict | None = None, text: dict | None = None) -> Path:
+    """A CarRacing run dir as build_report reads it: config.json (``meta``), a one-episode
+    episodes.csv, the eval files (name -> dict) and other text files (name -> content)."""
+    import json
+
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps(meta))
+    (d / "episodes.csv").write_text(ONE_EPISODE)
+    for name, ev in (evals or {}).items():
+        (d / name).write_text(json.dumps(ev))
+    for name, body in (text or {}).items():
+        (d / name).write_text(body)
+    return d
+
+
 def test_pdf_builds_within_15_pages_with_its_figures(data, tmp_path):
     pypdf = pytest.importorskip("pypdf")
     pdf = build_report.compile_pdf(tmp_path / "report.pdf", data=data)
@@ -184,24 +202,17 @@ def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatc
 
 
 def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(monkeypatch, tmp_path):
-    import json
 
     # One finished seed of part1's DQN cell: 50 static returns 0..49 and 50 random 50..99.
     # Mean 49.5; IQM = mean of the middle half (25..74) = 49.5 as well. A second cell whose
     # returns are 0 x 75 and 1000 x 25: mean 250, IQM = mean of sorted[25:75] = 0.
     def run(name, returns, double):
-        d = tmp_path / "carracing" / "part1" / name
-        d.mkdir(parents=True)
         env = {"name": "carracing", "continuous": False}
         meta = {"env": env, "dqn": {"double": double, "dueling": False}, "seed": 0,
                 "total_steps": 10, "completed": True}  # fmt: skip
-        (d / "config.json").write_text(json.dumps(meta))
-        (d / "episodes.csv").write_text(
-            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
-        )
         ev = {"static": {"returns": returns[:50]}, "randomized": {"returns": returns[50:]},
               "policy": "best"}  # fmt: skip
-        (d / "eval_100.json").write_text(json.dumps(ev))
+        car_run(tmp_path / "carracing" / "part1" / name, meta, {"eval_100.json": ev})
 
     run("dqn-discrete-s0", list(range(100)), False)
     run("double-discrete-s0", [0.0] * 75 + [1000.0] * 25, True)
@@ -216,24 +227,17 @@ def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(monkeypatch, tm
 
 
 def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(monkeypatch, tmp_path):
-    import json
 
     # Two seeds of one campaign cell (static 100 / 300, random 0 / 20: means 200 and 10) and a
     # study with two values of one factor, seed 0 each (static all 500 / all 700). The study's
     # values share method, mode and colours, yet each is a row of its own: never pooled as seeds.
     def run(campaign, name, static, randomized):
-        d = tmp_path / "carracing" / campaign / name
-        d.mkdir(parents=True)
         meta = {"env": {"name": "carracing", "continuous": False}, "seed": int(name[-1]),
                 "dqn": {"double": True, "dueling": True}, "total_steps": 10, "steps_done": 10,
                 "completed": True}  # fmt: skip
-        (d / "config.json").write_text(json.dumps(meta))
-        (d / "episodes.csv").write_text(
-            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
-        )
         ev = {"static": {"returns": static}, "randomized": {"returns": randomized},
               "policy": "best"}  # fmt: skip
-        (d / "eval_100.json").write_text(json.dumps(ev))
+        car_run(tmp_path / "carracing" / campaign / name, meta, {"eval_100.json": ev})
 
     run("part1", "double_dueling-discrete-s0", [100.0] * 50, [0.0] * 50)
     run("part1", "double_dueling-discrete-s1", [300.0] * 50, [20.0] * 50)
@@ -256,23 +260,17 @@ def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(monkeypa
 
 
 def test_q_bias_pairs_count_only_runs_that_finished_their_budget(monkeypatch, tmp_path):
-    import json
 
     # One campaign, discrete mode: DQN's Q(s0) sits 50 above the discounted return at its last
     # 3 validations, Double DQN's 50 below, both complete: one pair, DQN above. Dueling DQN also
     # sits 50 below, but it stopped before its budget: its pairs are not on equal terms.
     def run(name, double, dueling, gap, completed=True):
-        d = tmp_path / "carracing" / "camp" / name
-        d.mkdir(parents=True)
         meta = {"env": {"name": "carracing", "continuous": False}, "seed": 0,
                 "dqn": {"double": double, "dueling": dueling}, "total_steps": 30,
                 "steps_done": 30 if completed else 10, "completed": completed}  # fmt: skip
-        (d / "config.json").write_text(json.dumps(meta))
-        (d / "episodes.csv").write_text(
-            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
-        )
         rows = [f"{k * 10},100,{100 + gap},100" for k in range(1, 4)]
-        (d / "validation.csv").write_text("steps,mean,q_start,g_start\n" + "\n".join(rows) + "\n")
+        val = "steps,mean,q_start,g_start\n" + "\n".join(rows) + "\n"
+        car_run(tmp_path / "carracing" / "camp" / name, meta, text={"validation.csv": val})
 
     run("dqn-discrete-s0", False, False, 50.0)
     run("double-discrete-s0", True, False, -50.0)
@@ -289,19 +287,12 @@ def test_q_bias_pairs_count_only_runs_that_finished_their_budget(monkeypatch, tm
 def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
     monkeypatch, tmp_path
 ):
-    import json
-
     # No 900 run is committed (an empty results tree) but one run that uses dropout and an lr
     # schedule: those two levers say so, the others that no run uses them.
-    d = tmp_path / "carracing" / "camp" / "dqn-discrete-s0"
-    d.mkdir(parents=True)
     meta = {"env": {"name": "carracing", "continuous": False}, "seed": 0, "total_steps": 10,
             "dqn": {"double": False, "dueling": False, "dropout": 0.2, "lr_end": 1e-5,
                     "lr_decay_steps": 10}, "completed": True}  # fmt: skip
-    (d / "config.json").write_text(json.dumps(meta))
-    (d / "episodes.csv").write_text(
-        "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
-    )
+    car_run(tmp_path / "carracing" / "camp" / "dqn-discrete-s0", meta)
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     out = build_report.r900_data(build_report.discover("carracing"), ["The goal sentence."])
     intro = out["text"][0]
@@ -323,16 +314,11 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     # 915, but seed 1 alone is below 900: the interval over seeds straddles 900); a randomized
     # run whose 100 random-colour returns are all 820 (every resample 820: met).
     def run(name, static, randomized, train_random=False):
-        d = tmp_path / "carracing" / "part1_900" / name
-        d.mkdir(parents=True)
         env = {"name": "carracing", "continuous": True, "action_set": "race8",
                "randomize": train_random}  # fmt: skip
         meta = {"env": env, "dqn": {"double": True, "dueling": True}, "seed": int(name[-1]),
                 "total_steps": 10, "completed": True}  # fmt: skip
-        (d / "config.json").write_text(json.dumps(meta))
-        (d / "episodes.csv").write_text(
-            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
-        )
+        d = car_run(tmp_path / "carracing" / "part1_900" / name, meta)
         # episode lengths in decisions (action repeat 4: 250 = the 1000-frame limit): seed 0
         # ends 30 of its 100 static episodes early, seed 1 none
         ends = [200] * 30 + [250] * 70 if name.endswith("s0") else [250] * 100
@@ -380,7 +366,6 @@ dqn = { gamma = [0.9, 0.95] }
 
 
 def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
-    import json
 
     # Baseline seeds: all 500 / all 600 (mean 550); gamma=0.9: all 100 / all 200 (lower, its
     # CI over seeds [100, 200] lies below the baseline's [500, 600]); gamma=0.95: one seed of
@@ -389,19 +374,13 @@ def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
     spec.write_text(STUDY_SPEC_TEXT)
 
     def run(name, value):
-        d = tmp_path / "carracing" / "tinystudy" / name
-        d.mkdir(parents=True)
         meta = {"env": {"name": "carracing", "continuous": False}, "seed": int(name[-1]),
                 "dqn": {"double": True, "dueling": True}, "total_steps": 10, "steps_done": 10,
                 "completed": True}  # fmt: skip
-        (d / "config.json").write_text(json.dumps(meta))
-        (d / "episodes.csv").write_text(
-            "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
-        )
-        (d / "validation.csv").write_text("steps,mean\n0,0\n10,100\n")  # area 500
         ev = {"static": {"returns": [value] * 2}, "randomized": {"returns": [value] * 2},
               "returns": [value] * 4}  # fmt: skip
-        (d / "eval_4.json").write_text(json.dumps(ev))
+        car_run(tmp_path / "carracing" / "tinystudy" / name, meta, {"eval_4.json": ev},
+                text={"validation.csv": "steps,mean\n0,0\n10,100\n"})  # area 500 # fmt: skip
 
     run("double_dueling-discrete-s0", 500.0)
     run("double_dueling-discrete-s1", 600.0)
