@@ -487,3 +487,30 @@ def test_bad_n_step_names_the_value():
 
     with pytest.raises(ValueError, match="n_step=0 is out of range"):
         DQNConfig(n_step=0)
+
+
+@pytest.mark.parametrize("capacity", [20, 200])
+def test_n_step_frame_buffer_matches_a_reference_built_from_the_frame_stack_env(capacity):
+    # The FrameStackObservation stream of the 1-step test, into a 3-step buffer; the reference
+    # n-step values are built here from the recorded transitions in add order.
+    gamma, n = 0.9, 3
+    buf = FrameReplayBuffer(capacity, FRAME, stack=4, seed=0, n_step=n, gamma=gamma)
+    ref, stored_frames = _run_episodes(buf, check_every_add=False)
+    expected = _expected_sampleable(ref, stored_frames, capacity, buf.n_frames)
+    b = buf.batch_at(buf.valid_indices())
+    assert len(expected) == len(b.obs) > 0
+    for row, k in enumerate(expected):
+        ret, m = 0.0, 0
+        while True:
+            r = ref[k + m]
+            ret += gamma**m * float(np.float32(r["reward"]))
+            m += 1
+            if r["terminated"] or r["truncated"] or m == n or k + m == len(ref):
+                break
+        last = ref[k + m - 1]
+        assert np.array_equal(b.obs[row].numpy(), ref[k]["obs"])
+        assert np.array_equal(b.next_obs[row].numpy(), last["next_obs"])
+        assert float(b.rewards[row]) == pytest.approx(ret, rel=1e-6)
+        assert float(b.discount[row]) == pytest.approx(gamma**m, rel=1e-6)
+        assert float(b.terminated[row]) == float(last["terminated"])
+        assert {last["episode"]} == set(b.next_obs[row, :, 0, 0].tolist())  # one episode
