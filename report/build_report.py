@@ -1533,7 +1533,7 @@ def study_spec_data() -> dict:
              fmt(float(np.nanmean([r["val_auc"] for r in runs
                                    if r["factor"] == "baseline" and r["completed"]])))
              if base else "–"]]  # fmt: skip
-    effects, flat, panels = [], [], []
+    effects, flat, single, panels = [], [], [], []
     for f in campaign.factors:
         panel = []
         for label in f.labels:
@@ -1548,7 +1548,9 @@ def study_spec_data() -> dict:
             if g and base:
                 ma, mb, lo, hi = difference(f"{f.name}={label}", g, "baseline", base, "study")
                 what = f"{f.name} = {label}"
-                if lo > 0 or hi < 0:
+                if len(g) < 2:  # no seed-to-seed spread in its interval: no verdict yet
+                    single.append(f"{what} ({signed(ma - mb)})")
+                elif lo > 0 or hi < 0:
                     effects.append(
                         esc(compare(what, g, "the baseline", base, "on the test tracks"))
                     )
@@ -1561,6 +1563,12 @@ def study_spec_data() -> dict:
         text.append(esc(
             "No measurable difference from the baseline (the difference's 95 % CI includes 0): "
             + "; ".join(flat) + "."
+        ))  # fmt: skip
+    if single:
+        text.append(esc(
+            "With one seed done, not compared yet (one seed's interval over its tracks holds "
+            "none of the seed-to-seed spread), difference of the means from the baseline: "
+            + "; ".join(single) + "."
         ))  # fmt: skip
     text += [length] if length else []
     base_means = [float(np.mean(x)) for x in base]

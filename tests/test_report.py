@@ -369,7 +369,7 @@ def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
 
     # Baseline seeds: all 500 / all 600 (mean 550); gamma=0.9: all 100 / all 200 (lower, its
     # CI over seeds [100, 200] lies below the baseline's [500, 600]); gamma=0.95: one seed of
-    # all 560, inside the baseline's range: no measurable difference.
+    # all 560 (+10): with one seed it is listed, not compared.
     spec = tmp_path / "tinystudy.toml"
     spec.write_text(STUDY_SPEC_TEXT)
 
@@ -398,7 +398,9 @@ def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
     assert rows[2][:4] == ["gamma", "0.95", "1 of 2", "560 [560, 560]"]
     assert "3 of its 4 runs are done" in d["text"][0]
     assert "gamma = 0.9 scores lower than the baseline" in d["text"][1]
-    assert d["text"][2].startswith("No measurable difference") and "gamma = 0.95" in d["text"][2]
+    # one seed of gamma = 0.95: listed with its difference, no verdict
+    assert d["text"][2].startswith("With one seed done, not compared yet")
+    assert "gamma = 0.95 (+10)" in d["text"][2]
     assert d["figure"] == {"file": "figures/report_study.png", "missing": None}
     assert (tmp_path / "figures" / "report_study.png").is_file()
 
