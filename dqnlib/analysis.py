@@ -288,8 +288,11 @@ def study_runs(campaign, eval_name: str | None = None) -> list[dict[str, Any]]:
 
     A baseline reused from another campaign (``baseline = "part1"``) brings that campaign's
     further finished seeds of the same cell too (``extra_seed``: True): runs it trained anyway,
-    whose config.json equals the listed baseline run's but for the seed."""
-    from .campaign import eval_file
+    whose config.json matches the listed baseline run's settings with their own seed (the
+    campaign runner's own check of a reused baseline)."""
+    from dataclasses import replace
+
+    from .campaign import _meta_differences, eval_file
 
     eval_name = eval_name or eval_file(max(campaign.test_per_kind))
     factors = {f.name for f in campaign.factors}
@@ -319,31 +322,17 @@ def study_runs(campaign, eval_name: str | None = None) -> list[dict[str, Any]]:
     for r in campaign.runs:
         if r.group != "main" or r.root is None:
             continue
-        ref = _read_json(campaign.run_dir(r) / "config.json")
         prefix = r.name.rpartition("-s")[0]
         for d in sorted(Path(r.root).glob(f"{prefix}-s*")):
             seed = d.name.removeprefix(f"{prefix}-s")
-            if d.name in seen or not seed.isdigit() or ref is None:
+            meta = _read_json(d / "config.json")
+            if d.name in seen or not seed.isdigit() or meta is None:
                 continue
-            if _same_but_seed(_read_json(d / "config.json") or {}, ref):
+            twin = replace(r, name=d.name, seed=int(seed), dqn={**r.dqn, "seed": int(seed)})
+            if not _meta_differences(twin, meta):
                 seen.add(d.name)
                 add(d.name, d, r, int(seed), extra=True)
     return out
-
-
-def _same_but_seed(meta: dict[str, Any], ref: dict[str, Any]) -> bool:
-    """Two runs' config.json: the same agent (DQNConfig but its seed; fields added later read
-    as their defaults), env and budget."""
-
-    def key(m: dict[str, Any]):
-        try:
-            dqn = DQNConfig.from_dict(m.get("dqn") or {}).to_dict()
-        except (TypeError, ValueError):
-            return None
-        dqn.pop("seed", None)
-        return dqn, m.get("env"), m.get("total_steps")
-
-    return bool(meta) and key(meta) is not None and key(meta) == key(ref)
 
 
 def _setting_row(sel: list[dict[str, Any]]) -> dict[str, Any]:

@@ -10,6 +10,7 @@ import pytest
 
 from dqnlib.analysis import format_study_table, plot_factor, plot_study, study_runs, study_table
 from dqnlib.campaign import parse_spec, run_campaign, run_state, summary
+from dqnlib.config import preset
 
 BASE = """
 name = "base"
@@ -300,15 +301,16 @@ def test_a_reused_baseline_brings_its_campaigns_further_seeds_of_the_same_settin
     )
     study = parse_spec(write(tmp_path, study_text), results=results)
     base = results / "CartPole-v1" / "base"
-    dqn = {"lr": 1e-4, "gamma": 0.99, "hidden": [16], "dropout": 0.0}
+    main = study.runs[0]  # the spec's settings of the cell, as train saves them
+    dqn = preset(main.method, **main.dqn).to_dict()
     for seed, returns, change, done in ((0, [10] * 4, {}, True), (1, [20] * 4, {}, True),
                                         (2, [60] * 4, {"dropout": None}, True),
                                         (3, [90] * 4, {"lr": 1e-3}, True),
                                         (4, [90] * 4, {}, False)):  # fmt: skip
         _fake_run(base / f"dqn-plain-s{seed}", returns, completed=done)
         mine = {k: v for k, v in {**dqn, **change, "seed": seed}.items() if v is not None}
-        meta = {"dqn": mine, "env": {"name": "CartPole-v1"}, "total_steps": 200,
-                "completed": done, "steps_done": 200 if done else 100}  # fmt: skip
+        meta = {"dqn": mine, "env": main.env, "total_steps": main.steps,
+                "completed": done, "steps_done": main.steps if done else 100}  # fmt: skip
         (base / f"dqn-plain-s{seed}" / "config.json").write_text(json.dumps(meta))
     runs = study_runs(study)
     baseline = [(r["name"], r["completed"], r.get("extra_seed", False))
