@@ -722,7 +722,7 @@ def part1_data() -> dict:
         + d["randomized"]["summary"]
     )
     d["study"] = study_spec_data()
-    d["r900"] = r900_data(runs, d["goal900"])
+    d["r900"] = r900_data(runs, d["goal900"], d["study"].get("counts", {}))
     # the study's runs differ from their baseline in one setting each: its own table shows it
     d["hp"] = hp_table(runs, image=True)
     d["env_settings"] = env_table(runs, DEFAULTS)
@@ -733,10 +733,11 @@ def part1_data() -> dict:
 R900_SPEC = ROOT / "experiments" / "part1_900.toml"
 
 
-def r900_data(runs: list[Run], goal900: list[str]) -> dict:
+def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) -> dict:
     """Issue 13's section: the recipe as its spec sets it, the goal sentences, and one table
     row per lever of the issue with what of it is measured, each status read from the
-    committed runs and the specs (which runs use the setting, how many study runs are done)."""
+    committed runs and the specs (which runs use the setting; ``study``: factor -> [runs
+    planned, runs done], from study_spec_data)."""
     from dqnlib.campaign import parse_spec, run_state
 
     try:
@@ -769,18 +770,6 @@ def r900_data(runs: list[Run], goal900: list[str]) -> dict:
             return "not measured: no committed run uses it"
         return f"used by {len(names)} run{'s' if len(names) > 1 else ''} (" + ", ".join(
             code(n) for n in names[:3]) + (", ..." if len(names) > 3 else "") + "), not compared"  # fmt: skip
-
-    study = {}
-    try:
-        from dqnlib.analysis import study_runs
-
-        sc = parse_spec(STUDY_SPEC, results=RESULTS)
-        for r in study_runs(sc):
-            if r["factor"] != "baseline":
-                n, k = study.get(r["factor"], (0, 0))
-                study[r["factor"]] = (n + 1, k + bool(r["completed"]))
-    except (OSError, ValueError):
-        pass
 
     def factor(*names: str) -> str:
         have = [(f, study[f]) for f in names if f in study]
@@ -1501,6 +1490,11 @@ def study_spec_data() -> dict:
     recipe = f"{METHOD_NAMES[main.method]}, {main.mode} mode"
     planned = [r for r in runs if r["factor"] != "baseline"]
     done = [r for r in planned if r["completed"]]
+    counts: dict[str, list[int]] = {}  # factor -> [runs planned, runs done], for @tab:levers
+    for r in planned:
+        c = counts.setdefault(r["factor"], [0, 0])
+        c[0], c[1] = c[0] + 1, c[1] + bool(r["completed"])
+    empty["counts"] = counts
     base = [r["returns"] for r in runs if r["factor"] == "baseline" and r["completed"]]
     n_values = sum(len(f.labels) for f in campaign.factors)
     extra = sorted(r["seed"] for r in runs if r.get("extra_seed") and r["completed"])
@@ -1574,6 +1568,7 @@ def study_spec_data() -> dict:
     base_means = [float(np.mean(x)) for x in base]
     return {
         "text": text,
+        "counts": counts,
         "table": {
             "header": ["factor", "value", "seeds done", "test mean [95 % CI]", "validation AUC"],
             "rows": rows,

@@ -294,7 +294,10 @@ def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
                     "lr_decay_steps": 10}, "completed": True}  # fmt: skip
     car_run(tmp_path / "carracing" / "camp" / "dqn-discrete-s0", meta)
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    out = build_report.r900_data(build_report.discover("carracing"), ["The goal sentence."])
+    monkeypatch.setattr(build_report, "REPORT", tmp_path)
+    monkeypatch.setattr(build_report, "FIG", tmp_path / "figures")
+    counts = build_report.study_spec_data()["counts"]  # the study's runs: none done here
+    out = build_report.r900_data(build_report.discover("carracing"), ["The goal sentence."], counts)
     intro = out["text"][0]
     assert "Double DQN in continuous mode through `race8` for 750,000 agent steps" in intro
     assert "(3,000,000 env frames at action repeat 4)" in intro
