@@ -2162,7 +2162,8 @@ def fig_epsilon(runs: list[Run]) -> str | None:
         camps: dict[str, int] = {}
         for r in members:  # a campaign's runs by count, a single run by name
             camps[r.campaign or r.name] = camps.get(r.campaign or r.name, 0) + 1
-        names = ", ".join(f"{c} ({k} runs)" if k > 1 or c != members[0].name else c
+        names = ", ".join(c if c in {r.name for r in members} else
+                          f"{c} ({k} run{'s' if k > 1 else ''})"
                           for c, k in camps.items())  # fmt: skip
         (line,) = ax.plot(
             xs,
