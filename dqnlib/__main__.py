@@ -233,6 +233,11 @@ def cmd_campaign(a: argparse.Namespace) -> int:
     if a.status:
         print(summary(campaign))
         return 0
+    from .campaign import parse_start_until
+
+    until = parse_start_until(a.start_until) if a.start_until else None  # before any setup
+    if until is not None and a.engine == "ray":
+        raise ValueError("--start-until works with the local engine (Ray schedules its trials)")
     _set_threads(a.threads, a.stock_kernels)
     _sigterm_as_interrupt()
     only = [x for item in a.only for x in item.split(",")] if a.only else None
@@ -244,7 +249,7 @@ def cmd_campaign(a: argparse.Namespace) -> int:
                        address=a.ray_address, log=lambda m: print(m, flush=True))  # fmt: skip
     return run_campaign(campaign, only=only, jobs=a.jobs, progress=a.progress,
                         save_replay=a.save_replay, stock_kernels=a.stock_kernels,
-                        log=lambda m: print(m, flush=True))  # fmt: skip
+                        start_until=until, log=lambda m: print(m, flush=True))  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -345,6 +350,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="save the replay with each checkpoint, so a run killed or stopped "
                    "half-way resumes exactly (CarRacing: ~0.7 GiB per run on disk, removed "
                    "when the run finishes)")  # fmt: skip
+    c.add_argument("--start-until", metavar="HH:MM",
+                   help="start or resume no training after this time (HH:MM: its next "
+                   "occurrence, local time; or an ISO date and time): a run started "
+                   "before it trains on to its budget")  # fmt: skip
     c.add_argument("--engine", choices=["local", "ray"], default="local",
                    help="local: this process (default); ray: each run a Ray Tune trial "
                    "(pip install -e '.[sweep]')")  # fmt: skip

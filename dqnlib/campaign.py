@@ -3,7 +3,8 @@
 ``python -m dqnlib campaign experiments/part1_matrix.toml`` trains every run of the spec into
 ``results/<part>/<campaign>/<run>/``, validates during training, evaluates at the end, and can be
 re-run at any time: finished runs are skipped, a run cut off half-way resumes from its
-checkpoint, a trained run without its evaluation gets evaluated. A summary table prints what is
+checkpoint (in a fresh clone without it, from its committed files; see dqnlib.runs), a trained
+run without its evaluation gets evaluated. A summary table prints what is
 done, running (another process holds its lock) and left.
 
 A spec (TOML or JSON) holds the shared settings and the grid::
@@ -57,6 +58,13 @@ A study varies one factor at a time around a baseline, the spec's main runs::
     # steps = [..] may vary too (per value), e.g. to hold env frames fixed
     # seeds = [0, 1]                # optional: this factor's runs on some of the main seeds only
 
+A run that cannot go on (its checkpoint is lost, say) is closed before its budget: named in
+``[closed]`` with the reason, it is evaluated as it stopped and then counts as done; its
+config.json keeps ``completed: false`` and ``steps_done``, so every table labels it stopped::
+
+    [closed]
+    "double-continuous-s0" = "its checkpoint was lost; evaluated as it stopped"
+
 A baseline in another campaign must have the same settings (DQNConfig, env, steps,
 validation and test), checked against that campaign's frozen spec when it exists and against
 each run's config.json; a mismatch is an error, never a silent comparison of unlike runs. A
@@ -69,6 +77,7 @@ import json
 import subprocess
 import sys
 from dataclasses import dataclass, field
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -76,7 +85,7 @@ from .config import PRESETS, DQNConfig, preset
 
 SPEC_KEYS = {"name", "env", "steps", "methods", "seeds", "dqn", "env_settings", "modes",
              "main_modes", "validation", "test", "extra", "part", "checkpoint_every",
-             "description", "baseline", "vary"}  # fmt: skip
+             "description", "baseline", "vary", "closed"}  # fmt: skip
 EXTRA_KEYS = {"name", "methods", "modes", "seeds", "dqn", "env_settings", "steps"}
 VARY_KEYS = {"factor", "dqn", "env_settings", "steps", "labels", "seeds"}
 LABEL_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._+-")
@@ -131,6 +140,7 @@ class Campaign:
     spec_path: Path | None = None
     baseline: str | None = None  # the campaign whose dir holds the main (baseline) runs
     factors: list[Factor] = field(default_factory=list)
+    closed: dict[str, str] = field(default_factory=dict)  # run name -> why it stopped early
 
     def run_dir(self, run: RunSpec) -> Path:
         """The run's directory (a reused baseline's lives in its own campaign)."""
@@ -303,11 +313,25 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
         checkpoint_every=int(spec.get("checkpoint_every", 10_000)),
         spec_path=path,
         factors=factors,
+        closed=_parse_closed(spec.get("closed", {}), runs, where),
     )
     baseline = spec.get("baseline")
     if baseline is not None:
         _use_baseline(campaign, baseline, results, where)
     return campaign
+
+
+def _parse_closed(closed: Any, runs: list[RunSpec], where: str) -> dict[str, str]:
+    """``[closed]``: run name -> the reason it ends before its budget (a non-empty string)."""
+    if not isinstance(closed, dict):
+        raise ValueError(f'{where} [closed]: must be a table of run name = "reason"')
+    names = [r.name for r in runs]
+    for name, why in closed.items():
+        if name not in names:
+            raise ValueError(f"{where} [closed]: unknown run {name!r}; the runs: {names}")
+        if not (isinstance(why, str) and why.strip()):
+            raise ValueError(f"{where} [closed]: {name} needs a reason (a non-empty string)")
+    return dict(closed)
 
 
 # ---------------------------------------------------------------------------- studies
@@ -571,7 +595,8 @@ def eval_file(per_kind: int) -> str:
 
 
 def run_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
-    """('done' | 'evaluate' | 'running' | 'resume' | 'new', detail) for one run; a baseline
+    """('done' | 'evaluate' | 'running' | 'resume' | 'new' | 'blocked', detail) for one run
+    (blocked: closed in the spec with no stopped run to evaluate); a baseline
     run another campaign trains is 'done', 'running', 'elsewhere' (that campaign has it to do)
     or 'mismatch' (its config.json differs from this spec)."""
     if not campaign.trains(run):
@@ -603,7 +628,10 @@ def _own_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
 
     d = campaign.run_dir(run)
     cfg_path = d / "config.json"
+    blocked = f"listed in [closed] ({campaign.closed.get(run.name)}) but "
     if not cfg_path.exists():
+        if run.name in campaign.closed:
+            return "blocked", blocked + f"{d} holds no run"
         return "new", ""
     if run_dir_is_locked(d):
         last = last_logged(d) or {}
@@ -613,12 +641,18 @@ def _own_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
         meta = load_json(cfg_path)
     except (OSError, ValueError):
         return "resume", "config.json unreadable"
-    if meta.get("completed") and meta.get("steps_done", 0) >= run.steps:
+    steps = meta.get("steps_done")
+    finished = meta.get("completed") and (steps or 0) >= run.steps
+    closed = run.name in campaign.closed and steps is not None
+    if finished or closed:
+        why = campaign.closed.get(run.name)
+        at = f"{steps} steps" if finished else f"closed at {steps:,} of {run.steps:,} steps: {why}"
         missing = [f for f in campaign.eval_files() if not (d / f).exists()]
         if missing:
-            return "evaluate", f"missing {', '.join(missing)}"
-        return "done", f"{meta.get('steps_done', '?')} steps"
-    steps = meta.get("steps_done")
+            return "evaluate", f"{at}; missing {', '.join(missing)}"
+        return "done", at
+    if run.name in campaign.closed:
+        return "blocked", blocked + "its config.json has no steps_done (not stopped cleanly)"
     return "resume", f"stopped at step {steps} ({meta.get('stop_reason', 'killed')})"
 
 
@@ -710,8 +744,9 @@ def compute_totals(campaign: Campaign, runs: list[RunSpec]) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------- running
-SKIP_STATES = ("done", "running", "elsewhere", "mismatch")
-"""States the runner leaves alone: finished, locked by another process, or another campaign's."""
+SKIP_STATES = ("done", "running", "elsewhere", "mismatch", "blocked")
+"""States the runner leaves alone: finished, locked by another process, another campaign's, or
+closed in the spec without a stopped run to evaluate."""
 
 
 def _validation(campaign: Campaign, run: RunSpec, gamma: float):
@@ -895,24 +930,61 @@ def run_campaign(
     progress: bool = False,
     save_replay: bool = False,
     stock_kernels: bool = False,
+    start_until: datetime | None = None,
     log=print,
 ) -> int:
     """Bring every run of the campaign to 'done'; returns 0, or 1 if a run was interrupted.
-    ``save_replay``: checkpoints carry the replay (exact resume after a kill; see ``train``)."""
+    ``save_replay``: checkpoints carry the replay (exact resume after a kill; see ``train``).
+    ``start_until``: start (or resume) no training after this time; a run that started before
+    it trains on to its budget, and trained runs still get their evaluation."""
     runs = select_runs(campaign, only)
     prepare(campaign)
     log(summary(campaign))
     if jobs > 1:
-        return _run_parallel(campaign, runs, jobs, log, save_replay, stock_kernels)
+        return _run_parallel(campaign, runs, jobs, log, save_replay, stock_kernels, start_until)
     for run in runs:
+        if too_late(campaign, run, start_until):
+            log(f"{run.name}: not started, it is past --start-until {start_until:%Y-%m-%d %H:%M}")
+            continue
         if run_one(campaign, run, progress, log, save_replay) == "interrupted":
             return 1
     log(summary(campaign))
     return 0
 
 
+def too_late(campaign: Campaign, run: RunSpec, start_until: datetime | None) -> bool:
+    """Whether ``run`` would start or resume a training after ``start_until``."""
+    if start_until is None or datetime.now() <= start_until:
+        return False
+    return run_state(campaign, run)[0] in ("new", "resume")
+
+
+def parse_start_until(text: str, now: datetime | None = None) -> datetime:
+    """``HH:MM`` (its next occurrence, local time) or an ISO date and time.
+
+    >>> now = datetime(2026, 12, 18, 23, 50)
+    >>> parse_start_until("01:25", now), parse_start_until("23:55", now)
+    (datetime.datetime(2026, 12, 19, 1, 25), datetime.datetime(2026, 12, 18, 23, 55))
+    >>> parse_start_until("2026-12-19T02:00")
+    datetime.datetime(2026, 12, 19, 2, 0)
+    """
+    now = now or datetime.now()
+    try:
+        if len(text) <= 5 and ":" in text:
+            t = datetime.strptime(text, "%H:%M")
+            at = now.replace(hour=t.hour, minute=t.minute, second=0, microsecond=0)
+            return at if at > now else at + timedelta(days=1)
+        return datetime.fromisoformat(text)
+    except ValueError:
+        raise ValueError(
+            f"--start-until {text!r}: want HH:MM (its next occurrence) or an ISO date and time "
+            "such as 2026-12-19T02:00"
+        ) from None
+
+
 def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log,
-                  save_replay: bool = False, stock_kernels: bool = False) -> int:  # fmt: skip
+                  save_replay: bool = False, stock_kernels: bool = False,
+                  start_until: datetime | None = None) -> int:  # fmt: skip
     """One subprocess per run (``--only NAME``), at most ``jobs`` at a time."""
     from concurrent.futures import ThreadPoolExecutor
 
@@ -920,6 +992,9 @@ def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log,
     todo = [r for r in runs if run_state(campaign, r)[0] not in SKIP_STATES]
 
     def one(run: RunSpec) -> int:
+        if too_late(campaign, run, start_until):
+            log(f"{run.name}: not started, it is past --start-until {start_until:%Y-%m-%d %H:%M}")
+            return 0
         cmd = [sys.executable, "-m", "dqnlib", "campaign", spec, "--only", run.name,
                "--results", str(campaign.root.parents[1])]  # fmt: skip
         cmd += ["--save-replay"] if save_replay else []

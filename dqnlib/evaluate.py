@@ -96,6 +96,12 @@ def validation_seeds(n: int) -> list[int]:
     return [VALIDATION_SEED_BASE + i for i in range(n)]
 
 
+def validation_score(mean: float, success: float, select: str) -> float:
+    """What ranks validated policies: the mean return ('return'), or ('success') the share of
+    goals first, the mean return (bounded far below 1e6) breaking ties."""
+    return mean if select == "return" else success * 1e6 + mean
+
+
 class Validation:
     """Greedy episodes on fixed validation seeds every ``every`` agent steps, during training.
 
@@ -155,8 +161,7 @@ class Validation:
             g_start.append(disc)
             wins.append(bool(info.get("is_success", False)))
         mean, success = float(np.mean(returns)), float(np.mean(wins))
-        # 'success': the share of goals first; a return (bounded far below 1e6) breaks ties.
-        score = mean if self.select == "return" else success * 1e6 + mean
+        score = validation_score(mean, success, self.select)
         return {
             "returns": returns,
             "score": score,

@@ -645,8 +645,10 @@ class TrainingRun:
         config: the hyperparameters (``config.seed`` seeds the episodes).
         total_steps: the budget in agent steps.
         run_dir: where the files go, or None for nothing on disk.
-        resume: continue the run in ``run_dir`` from its checkpoint (a dir whose run was killed
-            before its first checkpoint starts over from step 0).
+        resume: continue the run in ``run_dir`` from its checkpoint; without checkpoint.pt (a
+            fresh clone of a stopped run's committed files), from model.pt's 'final' weights and
+            the logs (``_resume_from_model``: not exact); a dir whose run was killed before its
+            first checkpoint starts over from step 0.
         overwrite: start afresh in a ``run_dir`` that holds files (the run's own are removed);
             without it (or ``resume``) a non-empty dir is refused.
         env_config, obs_shape, n_actions: saved in config.json.
@@ -693,6 +695,7 @@ class TrainingRun:
         self.stop_reason = "budget"
         self.mid_episode = False  # replay's last transition neither terminated nor truncated
         self.ckpt_replay: str | None = None  # the replay file the current checkpoint.pt names
+        self._resume_from: str | None = None  # "model.pt": resumed without checkpoint.pt
         self.ckpt_frames = 0
         self._new_episode()
         self._lock: int | None = None
@@ -735,8 +738,11 @@ class TrainingRun:
             meta["total_steps"] = max(self.total_steps, saved.get("total_steps", 0))
             # Every resume on record: an exact one (replay restored) or not (replay refilled
             # with the current policy, or a restart from step 0 when no checkpoint existed).
-            meta["resumes"] = [*saved.get("resumes", []), {"step": self.step,
-                               "replay": self._resume_kind}]  # fmt: skip
+            # "from": "model.pt" where checkpoint.pt was gone (its weights, a new optimizer).
+            record = {"step": self.step, "replay": self._resume_kind}
+            if self._resume_from:  # and its frames: a kill before the next checkpoint
+                record |= {"from": self._resume_from, "frames": self.frames}  # goes back here
+            meta["resumes"] = [*saved.get("resumes", []), record]
         else:
             held = run_dir_contents(run_dir)
             if held and not overwrite:
@@ -786,8 +792,11 @@ class TrainingRun:
                 f"{run_dir}: config differs from the saved run in {diff or ['env']}; "
                 "resume with the same config or start a new run directory"
             )
-        if not ckpt_path.exists():  # killed before its first checkpoint: nothing to restore
-            self.log(
+        if not ckpt_path.exists():
+            if self._resume_from_model(saved):  # a stopped run's committed files, no checkpoint
+                self._resume_kind, self._resume_from = "refilled", "model.pt"
+                return saved, None
+            self.log(  # killed before its first checkpoint: nothing to restore
                 f"{ckpt_path}: no checkpoint yet (the run stopped before its first one): "
                 "starting over from step 0"
             )
@@ -838,6 +847,67 @@ class TrainingRun:
             f"{self.config.learning_starts} transitions before updates continue"
         )
         return saved, None
+
+    def _resume_from_model(self, saved: dict[str, Any]) -> bool:
+        """Continue a stopped run whose checkpoint.pt is gone (a fresh clone of its committed
+        files) from what it committed: model.pt's 'final' float16 weights (online, and the
+        target a copy of them), 'best' / 'best_train', and the counters and best scores read
+        back from config.json, episodes.csv and validation.csv. Not exact: the optimizer's
+        moments start again, the RNGs are seeded from (seed, step), and the replay refills.
+        False (nothing changed) where the files do not allow it."""
+        run_dir, agent, c = self.run_dir, self.agent, self.config
+        steps, frames = saved.get("steps_done"), saved.get("frames_done")
+        last = (saved.get("resumes") or [{}])[-1]
+        if steps is None and isinstance(last, dict) and last.get("from") == "model.pt":
+            # killed after such a resume, before its first checkpoint: model.pt is unchanged
+            steps, frames = last.get("step"), last.get("frames")
+        model_path = run_dir / "model.pt"
+        if not (isinstance(steps, int) and steps > 0 and isinstance(frames, int)
+                and model_path.exists()):  # fmt: skip
+            return False
+        weights = safe_load(model_path).get("weights") or {}
+        if "final" not in weights:
+            self.log(f"{model_path}: no 'final' weights to continue from")
+            return False
+        rows = [r for r in (read_episodes(run_dir) if (run_dir / "episodes.csv").exists()
+                            else []) if r["steps"] <= steps]  # fmt: skip
+        load_into(agent.online, weights["final"], model_path)
+        agent.target.load_state_dict(agent.online.state_dict())
+        agent.updates = 0
+        agent.rng = np.random.default_rng([c.seed, steps])
+        seed = c.seed * 1_000_003 + steps
+        import random
+
+        random.seed(seed)
+        torch.manual_seed(seed)
+        self.step, self.frames, self.episode = steps, frames, len(rows)
+        self.episodes = rows
+        self.wall_offset = rows[-1]["wall_time"] if rows else 0.0
+        returns = [r["return"] for r in rows]
+        means = [np.mean(returns[i - self.window : i])
+                 for i in range(self.window, len(returns) + 1)]  # fmt: skip
+        if means and ("best_train" in weights or self.validation is None):
+            self.best_mean = float(max(means))
+            self.best_weights = weights.get("best_train", weights.get("best"))
+        val = run_dir / "validation.csv"
+        if self.validation is not None and val.exists():
+            with open(val, newline="") as f:
+                vrows = [r for r in csv.DictReader(f) if int(r["steps"]) <= steps]
+            if vrows:
+                from .evaluate import validation_score
+
+                select = getattr(self.validation, "select", "return")
+                scores = [validation_score(float(r["mean"]), float(r.get("success") or 0), select)
+                          for r in vrows]  # fmt: skip
+                self.best_val, self.best_val_weights = max(scores), weights.get("best")
+                self.last_val = int(vrows[-1]["steps"])
+        self.log(
+            f"{self.ckpt_path.name} is missing: continuing at step {steps}, episode "
+            f"{self.episode} from {model_path.name}'s final float16 weights (target copied, "
+            f"optimizer new, replay refilled with {c.learning_starts} transitions first): "
+            "not an exact resume"
+        )
+        return True
 
     def _remove_replays(self, keep: str | None) -> None:
         """Remove replay files other than ``keep`` (the one the current checkpoint names)."""

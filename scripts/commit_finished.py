@@ -19,9 +19,12 @@ seeds) with the README results table and report rebuilt from the committed runs
 which writes their checkpoints): commits every stopped run (state 'resume': config.json says
 ``completed: false`` with its ``steps_done``) as it stands at its checkpoint, labelled by that
 config.json, with episodes.csv and validation.csv cut to the rows at or before ``steps_done``
-(a row logged after the checkpoint would be logged again on resume). The checkpoint and the
-replay stay local and uncommitted; a later ``campaign`` call resumes the run exactly, and the
-finished run replaces these files in its own commit.
+(a row logged after the checkpoint would be logged again on resume), and model.pt keeping its
+'final' policy besides ``--keep``. The checkpoint and the replay stay local and uncommitted; a
+later ``campaign`` call resumes the run exactly from them, or, in a fresh clone that lacks
+them, continues it from the committed files (model.pt's 'final' weights; not exact, recorded
+in config.json's ``resumes``; dqnlib.runs). The finished run replaces these files in its own
+commit.
 """
 
 from __future__ import annotations
@@ -51,6 +54,12 @@ def slim_model(path: Path, keep: list[str]) -> None:
         return
     blob["weights"] = {k: v for k, v in blob["weights"].items() if k in keep}
     atomic_torch_save(blob, path)
+
+
+def kept_policies(keep: list[str], partial: bool) -> list[str]:
+    """The policies a committed model.pt keeps: ``keep``, and for a stopped run 'final' too (a
+    fresh clone continues it from those weights; dqnlib.runs)."""
+    return [*keep, "final"] if partial and "final" not in keep else list(keep)
 
 
 def cut_logs(run_dir: Path, steps_done: int) -> list[str]:
@@ -100,7 +109,7 @@ def once(spec: str, keep: list[str], partial: bool = False) -> list[str]:
         files = [str(p.relative_to(ROOT)) for p in paths]
         if not git("status", "--porcelain", "--", *files).stdout.strip():
             continue  # committed already
-        slim_model(d / "model.pt", keep)
+        slim_model(d / "model.pt", kept_policies(keep, partial))
         done.append(run.name)
         labels.append(label if partial else run.name)
         rel += files
@@ -122,9 +131,15 @@ def once(spec: str, keep: list[str], partial: bool = False) -> list[str]:
     if partial:
         msg = (f"results: {campaign.name} runs stopped before their budget, committed at their "
                f"checkpoints and labelled so: {'; '.join(labels)}; logs cut to the checkpoint "
-               "step; checkpoint and replay stay local for an exact resume")  # fmt: skip
+               "step and model.pt keeping its final weights; checkpoint and replay stay local "
+               "for an exact resume")  # fmt: skip
     else:
-        msg = f"results: {campaign.name}/{', '.join(done)} (completed), README table and report"
+        closed = [n for n in done if n in campaign.closed]
+        msg = (
+            f"results: {campaign.name}/{', '.join(done)} ("
+            + ("completed)" if not closed else f"closed before the budget: {', '.join(closed)})")
+            + ", README table and report"
+        )
     for _ in range(10):  # another developer's commit may hold the index lock
         git("add", "--", *rel, *report)
         if git("commit", "-m", msg, "--", *rel, *report).returncode == 0:

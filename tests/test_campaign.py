@@ -115,6 +115,61 @@ def test_campaign_runs_once_resumes_and_skips(tmp_path):
     assert "left to train" not in summary(c)  # nothing left
 
 
+def test_a_closed_run_is_evaluated_as_it_stopped_and_never_trained_again(tmp_path):
+    why = "its checkpoint was lost"
+    text = SPEC + f'[closed]\n"dqn-plain-s4" = "{why}"\n'
+    c = parse_spec(write(tmp_path, text), results=tmp_path / "results")
+    run = c.runs[0]
+    assert c.closed == {run.name: why}
+    assert run_state(c, run) == ("blocked", f"listed in [closed] ({why}) but "
+                                 f"{c.root / run.name} holds no run")  # fmt: skip
+    # Stopped at 150 of its 300 steps, then its checkpoint gone (a fresh checkout).
+    train_run(c, type(run)(**{**run.__dict__, "steps": 150}), log=quiet)
+    d = c.root / run.name
+    (d / "checkpoint.pt").unlink()
+    meta = load_json(d / "config.json") | {"completed": False, "stop_reason": "interrupted"}
+    (d / "config.json").write_text(json.dumps(meta))
+    rows = (d / "episodes.csv").read_text()
+    at = f"closed at 150 of 300 steps: {why}"
+    assert run_state(c, run) == ("evaluate", f"{at}; missing eval_6.json")
+    assert run_campaign(c, log=quiet) == 0
+    assert run_state(c, run) == ("done", at)
+    assert (d / "episodes.csv").read_text() == rows  # not trained on, not restarted
+    ev = json.loads((d / "eval_6.json").read_text())
+    assert ev["completed"] is False and ev["steps_done"] == 150 and ev["total_steps"] == 150
+    assert run_state(c, c.runs[1])[0] == "done"  # the other run trains as usual
+    # Killed without a clean stop (no steps_done): nothing to evaluate, never restarted.
+    del meta["steps_done"]
+    (d / "config.json").write_text(json.dumps(meta))
+    assert run_state(c, run)[0] == "blocked"
+    with pytest.raises(ValueError, match=r"\[closed\]: unknown run 'dqn-plain-s9'; the runs"):
+        parse_spec(write(tmp_path, SPEC + '[closed]\n"dqn-plain-s9" = "x"\n'))
+    with pytest.raises(ValueError, match="dqn-plain-s4 needs a reason"):
+        parse_spec(write(tmp_path, SPEC + '[closed]\n"dqn-plain-s4" = " "\n'))
+
+
+def test_start_until_starts_no_training_after_it_but_still_evaluates(tmp_path, capsys):
+    from datetime import datetime, timedelta
+
+    from dqnlib import __main__ as cli
+
+    c = parse_spec(write(tmp_path), results=tmp_path / "results")
+    first, second = c.runs
+    train_run(c, first, log=quiet)  # trained, not evaluated yet
+    assert run_state(c, first)[0] == "evaluate"
+    logs: list[str] = []
+    past = datetime.now() - timedelta(minutes=1)
+    assert run_campaign(c, start_until=past, log=logs.append) == 0
+    assert run_state(c, first)[0] == "done"  # its evaluation ran
+    assert run_state(c, second) == ("new", "")  # its training did not start
+    assert any(f"{second.name}: not started, it is past --start-until" in m for m in logs)
+    assert run_campaign(c, start_until=datetime.now() + timedelta(hours=1), log=quiet) == 0
+    assert run_state(c, second)[0] == "done"
+    rc = cli.main(["campaign", str(c.spec_path), "--results", str(tmp_path / "results"),
+                   "--start-until", "25:99"])  # fmt: skip
+    assert rc == 2 and "--start-until '25:99': want HH:MM" in capsys.readouterr().err
+
+
 def test_status_estimates_the_frames_and_hours_left(tmp_path):
     """3 runs of 1000 agent steps at action repeat 4: one done (4000 frames in 2000 s of
     training = 2 frames/s), one stopped at 1000 of its 4000 frames, one not started, so

@@ -44,3 +44,17 @@ def test_partial_and_every_are_exclusive(commit_finished, capsys):
     with pytest.raises(SystemExit):
         commit_finished.main(["experiments/part1_matrix.toml", "--partial", "--every", "60"])
     assert "--partial runs once" in capsys.readouterr().err
+
+
+def test_a_stopped_runs_model_keeps_its_final_weights(tmp_path, commit_finished):
+    import torch
+
+    def big():  # 0.6 MB a policy: three of them pass SLIM_ABOVE
+        return {"w": torch.zeros(300_000, dtype=torch.float16)}
+
+    blob = {"weights": {"best": big(), "final": big(), "best_train": big()}}
+    for partial, kept in ((True, ["best", "final"]), (False, ["best"])):
+        path = tmp_path / f"model-{partial}.pt"
+        torch.save(blob, path)
+        commit_finished.slim_model(path, commit_finished.kept_policies(["best"], partial))
+        assert sorted(torch.load(path)["weights"]) == kept

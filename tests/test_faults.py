@@ -11,6 +11,7 @@ import errno
 import inspect
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -616,3 +617,87 @@ def test_13_learning_starts_equal_to_buffer_size_with_short_episodes_still_learn
     assert any(np.isfinite(x) for x in losses)  # before: every mean_loss NaN, no update ever
     assert any("learning_starts" in m for m in logs)  # and it says why updates start early
     assert res.agent.updates > 0
+
+
+# --- a stopped run in a fresh clone: its checkpoint.pt is gone, its committed files are not ---
+
+
+def test_a_stopped_run_without_its_checkpoint_continues_from_its_committed_files(tmp_path):
+    from dqnlib.agent import DQNAgent
+    from dqnlib.evaluate import Validation
+    from dqnlib.train import make_replay
+
+    def val():
+        return Validation(lambda: gym.make("CartPole-v1"), [11, 12], every=100, gamma=0.99)
+
+    run_dir = tmp_path / "run"
+    api_train(run_dir, 400, checkpoint_every=100, validation=val())
+    (run_dir / "checkpoint.pt").unlink()  # a clone holds config.json, the logs and model.pt
+    meta = json.loads((run_dir / "config.json").read_text())
+    steps, frames = meta["steps_done"], meta["frames_done"]
+    rows, log_text = read_episodes(run_dir), (run_dir / "episodes.csv").read_text()
+    with open(run_dir / "validation.csv") as f:
+        vals = list(csv.DictReader(f))
+    weights = safe_load(run_dir / "model.pt")["weights"]
+
+    cfg = small()
+    env = gym.make("CartPole-v1")
+    agent = DQNAgent((4,), 2, cfg)
+    look = tmp_path / "look"  # a copy to look into: this resume rewrites config.json
+    shutil.copytree(run_dir, look)
+    run = runs.TrainingRun(
+        agent, make_replay(env, cfg, agent.device), cfg, 800, look, resume=True,
+        env_config={"name": "CartPole-v1"}, obs_shape=(4,), n_actions=2, window=20,
+        stop_at=None, max_episodes=None, checkpoint_every=100, save_replay=False,
+        log=lambda *_: None, validation=val(),
+    )  # fmt: skip
+    run.close()
+    assert (run.step, run.frames, run.episode) == (steps, frames, len(rows))
+    assert run.wall_offset == rows[-1]["wall_time"]
+    for k, v in weights["final"].items():  # online = target = the final float16 weights
+        assert torch.equal(agent.online.state_dict()[k], v.float())
+        assert torch.equal(agent.target.state_dict()[k], v.float())
+    assert not agent.optimizer.state  # a new optimizer: its moments start again
+    returns = [r["return"] for r in rows]  # the brief's 20-episode rolling mean, by hand
+    assert run.best_mean == pytest.approx(max(sum(returns[i - 20 : i]) / 20
+                                              for i in range(20, len(returns) + 1)))  # fmt: skip
+    assert run.best_val == max(float(v["mean"]) for v in vals)
+    assert run.last_val == int(vals[-1]["steps"])
+    assert all(torch.equal(run.best_val_weights[k], weights["best"][k]) for k in weights["best"])
+    # Killed now, before its first checkpoint (config.json has no steps_done any more): the
+    # next resume goes back to the same point, from its record of this one.
+    assert "steps_done" not in json.loads((look / "config.json").read_text())
+    again = runs.TrainingRun(
+        DQNAgent((4,), 2, cfg), make_replay(env, cfg, agent.device), cfg, 800, look,
+        resume=True, env_config={"name": "CartPole-v1"}, obs_shape=(4,), n_actions=2,
+        window=20, stop_at=None, max_episodes=None, checkpoint_every=100, save_replay=False,
+        log=lambda *_: None, validation=val(),
+    )  # fmt: skip
+    again.close()
+    assert (again.step, again.frames, again.episode) == (steps, frames, len(rows))
+
+    logs: list[str] = []  # the campaign's path: train on to the new budget
+    api_train(run_dir, 800, logs, resume=True, checkpoint_every=100, validation=val())
+    assert any("checkpoint.pt is missing: continuing at step" in m for m in logs)
+    meta = json.loads((run_dir / "config.json").read_text())
+    assert meta["completed"] and meta["steps_done"] == 800
+    assert meta["resumes"] == [{"step": steps, "replay": "refilled", "from": "model.pt",
+                                "frames": frames}]  # fmt: skip
+    after = read_episodes(run_dir)
+    assert [r["episode"] for r in after] == list(range(len(after)))  # the log goes on
+    assert (run_dir / "episodes.csv").read_text().startswith(log_text)  # kept as it was
+    assert after[len(rows)]["steps"] > steps
+
+
+def test_a_stopped_run_without_checkpoint_or_final_weights_starts_over(tmp_path):
+    run_dir = tmp_path / "run"
+    api_train(run_dir, 200, checkpoint_every=100)
+    (run_dir / "checkpoint.pt").unlink()
+    blob = safe_load(run_dir / "model.pt")
+    blob["weights"] = {"best": blob["weights"]["best"]}  # a finished run's slimmed model.pt
+    torch.save(blob, run_dir / "model.pt")
+    logs: list[str] = []
+    api_train(run_dir, 300, logs, resume=True)
+    assert any("no 'final' weights" in m for m in logs) and any("from step 0" in m for m in logs)
+    meta = json.loads((run_dir / "config.json").read_text())
+    assert meta["resumes"] == [{"step": 0, "replay": "restart"}]

@@ -293,6 +293,13 @@ def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
             "dqn": {"double": False, "dueling": False, "dropout": 0.2, "lr_end": 1e-5,
                     "lr_decay_steps": 10}, "completed": True}  # fmt: skip
     car_run(tmp_path / "carracing" / "camp" / "dqn-discrete-s0", meta)
+    # the spec's [closed] run, stopped and evaluated: closed, not done
+    closed = {"env": {"name": "carracing", "continuous": True, "randomize": True}, "seed": 0,
+              "total_steps": 750_000, "steps_done": 600, "completed": False,
+              "dqn": {"double": True, "dueling": False}}  # fmt: skip
+    evals = {"eval.json": {"policy": "best"}, "eval_200.json": {"policy": "best"}}
+    car_run(tmp_path / "carracing" / "part1_900" / "randomized-double-continuous-s0", closed,
+            evals)  # fmt: skip
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     monkeypatch.setattr(build_report, "REPORT", tmp_path)
     monkeypatch.setattr(build_report, "FIG", tmp_path / "figures")
@@ -301,7 +308,11 @@ def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
     intro = out["text"][0]
     assert "Double DQN in continuous mode through `race8` for 750,000 agent steps" in intro
     assert "(3,000,000 env frames at action repeat 4)" in intro
-    assert "0 of its 6 runs are done" in intro and out["text"][1] == "The goal sentence."
+    assert (
+        "0 of its 6 runs are done; `randomized-double-continuous-s0` is closed before its "
+        "budget (its checkpoint did not survive into the fresh" in intro
+    )
+    assert out["text"][1] == "The goal sentence."
     status = {row[0]: row[2] for row in out["levers"]["rows"]}
     assert status["dropout"] == "used by 1 run (camp/dqn-discrete-s0), not compared"
     assert status["learning-rate schedule"].startswith("used by 1 run")
@@ -348,6 +359,16 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "30 of its 200 test episodes end before the 1000-frame limit" in static
     assert "scores 880 [860, 900] through `race8` and 905 with the exact continuous" in static
     assert "scripted driver" not in rand
+
+    # The random-colour run stopped before its budget: its score is given as that, no verdict.
+    d = tmp_path / "carracing" / "part1_900" / "randomized-double_dueling-continuous-s0"
+    meta = json.loads((d / "config.json").read_text())
+    (d / "config.json").write_text(json.dumps(meta | {"completed": False, "total_steps": 40}))
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    rand = build_report.goal900_sentences(cells)[1]
+    assert "no run of `part1_900` trained with random colours has completed its budget" in rand
+    assert "stopped at 10 of 40 steps, scores 820 [820, 820] on them (n = 1 seed" in rand
+    assert "not the goal's measurement" in rand and "met" not in rand
 
 
 STUDY_SPEC_TEXT = """
@@ -469,6 +490,12 @@ def test_budget_text_labels_inexact_resumes():
                                         {"step": 0, "replay": "restart"}])  # fmt: skip
     assert build_report.budget_txt(both) == (
         "1,000 (complete; resumed at 8,915 (replay refilled), at 0 (restarted from 0))"
+    )
+    cloned = run(completed=True, resumes=[{"step": 600, "replay": "refilled", "from": "model.pt",
+                                           "frames": 2400}])  # fmt: skip
+    assert build_report.budget_txt(cloned) == (
+        "1,000 (complete; resumed at 600 (from its committed float16 weights: optimizer new, "
+        "replay refilled))"
     )
     stopped = run(total_steps=4000, completed=False, resumes=[{"step": 500, "replay": "refilled"}])
     assert build_report.budget_txt(stopped) == (
@@ -607,3 +634,47 @@ def test_bench_table_puts_the_systems_side_by_side_per_renderer_and_threads(monk
         ["stock", "2", "1", "50", "50–50", "–", "–", "–"],
     ]
     assert "1 result files" in d["text"]
+
+
+def test_readme_run_times_come_from_the_timing_records():
+    rec = {"returncode": 0, "cores": 2, "commit": "abcdef123456", "date": "2026-12-19"}
+    records = [
+        rec | {"job": "main", "wall_s": 95.0, "cpu_s": 70.0, "other_cores": 0.05},
+        rec | {"job": "main", "wall_s": 80.4, "cpu_s": 74.6, "other_cores": 0.1},  # latest idle
+        rec | {"job": "main", "wall_s": 400.0, "cpu_s": 80.0, "other_cores": 1.9},
+        rec
+        | {
+            "job": "tests",
+            "wall_s": 430.0,
+            "cpu_s": 500.0,
+            "other_cores": 0.0,
+            "passed": 450,
+            "pytest_s": 289.1,
+        },  # fmt: skip
+        rec | {"job": "tests", "wall_s": 10.0, "returncode": 1, "other_cores": 0.0},  # failed
+    ]
+    text = build_report.run_times_text(records)
+    assert "`python scripts/run_notebooks.py`" in text
+    assert "1 min 20 s on an idle machine (CPU time 1 min 15 s; 2026-12-19, commit abcdef1)" in text
+    assert "; 6 min 40 s while other processes kept 1.9 of the 2 cores busy" in text
+    assert ", 450 tests incl." in text
+    assert "pytest took 4 min 49 s on an idle machine, 7 min 10 s with the setup" in text
+    assert "while" not in text.split("**Tests**")[1]  # no busy timing of the tests
+    empty = build_report.run_times_text([])
+    assert empty.count("not timed yet.") == 2
+
+
+def test_readme_commands_bench_reads_pytests_summary_line():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rc", ROOT / "bench" / "readme_commands.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = "x\n==== 2 failed, 441 passed, 3 warnings in 301.50s (0:05:01) ====\n"
+    assert mod.parse_pytest(out) == {"passed": 441, "pytest_s": 301.5}
+    assert mod.parse_pytest("no summary") is None
+    assert mod.shown(["/x/.venv/bin/python", "scripts/a.py", "-k"]) == [
+        "python",
+        "scripts/a.py",
+        "-k",
+    ]
