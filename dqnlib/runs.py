@@ -1135,10 +1135,12 @@ class TrainingRun:
             return
         with_replay = self.save_replay and not self.mid_episode and not interrupted
         if self.save_replay and not with_replay:
-            self.log(
-                "replay not saved: the run stopped mid-episode or was interrupted (resume "
-                "refills it)"
+            why = (
+                "the budget ended mid-episode"
+                if self.stop_reason == "budget"
+                else f"the run stopped ({self.stop_reason})"
             )
+            self.log(f"replay not saved: {why} (a resume, e.g. with a larger budget, refills it)")
         try:
             if self.validation is not None and self.stop_reason != "interrupted":
                 if self.step > self.last_val:

@@ -701,3 +701,15 @@ def test_a_stopped_run_without_checkpoint_or_final_weights_starts_over(tmp_path)
     assert any("no 'final' weights" in m for m in logs) and any("from step 0" in m for m in logs)
     meta = json.loads((run_dir / "config.json").read_text())
     assert meta["resumes"] == [{"step": 0, "replay": "restart"}]
+
+
+def test_budget_ending_mid_episode_says_so_and_saves_no_replay(tmp_path):
+    """A run whose budget ends inside an episode (CartPole: 600 steps, episodes of tens of
+    steps, so the last one is cut) keeps no replay and names the budget as the reason, not
+    an interruption."""
+    logs: list[str] = []
+    api_train(tmp_path / "run", 600, logs, save_replay=True, checkpoint_every=1_000)
+    ckpt = safe_load(tmp_path / "run" / "checkpoint.pt")
+    assert ckpt["step"] == 600 and ckpt["replay_file"] is None
+    said = [m for m in logs if m.startswith("replay not saved")]
+    assert said and "the budget ended mid-episode" in said[0] and "interrupt" not in said[0]
