@@ -985,13 +985,28 @@ def parse_start_until(text: str, now: datetime | None = None) -> datetime:
 def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log,
                   save_replay: bool = False, stock_kernels: bool = False,
                   start_until: datetime | None = None) -> int:  # fmt: skip
-    """One subprocess per run (``--only NAME``), at most ``jobs`` at a time."""
+    """One subprocess per run (``--only NAME``), at most ``jobs`` at a time.
+
+    A Ctrl-C or a kill (SIGTERM, which the CLI turns into KeyboardInterrupt) stops it as it
+    stops a sequential campaign: no further run starts, each running child gets one SIGINT (it
+    saves its checkpoint, with its replay under ``save_replay``) and is waited for, and the
+    return is 1. Each child runs in a session of its own, so a terminal's Ctrl-C reaches it only
+    through this one signal: a second one mid-save would cost the checkpoint. A child that ends
+    interrupted or failed (nonzero exit) stops new starts too; the others train on to the end.
+    """
+    import signal
+    import threading
     from concurrent.futures import ThreadPoolExecutor
 
     spec = str(campaign.spec_path)
     todo = [r for r in runs if run_state(campaign, r)[0] not in SKIP_STATES]
+    stop = threading.Event()
+    lock = threading.Lock()
+    running: dict[str, subprocess.Popen] = {}
 
     def one(run: RunSpec) -> int:
+        if stop.is_set():
+            return 0
         if too_late(campaign, run, start_until):
             log(f"{run.name}: not started, it is past --start-until {start_until:%Y-%m-%d %H:%M}")
             return 0
@@ -999,10 +1014,44 @@ def _run_parallel(campaign: Campaign, runs: list[RunSpec], jobs: int, log,
                "--results", str(campaign.root.parents[1])]  # fmt: skip
         cmd += ["--save-replay"] if save_replay else []
         cmd += ["--stock-kernels"] if stock_kernels else []
-        return subprocess.run(cmd, check=False).returncode
+        with lock:  # no start once stop is set: the interrupt handler sees every child
+            if stop.is_set():
+                return 0
+            running[run.name] = proc = subprocess.Popen(cmd, start_new_session=True)
+        try:
+            code = proc.wait()
+        finally:
+            with lock:
+                running.pop(run.name, None)
+        if code != 0 and not stop.is_set():
+            stop.set()
+            log(f"{run.name}: exited with code {code}; no further run starts")
+        return code
 
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        codes = list(pool.map(one, todo))
+    pool = ThreadPoolExecutor(max_workers=jobs)
+    futures = [pool.submit(one, r) for r in todo]
+    try:
+        codes = [f.result() for f in futures]
+    except KeyboardInterrupt:
+        stop.set()
+        with lock:
+            children = list(running.items())
+        log("interrupted: no further run starts; "
+            + (f"{', '.join(n for n, _ in children)} save their checkpoints"
+               if children else "no run was training"))  # fmt: skip
+        for _, proc in children:
+            proc.send_signal(signal.SIGINT)
+        for name, proc in children:
+            while True:
+                try:
+                    proc.wait()
+                    break
+                except KeyboardInterrupt:  # again: the children are saving; wait on
+                    log(f"waiting for {name} to save its checkpoint (kill -9 abandons it)")
+        pool.shutdown(wait=True, cancel_futures=True)
+        log(summary(campaign))
+        return 1
+    pool.shutdown()
     log(summary(campaign))
     return int(any(codes))
 

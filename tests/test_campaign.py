@@ -284,6 +284,43 @@ def test_jobs_runs_each_run_in_its_own_process(tmp_path):
     assert (c.root / "spec.toml").read_text() == (tmp_path / "spec.toml").read_text()
 
 
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_jobs_interrupted_starts_no_more_runs_and_children_save_checkpoints(tmp_path, sig):
+    # Ctrl-C (a terminal's SIGINT to the parent) or a kill of the parent: the two runs that
+    # train save their checkpoints and the two queued ones never start, as in a sequential run.
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    text = SPEC.replace("steps = 300", "steps = 200_000").replace("seeds = [4]", "seeds = [4, 5]")
+    spec = write(tmp_path, text)
+    c = parse_spec(spec, results=tmp_path / "results")
+    assert len(c.runs) == 4
+    cmd = [sys.executable, "-m", "dqnlib", "campaign", str(spec), "--jobs", "2",
+           "--results", str(tmp_path / "results")]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 240  # a safety net: both runs checkpoint within seconds
+        while sum((c.root / r.name / "checkpoint.pt").exists() for r in c.runs) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        proc.send_signal(getattr(signal, sig))
+        out, _ = proc.communicate(timeout=60)  # it takes a second or two
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        subprocess.run(["pkill", "-f", str(spec)], check=False)  # no child outlives the test
+    assert proc.returncode == 1, out
+    assert "interrupted: no further run starts" in out
+    states = [run_state(c, r)[0] for r in c.runs]
+    assert states == ["resume", "resume", "new", "new"], out
+    for r in c.runs[:2]:
+        meta = load_json(c.root / r.name / "config.json")
+        assert meta["completed"] is False and 0 < meta["steps_done"] < 200_000
+    assert not any((c.root / r.name).exists() for r in c.runs[2:])
+
+
 def test_a_run_another_process_just_took_is_skipped_not_fatal(tmp_path):
     # Two campaign processes on one spec (a second worker): both may see a run as 'new' in the
     # moment between the first one's lock and its config.json. The second must skip it.
