@@ -299,18 +299,21 @@ def test_jobs_interrupted_starts_no_more_runs_and_children_save_checkpoints(tmp_
     assert len(c.runs) == 4
     cmd = [sys.executable, "-m", "dqnlib", "campaign", str(spec), "--jobs", "2",
            "--results", str(tmp_path / "results")]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log = open(tmp_path / "out.txt", "w")  # a file, not a pipe nobody reads while it runs
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 240  # a safety net: both runs checkpoint within seconds
         while sum((c.root / r.name / "checkpoint.pt").exists() for r in c.runs) < 2:
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
         proc.send_signal(getattr(signal, sig))
-        out, _ = proc.communicate(timeout=60)  # it takes a second or two
+        proc.wait(timeout=60)  # it takes a second or two
     finally:
         if proc.poll() is None:
             proc.kill()
         subprocess.run(["pkill", "-f", str(spec)], check=False)  # no child outlives the test
+        log.close()
+    out = (tmp_path / "out.txt").read_text()
     assert proc.returncode == 1, out
     assert "interrupted: no further run starts" in out
     states = [run_state(c, r)[0] for r in c.runs]
