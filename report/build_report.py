@@ -1544,6 +1544,15 @@ def study_spec_data() -> dict:
         f"campaign's own). {len(done)} of its {len(planned)} runs are done; the baseline has "
         f"{len(base)} finished seed{'s' if len(base) != 1 else ''}{extra_txt}."
     )
+    removed = [r for r in done if (r["dir"] / "model_removed.json").exists()]
+    if removed:  # scripts/commit_finished.py --drop-weights
+        seeds = sorted({r["seed"] for r in removed})
+        intro += (
+            f" To keep {code('results/')} small, {len(removed)} of the done runs (seed"
+            f"{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}) are committed "
+            f"without their weights: each run's {code('model_removed.json')} holds the sha256 of "
+            "the weights its evaluation files were measured on."
+        )
     v = campaign.validation or {}
     length = training_length_text(
         [r["dir"] for r in runs if r["factor"] == "baseline" and r["completed"]],

@@ -14,6 +14,14 @@ seeds) with the README results table and report rebuilt from the committed runs
     python scripts/commit_finished.py experiments/part1_matrix.toml experiments/part2.toml \
         --every 120  # several specs
     python scripts/commit_finished.py experiments/part1_matrix.toml --partial  # session end
+    python scripts/commit_finished.py experiments/part1_study.toml \
+        --drop-weights 'part1_study/*-s1'  # these runs commit without model.pt
+
+``--drop-weights PATTERN`` (repeatable; fnmatch on ``<campaign>/<run name>``): a matching finished
+run is committed without its policy weights, to keep ``results/`` small: model.pt is deleted and
+``model_removed.json`` records its size, its sha256 and the policies it held, so the run's
+evaluation files (measured on those weights before removal) say what they were measured on. Use
+it only where the weights are not a deliverable (e.g. a hyperparameter study's extra seeds).
 
 ``--partial`` (once, at a session's end, after the campaign workers were stopped with SIGINT,
 which writes their checkpoints): commits every stopped run (state 'resume': config.json says
@@ -30,6 +38,9 @@ commit.
 from __future__ import annotations
 
 import argparse
+import fnmatch
+import hashlib
+import json
 import subprocess
 import sys
 import time
@@ -54,6 +65,37 @@ def slim_model(path: Path, keep: list[str]) -> None:
         return
     blob["weights"] = {k: v for k, v in blob["weights"].items() if k in keep}
     atomic_torch_save(blob, path)
+
+
+REMOVED = "model_removed.json"
+
+
+def drop_weights(run_dir: Path, why: str) -> Path:
+    """Delete ``run_dir/model.pt``, first writing ``model_removed.json``: its bytes, sha256 and
+    policies, and ``why``. Returns that file. A run whose model.pt is gone already keeps the
+    record it has (a second call changes nothing)."""
+    record, model = run_dir / REMOVED, run_dir / "model.pt"
+    if not model.exists():
+        if record.exists():
+            return record
+        raise FileNotFoundError(f"{model}: no model.pt to remove and no {REMOVED} either")
+    data = model.read_bytes()
+    info = {
+        "file": "model.pt",
+        "bytes": len(data),
+        "sha256": hashlib.sha256(data).hexdigest(),
+        "policies": sorted(safe_load(model)["weights"]),
+        "why": why,
+    }
+    tmp = record.with_name(f".{REMOVED}.tmp")
+    tmp.write_text(json.dumps(info, indent=2) + "\n")
+    tmp.replace(record)
+    model.unlink()
+    return record
+
+
+DROP_WHY = ("not committed, to keep results/ small (a study's extra seed: its numbers are in the "
+            "eval*.json files, measured on these weights before they were removed)")
 
 
 def kept_policies(keep: list[str], partial: bool) -> list[str]:
@@ -81,7 +123,8 @@ def git(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
 
 
-def once(spec: str, keep: list[str], partial: bool = False) -> list[str]:
+def once(spec: str, keep: list[str], partial: bool = False,
+         drop: tuple[str, ...] = ()) -> list[str]:
     """Commit every finished, uncommitted run (``partial``: every stopped one, at its
     checkpoint) with the README table and report rebuilt from the committed runs, all in ONE
     commit: a stop between two commits could otherwise leave a committed run with a stale
@@ -105,11 +148,19 @@ def once(spec: str, keep: list[str], partial: bool = False) -> list[str]:
                 continue
             cut_logs(d, steps)
             label = f"{run.name} at {steps:,} of {run.steps:,} steps ({meta.get('stop_reason')})"
-        paths = [d / f for f in FILES if (d / f).exists()] + sorted(d.glob("eval*.json"))
+        dropped = not partial and any(
+            fnmatch.fnmatchcase(f"{campaign.name}/{run.name}", pat) for pat in drop)
+        names = FILES + (REMOVED,) if dropped else FILES
+        paths = [d / f for f in names if (d / f).exists()] + sorted(d.glob("eval*.json"))
         files = [str(p.relative_to(ROOT)) for p in paths]
         if not git("status", "--porcelain", "--", *files).stdout.strip():
             continue  # committed already
-        slim_model(d / "model.pt", kept_policies(keep, partial))
+        if dropped:
+            files.append(str(drop_weights(d, DROP_WHY).relative_to(ROOT)))
+            # model.pt stays in the list only where git tracks it (its deletion is committed)
+            files = [f for f in files if (ROOT / f).exists() or git("ls-files", "--", f).stdout]
+        else:
+            slim_model(d / "model.pt", kept_policies(keep, partial))
         done.append(run.name)
         labels.append(label if partial else run.name)
         rel += files
@@ -117,7 +168,7 @@ def once(spec: str, keep: list[str], partial: bool = False) -> list[str]:
         return []
     for frozen in sorted(campaign.root.glob("spec.*")):  # the report counts planned seeds in it
         rel.append(str(frozen.relative_to(ROOT)))
-    git("add", "--", *rel)  # staged runs count as committed for build_report --committed
+    git("add", "-A", "--", *rel)  # staged (a removed model.pt: its deletion) runs count as committed for build_report --committed
     r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
                        capture_output=True, text=True)  # fmt: skip
     if r.returncode != 0:
@@ -141,7 +192,7 @@ def once(spec: str, keep: list[str], partial: bool = False) -> list[str]:
             + ", README table and report"
         )
     for _ in range(10):  # another developer's commit may hold the index lock
-        git("add", "--", *rel, *report)
+        git("add", "-A", "--", *rel, *report)
         if git("commit", "-m", msg, "--", *rel, *report).returncode == 0:
             return done
         time.sleep(3)
@@ -153,6 +204,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("spec", nargs="+", help="campaign spec files")
     p.add_argument("--keep", default="best", help="policies kept in model.pt, comma-separated")
+    p.add_argument("--drop-weights", action="append", default=[], metavar="PATTERN",
+                   help="commit matching finished runs (fnmatch on <campaign>/<run name>) "
+                        "without model.pt, recording its sha256 in model_removed.json")
     p.add_argument("--every", type=float, default=0, help="seconds between passes (0: once)")
     p.add_argument(
         "--partial",
@@ -166,7 +220,7 @@ def main(argv=None) -> int:
     while True:
         for spec in a.spec:
             try:
-                names = once(spec, keep, a.partial)
+                names = once(spec, keep, a.partial, tuple(a.drop_weights))
             except (OSError, ValueError) as e:  # a spec being edited: say so, try again later
                 if not a.every:
                     raise

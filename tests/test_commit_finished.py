@@ -58,3 +58,42 @@ def test_a_stopped_runs_model_keeps_its_final_weights(tmp_path, commit_finished)
         torch.save(blob, path)
         commit_finished.slim_model(path, commit_finished.kept_policies(["best"], partial))
         assert sorted(torch.load(path)["weights"]) == kept
+
+
+def test_drop_weights_records_the_removed_models_hash_and_policies(tmp_path, commit_finished):
+    import hashlib
+    import json
+
+    import torch
+
+    torch.save({"weights": {"best": {"w": torch.ones(3, dtype=torch.float16)}}},
+               tmp_path / "model.pt")  # fmt: skip
+    data = (tmp_path / "model.pt").read_bytes()
+    record = commit_finished.drop_weights(tmp_path, "size")
+    assert not (tmp_path / "model.pt").exists()
+    info = json.loads(record.read_text())
+    assert info["sha256"] == hashlib.sha256(data).hexdigest() and info["bytes"] == len(data)
+    assert info["policies"] == ["best"] and info["why"] == "size"
+    before = record.read_bytes()
+    assert commit_finished.drop_weights(tmp_path, "other") == record  # a second call: unchanged
+    assert record.read_bytes() == before
+    record.unlink()
+    with pytest.raises(FileNotFoundError, match="no model.pt"):
+        commit_finished.drop_weights(tmp_path, "size")
+
+
+def test_every_committed_run_ships_its_weights_or_the_record_of_their_removal():
+    import json
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    files = set(subprocess.run(["git", "ls-files", "results"], cwd=root, capture_output=True,
+                               text=True, check=True).stdout.split("\n"))  # fmt: skip
+    runs = {f.rsplit("/", 1)[0] for f in files if f.endswith("/config.json")}
+    assert runs
+    for run in sorted(runs):
+        has_model, has_record = f"{run}/model.pt" in files, f"{run}/model_removed.json" in files
+        assert has_model != has_record, run
+        if has_record:
+            info = json.loads((root / run / "model_removed.json").read_text())
+            assert "best" in info["policies"] and len(info["sha256"]) == 64, run
