@@ -324,6 +324,37 @@ def test_jobs_interrupted_starts_no_more_runs_and_children_save_checkpoints(tmp_
     assert not any((c.root / r.name).exists() for r in c.runs[2:])
 
 
+@pytest.mark.parametrize("code", [1, 3, -9])
+def test_jobs_a_child_that_fails_stops_new_starts(tmp_path, monkeypatch, code):
+    # With two workers, the first child exits nonzero (a crash, a kill) while the second still
+    # trains: the two queued runs never start, the second one ends normally, the campaign
+    # returns 1 and says why. Children are faked: this tests the scheduling only.
+    import time
+
+    import dqnlib.campaign as campaign_mod
+
+    started = []
+
+    class FakeChild:
+        def __init__(self, cmd, **kw):
+            assert kw.get("start_new_session") is True
+            started.append(cmd[cmd.index("--only") + 1])
+            self.code, self.secs = (code, 0.3) if len(started) == 1 else (0, 1.0)
+
+        def wait(self):
+            time.sleep(self.secs)
+            return self.code
+
+    monkeypatch.setattr(campaign_mod.subprocess, "Popen", FakeChild)
+    text = SPEC.replace("seeds = [4]", "seeds = [4, 5]")
+    c = parse_spec(write(tmp_path, text), results=tmp_path / "results")
+    lines = []
+    assert run_campaign(c, jobs=2, log=lines.append) == 1
+    assert sorted(started) == sorted(r.name for r in c.runs[:2])
+    assert f"{started[0]}: exited with code {code}; no further run starts" in lines
+    assert not any("exited" in m for m in lines if started[1] in m)
+
+
 def test_a_run_another_process_just_took_is_skipped_not_fatal(tmp_path):
     # Two campaign processes on one spec (a second worker): both may see a run as 'new' in the
     # moment between the first one's lock and its config.json. The second must skip it.
