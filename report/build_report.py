@@ -1593,6 +1593,13 @@ def study_spec_data() -> dict:
         base_value = next(iter(f.baseline_setting.values()), None)
         panels.append((f.name, f.baseline_label, panel, base_value if f.numeric() else None))
     text = [intro, *effects]
+    compared = len(effects) + len(flat)
+    if effects and compared > 1:  # many intervals at 95 % each: some exclude 0 by chance
+        text.append(esc(
+            f"These are {compared} comparisons with the baseline, each at 95 %: about "
+            f"{compared / 20:.1f} of them would exclude 0 by chance alone, so each of the "
+            f"{len(effects)} above is a lead for more seeds, not a finding."
+        ))  # fmt: skip
     if flat:
         text.append(esc(
             "No measurable difference from the baseline (the difference's 95 % CI includes 0): "
