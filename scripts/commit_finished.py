@@ -94,8 +94,10 @@ def drop_weights(run_dir: Path, why: str) -> Path:
     return record
 
 
-DROP_WHY = ("not committed, to keep results/ small (a study's extra seed: its numbers are in the "
-            "eval*.json files, measured on these weights before they were removed)")
+DROP_WHY = (
+    "not committed, to keep results/ small (a study's extra seed: its numbers are in the "
+    "eval*.json files, measured on these weights before they were removed)"
+)
 
 
 def kept_policies(keep: list[str], partial: bool) -> list[str]:
@@ -123,8 +125,9 @@ def git(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
 
 
-def once(spec: str, keep: list[str], partial: bool = False,
-         drop: tuple[str, ...] = ()) -> list[str]:
+def once(
+    spec: str, keep: list[str], partial: bool = False, drop: tuple[str, ...] = ()
+) -> list[str]:
     """Commit every finished, uncommitted run (``partial``: every stopped one, at its
     checkpoint) with the README table and report rebuilt from the committed runs, all in ONE
     commit: a stop between two commits could otherwise leave a committed run with a stale
@@ -149,7 +152,8 @@ def once(spec: str, keep: list[str], partial: bool = False,
             cut_logs(d, steps)
             label = f"{run.name} at {steps:,} of {run.steps:,} steps ({meta.get('stop_reason')})"
         dropped = not partial and any(
-            fnmatch.fnmatchcase(f"{campaign.name}/{run.name}", pat) for pat in drop)
+            fnmatch.fnmatchcase(f"{campaign.name}/{run.name}", pat) for pat in drop
+        )
         names = FILES + (REMOVED,) if dropped else FILES
         paths = [d / f for f in names if (d / f).exists()] + sorted(d.glob("eval*.json"))
         files = [str(p.relative_to(ROOT)) for p in paths]
@@ -168,7 +172,8 @@ def once(spec: str, keep: list[str], partial: bool = False,
         return []
     for frozen in sorted(campaign.root.glob("spec.*")):  # the report counts planned seeds in it
         rel.append(str(frozen.relative_to(ROOT)))
-    git("add", "-A", "--", *rel)  # staged (a removed model.pt: its deletion) runs count as committed for build_report --committed
+    # staged runs (a removed model.pt: its deletion) count as committed for build_report --committed
+    git("add", "-A", "--", *rel)
     r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
                        capture_output=True, text=True)  # fmt: skip
     if r.returncode != 0:
@@ -204,9 +209,14 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("spec", nargs="+", help="campaign spec files")
     p.add_argument("--keep", default="best", help="policies kept in model.pt, comma-separated")
-    p.add_argument("--drop-weights", action="append", default=[], metavar="PATTERN",
-                   help="commit matching finished runs (fnmatch on <campaign>/<run name>) "
-                        "without model.pt, recording its sha256 in model_removed.json")
+    p.add_argument(
+        "--drop-weights",
+        action="append",
+        default=[],
+        metavar="PATTERN",
+        help="commit matching finished runs (fnmatch on <campaign>/<run name>) "
+        "without model.pt, recording its sha256 in model_removed.json",
+    )
     p.add_argument("--every", type=float, default=0, help="seconds between passes (0: once)")
     p.add_argument(
         "--partial",
