@@ -678,3 +678,34 @@ def test_readme_commands_bench_reads_pytests_summary_line():
         "scripts/a.py",
         "-k",
     ]
+
+
+def test_study_text_counts_the_comparisons_that_exclude_0_by_chance(monkeypatch, tmp_path):
+    """Two values compared with the baseline (gamma 0.9: lower, CI below; gamma 0.95: seeds
+    540 and 560 against 500 and 600, CI around 0): 2 comparisons at 95 % each, so about
+    2 / 20 = 0.1 would exclude 0 by chance, and the one lower value is a lead."""
+    (tmp_path / "tinystudy.toml").write_text(STUDY_SPEC_TEXT)
+
+    def run(name, value):
+        meta = {"env": {"name": "carracing", "continuous": False}, "seed": int(name[-1]),
+                "dqn": {"double": True, "dueling": True}, "total_steps": 10, "steps_done": 10,
+                "completed": True}  # fmt: skip
+        ev = {"static": {"returns": [value] * 2}, "randomized": {"returns": [value] * 2},
+              "returns": [value] * 4}  # fmt: skip
+        car_run(tmp_path / "carracing" / "tinystudy" / name, meta, {"eval_4.json": ev},
+                text={"validation.csv": "steps,mean\n0,0\n10,100\n"})  # fmt: skip
+
+    for name, value in [("", 500.0), ("", 600.0), ("gamma=0.9-", 100.0), ("gamma=0.9-", 200.0),
+                        ("gamma=0.95-", 540.0), ("gamma=0.95-", 560.0)]:  # fmt: skip
+        seed = int(value // 100) % 2 if name != "gamma=0.95-" else int(value == 560.0)
+        run(f"{name}double_dueling-discrete-s{seed}", value)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    monkeypatch.setattr(build_report, "STUDY_SPEC", tmp_path / "tinystudy.toml")
+    monkeypatch.setattr(build_report, "REPORT", tmp_path)
+    monkeypatch.setattr(build_report, "FIG", tmp_path / "figures")
+    text = build_report.study_spec_data()["text"]
+    assert "gamma = 0.9 scores lower than the baseline" in text[1]
+    assert text[2] == ("These are 2 comparisons with the baseline, each at 95 %: about 0.1 of "
+                       "them would exclude 0 by chance alone, so each of the 1 above is a lead "
+                       "for more seeds, not a finding.")  # fmt: skip
+    assert "gamma = 0.95 (+0" in text[3]
