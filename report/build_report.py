@@ -2385,8 +2385,33 @@ def car_test_txt(members: list[Run], cell: str) -> str:
             counts.append(str(sum(map(len, g))))
     if not parts:
         return "not evaluated"
-    n = len(eval_groups(members, proto, "best"))
-    return f"{'; '.join(parts)} ({' + '.join(counts)} tracks" + (f", {n} seeds)" if n > 1 else ")")
+    tested = [m for m in members if (proto, "best") in carracing_evals(m)]
+    n = len(tested)
+    which = f", {n} seeds" if n > 1 else ""
+    if len(members) > 1 and n < len(members):
+        which = f", seed{'s' if n > 1 else ''} {', '.join(str(m.seed) for m in tested)} only"
+    return f"{'; '.join(parts)} ({' + '.join(counts)} tracks{which})"
+
+
+def train_txt(members: list[Run]) -> str:
+    """A row's best 20-episode training mean: the run's own, or for seeds the mean over the
+    seeds with each seed's own (a stopped seed's marked), so a stopped seed cannot hide in it.
+
+    >>> class R:
+    ...     def __init__(self, seed, b, done): self.seed, self._b, self.completed = seed, b, done
+    ...     def best20(self): return self._b
+    >>> train_txt([R(0, 870.4, True)])
+    '870'
+    >>> train_txt([R(0, 870.4, True), R(1, 860.0, False)])
+    '865 (s0 870; s1 860 stopped)'
+    """
+    mean = fmt(float(np.mean([m.best20() for m in members])))
+    if len(members) == 1:
+        return mean
+    seeds = "; ".join(
+        f"s{m.seed} {fmt(m.best20())}{'' if m.completed else ' stopped'}" for m in members
+    )
+    return f"{mean} ({seeds})"
 
 
 def readme_table() -> str:
@@ -2409,7 +2434,7 @@ def readme_table() -> str:
             steps = seeds_budget_txt(members)
         lines.append(
             f"| I | {name} | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
-            f"{steps} | {fmt(float(np.mean([m.best20() for m in members])))} | "
+            f"{steps} | {train_txt(members)} | "
             f"{car_test_txt(members, cell)} | {sum(m.wall_s() for m in members) / 60:.0f} |"
         )
     for cfg, members in rn_configs(discover("robotnav")).items():
