@@ -1597,8 +1597,10 @@ def study_spec_data() -> dict:
     if effects and compared > 1:  # many intervals at 95 % each: some exclude 0 by chance
         text.append(esc(
             f"These are {compared} comparisons with the baseline, each at 95 %: about "
-            f"{compared / 20:.2g} of them would exclude 0 by chance alone, so each of the "
-            f"{len(effects)} above is a lead for more seeds, not a finding."
+            f"{compared / 20:.2g} of them would exclude 0 by chance alone, so "
+            + (f"each of the {len(effects)} above is a lead" if len(effects) > 1
+               else "the one above is a lead")
+            + " for more seeds, not a finding."
         ))  # fmt: skip
     if flat:
         text.append(esc(

@@ -706,6 +706,6 @@ def test_study_text_counts_the_comparisons_that_exclude_0_by_chance(monkeypatch,
     text = build_report.study_spec_data()["text"]
     assert "gamma = 0.9 scores lower than the baseline" in text[1]
     assert text[2] == ("These are 2 comparisons with the baseline, each at 95 %: about 0.1 of "
-                       "them would exclude 0 by chance alone, so each of the 1 above is a lead "
+                       "them would exclude 0 by chance alone, so the one above is a lead "
                        "for more seeds, not a finding.")  # fmt: skip
     assert "gamma = 0.95 (+0" in text[3]
