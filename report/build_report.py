@@ -570,7 +570,12 @@ def cell_label(cell: str, members: list[Run]) -> str:
 
 
 def is_study(run: Run) -> bool:
-    return any(w in run.campaign.lower() for w in ("study", "sweep", "hparam", "ablation"))
+    """A run that varies one factor around a baseline (a study's or a levers campaign's
+    ``<factor>=<value>-...`` run), or any run of a study campaign: never pooled with the main
+    runs of its method and mode."""
+    return "=" in run.path.name or any(
+        w in run.campaign.lower() for w in ("study", "sweep", "hparam", "ablation")
+    )
 
 
 def part1_data() -> dict:
@@ -736,6 +741,42 @@ def part1_data() -> dict:
 
 
 R900_SPEC = ROOT / "experiments" / "part1_900.toml"
+R900_LEVERS_SPEC = ROOT / "experiments" / "part1_900_levers.toml"
+
+
+def lever_runs_txt(factor: str, base: list[Run]) -> str:
+    """What the levers campaign (R900_LEVERS_SPEC) has measured of one factor: per planned
+    run its state, and for a tested one its 100 static test tracks against the recipe's
+    completed seeds (``base``) by compare(); '' when the spec has no such factor."""
+    from dqnlib.campaign import parse_spec
+
+    try:
+        c = parse_spec(R900_LEVERS_SPEC, results=RESULTS)
+    except (OSError, ValueError):
+        return ""
+    mine = [r for r in c.runs if r.factor == factor]
+    if not mine:
+        return ""
+    have = {r.path.name: r for r in discover("carracing") if r.campaign == c.name}
+    gb = [e["static"]["returns"] for r in base for e in [r.evals.get("eval_200.json")] if e]
+    parts = []
+    for spec_run in mine:
+        r = have.get(spec_run.name)
+        name = code(spec_run.name)
+        if r is None:
+            parts.append(f"{name} planned, not started")
+            continue
+        ev = r.evals.get("eval_200.json")
+        if ev is None or not r.completed:
+            state = budget_txt(r) if not r.completed else "trained, not tested yet"
+            parts.append(f"{name} {state}" + ("" if ev else ", not tested"))
+            continue
+        if not gb:
+            parts.append(f"{name} tested, no finished recipe seed to compare with")
+            continue
+        parts.append(compare(name, [ev["static"]["returns"]], "the recipe", gb,
+                             "on the 100 static test tracks").rstrip("."))  # fmt: skip
+    return f"{code(c.name)}: " + "; ".join(parts)
 
 
 def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) -> dict:
@@ -789,6 +830,16 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
     def dqn(r: Run, key: str, default):
         return r.dqn.get(key, default)
 
+    base = [r for r in car if r.campaign == c.name and r.completed and not r.env.get("randomize")
+            and r.path.name.startswith(f"{main.method}-{main.mode}-")]  # fmt: skip
+
+    def lever(factor_name: str, pred) -> str:
+        own = lever_runs_txt(factor_name, base)
+        used = users(pred)
+        if own and used.startswith("not measured"):
+            return own
+        return used + (f"; {own}" if own else "")
+
     from gymnasium.envs.box2d.car_racing import FPS
 
     pilot = action_set_pilot_900()
@@ -809,17 +860,17 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
         ["frame stack, action repeat", "`frame_stack`, `action_repeat`",
          factor("frame_stack", "action_repeat")],
         ["network depth/width", "`conv`, `hidden`", factor("network")],
-        ["dropout", "`dropout`", users(lambda r: (dqn(r, "dropout", 0) or 0) > 0)],
+        ["dropout", "`dropout`", lever("dropout", lambda r: (dqn(r, "dropout", 0) or 0) > 0)],
         ["replay size", "`buffer_size`", factor("buffer_size")],
         ["target update", "`target_update`, `tau`",
          factor("target_update") + "; Polyak (`tau` < 1): "
          + users(lambda r: (dqn(r, "tau", 1.0) or 1.0) < 1)],
         ["learning-rate schedule", "`lr_end`, `lr_decay_steps`",
-         users(lambda r: dqn(r, "lr_end", None) is not None)],
+         lever("lr_decay", lambda r: dqn(r, "lr_end", None) is not None)],
         ["gradient steps per decision", "`gradient_steps`",
          users(lambda r: (dqn(r, "gradient_steps", 1) or 1) > 1)],
         ["n-step returns (an extra)", "`n_step`",
-         users(lambda r: (dqn(r, "n_step", 1) or 1) > 1)],
+         lever("n_step", lambda r: (dqn(r, "n_step", 1) or 1) > 1)],
         ["prioritized replay (an extra)", "not built", "not measured"],
     ]  # fmt: skip
     rows = [[a, b.replace("`", ""), t.replace("`", "")] for a, b, t in rows]  # plain cells

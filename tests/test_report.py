@@ -303,6 +303,7 @@ def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     monkeypatch.setattr(build_report, "REPORT", tmp_path)
     monkeypatch.setattr(build_report, "FIG", tmp_path / "figures")
+    monkeypatch.setattr(build_report, "R900_LEVERS_SPEC", tmp_path / "no_levers.toml")
     counts = build_report.study_spec_data()["counts"]  # the study's runs: none done here
     out = build_report.r900_data(build_report.discover("carracing"), ["The goal sentence."], counts)
     intro = out["text"][0]
@@ -709,3 +710,76 @@ def test_study_text_counts_the_comparisons_that_exclude_0_by_chance(monkeypatch,
                        "them would exclude 0 by chance alone, so the one above is a lead "
                        "for more seeds, not a finding.")  # fmt: skip
     assert "gamma = 0.95 (+0" in text[3]
+
+
+LEVERS_SPEC_TEXT = """
+name = "tinylevers"
+env = "carracing"
+baseline = "tinybase"
+steps = 10
+methods = ["double"]
+seeds = [0, 1]
+[dqn]
+gamma = 0.99
+[modes.continuous]
+continuous = true
+[test]
+per_kind = [2]
+[[vary]]
+factor = "dropout"
+dqn = { dropout = [0.1] }
+seeds = [0]
+[[vary]]
+factor = "n_step"
+dqn = { n_step = [3] }
+seeds = [0]
+[[vary]]
+factor = "lr_decay"
+labels = ["small"]
+seeds = [0]
+[vary.dqn]
+lr_end = [1e-5]
+lr_decay_steps = [10]
+"""
+
+
+def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_rest(
+    monkeypatch, tmp_path
+):
+    """The recipe's two seeds score 500 and 600 on every static test track; dropout=0.1
+    scores 800 on each: higher (the difference's CI, resampling the recipe's seeds, lies in
+    [200, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %.
+    lr_decay has no run: planned, not started."""
+    spec = tmp_path / "tinylevers.toml"
+    spec.write_text(LEVERS_SPEC_TEXT)
+
+    def run(campaign, name, value, steps=10):
+        meta = {"env": {"name": "carracing", "continuous": True}, "seed": int(name[-1]),
+                "dqn": {"double": True, "dueling": False}, "total_steps": 10,
+                "steps_done": steps, "completed": steps == 10}  # fmt: skip
+        ev = {"static": {"returns": [value] * 2}, "randomized": {"returns": [value] * 2}}
+        evals = {"eval_200.json": ev} if value is not None else {}
+        head = ONE_EPISODE.splitlines()[0]
+        log = f"{head}\n0,{steps},{4 * steps},1.0,1,0.1,1.0\n"
+        d = car_run(tmp_path / "carracing" / campaign / name, meta, evals)
+        (d / "episodes.csv").write_text(log)
+
+    run("tinybase", "double-continuous-s0", 500.0)
+    run("tinybase", "double-continuous-s1", 600.0)
+    run("tinylevers", "dropout=0.1-double-continuous-s0", 800.0)
+    run("tinylevers", "n_step=3-double-continuous-s0", None, steps=4)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    monkeypatch.setattr(build_report, "R900_LEVERS_SPEC", spec)
+    base = [r for r in build_report.discover("carracing") if r.campaign == "tinybase"]
+    assert len(base) == 2
+    drop = build_report.lever_runs_txt("dropout", base)
+    assert drop.startswith("`tinylevers`: `dropout=0.1-double-continuous-s0` scores higher")
+    assert "800 vs 550" in drop
+    n_step = build_report.lever_runs_txt("n_step", base)
+    assert "`n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested" in n_step
+    lr = build_report.lever_runs_txt("lr_decay", base)
+    assert lr == "`tinylevers`: `lr_decay=small-double-continuous-s0` planned, not started"
+    assert build_report.lever_runs_txt("gamma", base) == ""  # not a factor of the spec
+    # lever runs are never pooled with the main runs of their method and mode
+    assert all(build_report.is_study(r) for r in build_report.discover("carracing")
+               if r.campaign == "tinylevers")  # fmt: skip
