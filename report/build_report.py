@@ -744,39 +744,36 @@ R900_SPEC = ROOT / "experiments" / "part1_900.toml"
 R900_LEVERS_SPEC = ROOT / "experiments" / "part1_900_levers.toml"
 
 
-def lever_runs_txt(factor: str, base: list[Run]) -> str:
-    """What the levers campaign (R900_LEVERS_SPEC) has measured of one factor: per planned
-    run its state, and for a tested one its 100 static test tracks against the recipe's
-    completed seeds (``base``) by compare(); '' when the spec has no such factor."""
+def lever_runs_txt(base: list[Run]) -> dict[str, str]:
+    """What the levers campaign (R900_LEVERS_SPEC) has measured, factor -> one text: per
+    planned run its state, and for a tested one its 100 static test tracks against the
+    recipe's completed seeds (``base``) by compare(); {} when the spec cannot be read."""
     from dqnlib.campaign import parse_spec
 
     try:
         c = parse_spec(R900_LEVERS_SPEC, results=RESULTS)
     except (OSError, ValueError):
-        return ""
-    mine = [r for r in c.runs if r.factor == factor]
-    if not mine:
-        return ""
+        return {}
     have = {r.path.name: r for r in discover("carracing") if r.campaign == c.name}
     gb = [e["static"]["returns"] for r in base for e in [r.evals.get("eval_200.json")] if e]
-    parts = []
-    for spec_run in mine:
+    parts: dict[str, list[str]] = {}
+    for spec_run in (r for r in c.runs if r.factor):
         r = have.get(spec_run.name)
         name = code(spec_run.name)
+        ev = r.evals.get("eval_200.json") if r else None
         if r is None:
-            parts.append(f"{name} planned, not started")
-            continue
-        ev = r.evals.get("eval_200.json")
-        if ev is None or not r.completed:
-            state = budget_txt(r) if not r.completed else "trained, not tested yet"
-            parts.append(f"{name} {state}" + ("" if ev else ", not tested"))
-            continue
-        if not gb:
-            parts.append(f"{name} tested, no finished recipe seed to compare with")
-            continue
-        parts.append(compare(name, [ev["static"]["returns"]], "the recipe", gb,
-                             "on the 100 static test tracks").rstrip("."))  # fmt: skip
-    return f"{code(c.name)}: " + "; ".join(parts)
+            txt = f"{name} planned, not started"
+        elif not r.completed:
+            txt = f"{name} {budget_txt(r)}, " + ("tested as it stopped" if ev else "not tested")
+        elif ev is None:
+            txt = f"{name} trained, not tested yet"
+        elif not gb:
+            txt = f"{name} tested, no finished recipe seed to compare with"
+        else:
+            txt = compare(name, [ev["static"]["returns"]], "the recipe", gb,
+                          "on the 100 static test tracks").rstrip(".")  # fmt: skip
+        parts.setdefault(spec_run.factor, []).append(txt)
+    return {f: f"{code(c.name)}: " + "; ".join(t) for f, t in parts.items()}
 
 
 def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) -> dict:
@@ -833,8 +830,10 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
     base = [r for r in car if r.campaign == c.name and r.completed and not r.env.get("randomize")
             and r.path.name.startswith(f"{main.method}-{main.mode}-")]  # fmt: skip
 
+    levers = lever_runs_txt(base)
+
     def lever(factor_name: str, pred) -> str:
-        own = lever_runs_txt(factor_name, base)
+        own = levers.get(factor_name, "")
         used = users(pred)
         if own and used.startswith("not measured"):
             return own

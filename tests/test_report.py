@@ -390,6 +390,18 @@ dqn = { gamma = [0.9, 0.95] }
 """
 
 
+def tinystudy_run(root: Path, name: str, value: float) -> None:
+    """A finished run of STUDY_SPEC_TEXT's campaign: ``value`` on each of its 2 + 2 test
+    tracks, validation 0 then 100 (area 500 over its 10 steps)."""
+    meta = {"env": {"name": "carracing", "continuous": False}, "seed": int(name[-1]),
+            "dqn": {"double": True, "dueling": True}, "total_steps": 10, "steps_done": 10,
+            "completed": True}  # fmt: skip
+    ev = {"static": {"returns": [value] * 2}, "randomized": {"returns": [value] * 2},
+          "returns": [value] * 4}  # fmt: skip
+    car_run(root / "carracing" / "tinystudy" / name, meta, {"eval_4.json": ev},
+            text={"validation.csv": "steps,mean\n0,0\n10,100\n"})  # fmt: skip
+
+
 def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
 
     # Baseline seeds: all 500 / all 600 (mean 550); gamma=0.9: all 100 / all 200 (lower, its
@@ -399,13 +411,7 @@ def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
     spec.write_text(STUDY_SPEC_TEXT)
 
     def run(name, value):
-        meta = {"env": {"name": "carracing", "continuous": False}, "seed": int(name[-1]),
-                "dqn": {"double": True, "dueling": True}, "total_steps": 10, "steps_done": 10,
-                "completed": True}  # fmt: skip
-        ev = {"static": {"returns": [value] * 2}, "randomized": {"returns": [value] * 2},
-              "returns": [value] * 4}  # fmt: skip
-        car_run(tmp_path / "carracing" / "tinystudy" / name, meta, {"eval_4.json": ev},
-                text={"validation.csv": "steps,mean\n0,0\n10,100\n"})  # area 500 # fmt: skip
+        tinystudy_run(tmp_path, name, value)
 
     run("double_dueling-discrete-s0", 500.0)
     run("double_dueling-discrete-s1", 600.0)
@@ -688,13 +694,7 @@ def test_study_text_counts_the_comparisons_that_exclude_0_by_chance(monkeypatch,
     (tmp_path / "tinystudy.toml").write_text(STUDY_SPEC_TEXT)
 
     def run(name, value):
-        meta = {"env": {"name": "carracing", "continuous": False}, "seed": int(name[-1]),
-                "dqn": {"double": True, "dueling": True}, "total_steps": 10, "steps_done": 10,
-                "completed": True}  # fmt: skip
-        ev = {"static": {"returns": [value] * 2}, "randomized": {"returns": [value] * 2},
-              "returns": [value] * 4}  # fmt: skip
-        car_run(tmp_path / "carracing" / "tinystudy" / name, meta, {"eval_4.json": ev},
-                text={"validation.csv": "steps,mean\n0,0\n10,100\n"})  # fmt: skip
+        tinystudy_run(tmp_path, name, value)
 
     for name, value in [("", 500.0), ("", 600.0), ("gamma=0.9-", 100.0), ("gamma=0.9-", 200.0),
                         ("gamma=0.95-", 540.0), ("gamma=0.95-", 560.0)]:  # fmt: skip
@@ -734,6 +734,10 @@ factor = "n_step"
 dqn = { n_step = [3] }
 seeds = [0]
 [[vary]]
+factor = "batch_size"
+dqn = { batch_size = [16] }
+seeds = [0]
+[[vary]]
 factor = "lr_decay"
 labels = ["small"]
 seeds = [0]
@@ -749,7 +753,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     """The recipe's two seeds score 500 and 600 on every static test track; dropout=0.1
     scores 800 on each: higher (the difference's CI, resampling the recipe's seeds, lies in
     [200, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %.
-    lr_decay has no run: planned, not started."""
+    batch_size=16 finished without its test. lr_decay has no run: planned, not started."""
     spec = tmp_path / "tinylevers.toml"
     spec.write_text(LEVERS_SPEC_TEXT)
 
@@ -768,18 +772,25 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     run("tinybase", "double-continuous-s1", 600.0)
     run("tinylevers", "dropout=0.1-double-continuous-s0", 800.0)
     run("tinylevers", "n_step=3-double-continuous-s0", None, steps=4)
+    run("tinylevers", "batch_size=16-double-continuous-s0", None)
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     monkeypatch.setattr(build_report, "R900_LEVERS_SPEC", spec)
     base = [r for r in build_report.discover("carracing") if r.campaign == "tinybase"]
     assert len(base) == 2
-    drop = build_report.lever_runs_txt("dropout", base)
+    levers = build_report.lever_runs_txt(base)
+    assert set(levers) == {"dropout", "n_step", "batch_size", "lr_decay"}
+    drop = levers["dropout"]
     assert drop.startswith("`tinylevers`: `dropout=0.1-double-continuous-s0` scores higher")
     assert "800 vs 550" in drop
-    n_step = build_report.lever_runs_txt("n_step", base)
-    assert "`n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested" in n_step
-    lr = build_report.lever_runs_txt("lr_decay", base)
-    assert lr == "`tinylevers`: `lr_decay=small-double-continuous-s0` planned, not started"
-    assert build_report.lever_runs_txt("gamma", base) == ""  # not a factor of the spec
+    assert levers["n_step"] == (
+        "`tinylevers`: `n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested"
+    )
+    assert levers["batch_size"] == (
+        "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet"
+    )
+    assert levers["lr_decay"] == (
+        "`tinylevers`: `lr_decay=small-double-continuous-s0` planned, not started"
+    )
     # lever runs are never pooled with the main runs of their method and mode
     assert all(build_report.is_study(r) for r in build_report.discover("carracing")
                if r.campaign == "tinylevers")  # fmt: skip
