@@ -747,7 +747,8 @@ R900_LEVERS_SPEC = ROOT / "experiments" / "part1_900_levers.toml"
 def lever_runs_txt(base: list[Run]) -> dict[str, str]:
     """What the levers campaign (R900_LEVERS_SPEC) has measured, factor -> one text: per
     planned run its state, and for a tested one its 100 static test tracks against the
-    recipe's completed seeds (``base``) by compare(); {} when the spec cannot be read."""
+    recipe's completed seeds (``base``) by compare(), a finished run's inexact resumes named;
+    {} when the spec cannot be read."""
     from dqnlib.campaign import parse_spec
 
     try:
@@ -772,6 +773,8 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
         else:
             txt = compare(name, [ev["static"]["returns"]], "the recipe", gb,
                           "on the 100 static test tracks").rstrip(".")  # fmt: skip
+        if r is not None and r.completed and inexact_resumes_txt(r):  # a stopped one: budget_txt
+            txt += f" ({inexact_resumes_txt(r)})"
         parts.setdefault(spec_run.factor, []).append(txt)
     return {f: f"{code(c.name)}: " + "; ".join(t) for f, t in parts.items()}
 

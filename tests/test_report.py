@@ -753,14 +753,16 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     """The recipe's two seeds score 500 and 600 on every static test track; dropout=0.1
     scores 800 on each: higher (the difference's CI, resampling the recipe's seeds, lies in
     [200, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %.
-    batch_size=16 finished without its test. lr_decay has no run: planned, not started."""
+    batch_size=16 finished without its test, resumed once from model.pt (named). lr_decay
+    has no run: planned, not started."""
     spec = tmp_path / "tinylevers.toml"
     spec.write_text(LEVERS_SPEC_TEXT)
 
-    def run(campaign, name, value, steps=10):
+    def run(campaign, name, value, steps=10, resumes=()):
         meta = {"env": {"name": "carracing", "continuous": True}, "seed": int(name[-1]),
                 "dqn": {"double": True, "dueling": False}, "total_steps": 10,
-                "steps_done": steps, "completed": steps == 10}  # fmt: skip
+                "steps_done": steps, "completed": steps == 10,
+                "resumes": list(resumes)}  # fmt: skip
         ev = {"static": {"returns": [value] * 2}, "randomized": {"returns": [value] * 2}}
         evals = {"eval_200.json": ev} if value is not None else {}
         head = ONE_EPISODE.splitlines()[0]
@@ -772,7 +774,8 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     run("tinybase", "double-continuous-s1", 600.0)
     run("tinylevers", "dropout=0.1-double-continuous-s0", 800.0)
     run("tinylevers", "n_step=3-double-continuous-s0", None, steps=4)
-    run("tinylevers", "batch_size=16-double-continuous-s0", None)
+    lost = {"step": 3, "replay": "refilled", "from": "model.pt"}  # its checkpoint was gone
+    run("tinylevers", "batch_size=16-double-continuous-s0", None, resumes=[lost])
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     monkeypatch.setattr(build_report, "R900_LEVERS_SPEC", spec)
     base = [r for r in build_report.discover("carracing") if r.campaign == "tinybase"]
@@ -786,7 +789,8 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
         "`tinylevers`: `n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested"
     )
     assert levers["batch_size"] == (
-        "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet"
+        "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet (resumed "
+        "at 3 (from its committed float16 weights: optimizer new, replay refilled))"
     )
     assert levers["lr_decay"] == (
         "`tinylevers`: `lr_decay=small-double-continuous-s0` planned, not started"
