@@ -918,10 +918,30 @@ def goal900_sentences(cells: dict[str, list[Run]], scale: bool = True) -> list[s
                 if len(done) >= 3
                 else f"; only {len(done)} of its 3 seeds {'is' if len(done) == 1 else 'are'} done"
             )
+            + goal900_caveats(cell, members, done, kind)
             + "."
             + (goal900_scale(done, evs, kind) if scale else " (@sec-900)")
         )
     return out
+
+
+def goal900_caveats(cell: str, members: list[Run], done: list[Run], kind: str) -> str:
+    """What the goal's number leaves out or rests on: each completed seed's inexact resumes,
+    and each stopped seed of the cell that was tested (left out of the number, its own score
+    given as a stopped run's, with goal900_stopped's bootstrap draws)."""
+    text = "".join(
+        f"; seed {r.seed} {inexact_resumes_txt(r)}" for r in done if inexact_resumes_txt(r)
+    )
+    for r in members:
+        ev = r.evals.get("eval_200.json") or {}
+        if r.campaign != "part1_900" or r.completed or kind not in ev:
+            continue
+        one = estimate([ev[kind]["returns"]], f"{cell}|best|large|{kind}")
+        text += (
+            f"; seed {r.seed}, stopped at {r.steps:,} of {r.budget:,} steps, is left out "
+            f"(it scores {ci_txt(one)} as it stopped)"
+        )
+    return text
 
 
 def goal900_stopped(cell: str, members: list[Run]) -> list[str]:

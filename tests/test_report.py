@@ -360,6 +360,23 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "30 of its 200 test episodes end before the 1000-frame limit" in static
     assert "scores 880 [860, 900] through `race8` and 905 with the exact continuous" in static
     assert "scripted driver" not in rand
+    assert "resumed" not in rand and "left out" not in rand
+
+    # A second random-colour seed stopped at 10 of 40 steps and tested (left out, its own
+    # score named); the first was resumed once from its committed weights (named).
+    run("randomized-double_dueling-continuous-s1", [700.0] * 100, [600.0] * 100, True)
+    d = tmp_path / "carracing" / "part1_900" / "randomized-double_dueling-continuous-s1"
+    meta = json.loads((d / "config.json").read_text())
+    (d / "config.json").write_text(json.dumps(meta | {"completed": False, "total_steps": 40}))
+    d0 = tmp_path / "carracing" / "part1_900" / "randomized-double_dueling-continuous-s0"
+    meta = json.loads((d0 / "config.json").read_text())
+    resume = {"step": 7, "replay": "refilled", "from": "model.pt"}
+    (d0 / "config.json").write_text(json.dumps(meta | {"resumes": [resume]}))
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    rand = build_report.goal900_sentences(cells)[1]
+    assert "820 [820, 820]" in rand and "per seed 820" in rand and ": met" in rand
+    assert "; seed 0 resumed at 7 (from its committed float16 weights: optimizer new" in rand
+    assert "; seed 1, stopped at 10 of 40 steps, is left out (it scores 600 [600, 600]" in rand
 
     # The random-colour run stopped before its budget: its score is given as that, no verdict.
     d = tmp_path / "carracing" / "part1_900" / "randomized-double_dueling-continuous-s0"
