@@ -61,7 +61,9 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 
 def campaign_runs(root: str | Path) -> list[dict[str, Any]]:
-    """Every run dir under a campaign root with its config, state and test evaluations."""
+    """Every run dir under a campaign root with its config, state and test evaluations;
+    ``inexact_resumes``: the steps where config.json's ``resumes`` say the run did not go on
+    exactly (its replay refilled, or a restart from step 0)."""
     root = Path(root)
     runs = []
     for d in sorted(p for p in root.iterdir() if (p / "config.json").exists()):
@@ -78,6 +80,9 @@ def campaign_runs(root: str | Path) -> list[dict[str, Any]]:
             "randomize": bool(env.get("randomize", False)),
             "completed": bool(meta.get("completed")), "steps_done": meta.get("steps_done"),
             "total_steps": meta.get("total_steps"), "frames_done": meta.get("frames_done"),
+            "inexact_resumes": [int(x.get("step", 0)) for x in meta.get("resumes") or []
+                                if isinstance(x, dict)
+                                and x.get("replay") in ("refilled", "restart")],
             "eval10": _read_json(d / "eval.json"), "eval100": _read_json(d / "eval_100.json"),
             "evals": {p.name: _read_json(p) for p in sorted(d.glob("eval*.json"))},
         })  # fmt: skip

@@ -62,6 +62,21 @@ def test_cell_table_counts_completed_seeds_only(tmp_path):
     assert lo <= 1800 / 8 <= hi
 
 
+def test_campaign_runs_names_the_inexact_resumes(tmp_path):
+    """config.json's resumes: an exact one (replay restored) is not listed; one whose replay
+    was refilled (a fresh clone without the checkpoint) and a restart are, by step."""
+    _run(tmp_path, "dqn-discrete-s0", False, False, 0, True, [1.0], [2.0])
+    _run(tmp_path, "dqn-discrete-s1", False, False, 1, True, [1.0], [2.0])
+    cfg_path = tmp_path / "dqn-discrete-s1" / "config.json"
+    cfg = json.loads(cfg_path.read_text())
+    cfg["resumes"] = [{"step": 5, "replay": "restored"}, {"step": 7, "replay": "refilled"},
+                      {"step": 0, "replay": "restart"}]  # fmt: skip
+    cfg_path.write_text(json.dumps(cfg))
+    runs = {r["name"]: r for r in campaign_runs(tmp_path)}
+    assert runs["dqn-discrete-s0"]["inexact_resumes"] == []
+    assert runs["dqn-discrete-s1"]["inexact_resumes"] == [7, 0]
+
+
 @pytest.mark.parametrize(
     ("conv", "boxes", "total"),
     [
