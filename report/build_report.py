@@ -422,7 +422,9 @@ def control_of(run: Run) -> str:
 
 
 def colours_of(run: Run) -> str:
-    return "random colours" if run.env.get("randomize") else "standard colours"
+    """The training colours, and RGB frames where the run does not see gray ones."""
+    kind = "random colours" if run.env.get("randomize") else "standard colours"
+    return kind + (", RGB frames" if run.env.get("grayscale") is False else "")
 
 
 def cell_of(run: Run) -> str:

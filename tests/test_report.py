@@ -389,6 +389,24 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "not the goal's measurement" in rand and "met" not in rand
 
 
+def test_rgb_runs_are_their_own_cell_and_say_so(monkeypatch, tmp_path):
+    """Two runs of one campaign, method and mode, both with random colours, one from gray
+    frames and one from RGB (grayscale false): two cells, the RGB one labelled."""
+    for name, gray in (("a-s0", None), ("b-s0", False)):
+        env = {"name": "carracing", "continuous": True, "action_set": "race8", "randomize": True}
+        if gray is not None:
+            env["grayscale"] = gray
+        meta = {"env": env, "dqn": {"double": True, "dueling": False}, "seed": 0,
+                "total_steps": 10, "completed": True}  # fmt: skip
+        car_run(tmp_path / "carracing" / "camp" / name, meta)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    assert sorted(cells) == [
+        "Double DQN, continuous (race8), random colours [camp]",
+        "Double DQN, continuous (race8), random colours, RGB frames [camp]",
+    ]
+
+
 STUDY_SPEC_TEXT = """
 name = "tinystudy"
 env = "carracing"
