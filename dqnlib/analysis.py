@@ -60,6 +60,13 @@ def _read_json(path: Path) -> dict[str, Any] | None:
         return None
 
 
+def inexact_resumes(meta: dict[str, Any]) -> list[dict[str, Any]]:
+    """The entries of a run's config.json ``resumes`` that did not continue it exactly: its
+    replay refilled (e.g. a fresh clone without the checkpoint) or a restart from step 0."""
+    return [r for r in meta.get("resumes") or []
+            if isinstance(r, dict) and r.get("replay") in ("refilled", "restart")]  # fmt: skip
+
+
 def campaign_runs(root: str | Path) -> list[dict[str, Any]]:
     """Every run dir under a campaign root with its config, state and test evaluations;
     ``inexact_resumes``: the steps where config.json's ``resumes`` say the run did not go on
@@ -80,9 +87,7 @@ def campaign_runs(root: str | Path) -> list[dict[str, Any]]:
             "randomize": bool(env.get("randomize", False)),
             "completed": bool(meta.get("completed")), "steps_done": meta.get("steps_done"),
             "total_steps": meta.get("total_steps"), "frames_done": meta.get("frames_done"),
-            "inexact_resumes": [int(x.get("step", 0)) for x in meta.get("resumes") or []
-                                if isinstance(x, dict)
-                                and x.get("replay") in ("refilled", "restart")],
+            "inexact_resumes": [int(x.get("step", 0)) for x in inexact_resumes(meta)],
             "eval10": _read_json(d / "eval.json"), "eval100": _read_json(d / "eval_100.json"),
             "evals": {p.name: _read_json(p) for p in sorted(d.glob("eval*.json"))},
         })  # fmt: skip

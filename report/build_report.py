@@ -399,8 +399,9 @@ def budget_txt(run: Run) -> str:
 def inexact_resumes_txt(run: Run) -> str:
     """The resumes config.json records that did not continue the run exactly (the replay
     refilled with the current policy, or a restart from step 0), or ''."""
-    rs = [r for r in run.meta.get("resumes", []) or []
-          if isinstance(r, dict) and r.get("replay") in ("refilled", "restart")]  # fmt: skip
+    from dqnlib.analysis import inexact_resumes
+
+    rs = inexact_resumes(run.meta)
     if not rs:
         return ""
     what = {"refilled": "replay refilled", "restart": "restarted from 0"}
@@ -775,8 +776,9 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
         else:
             txt = compare(name, [ev["static"]["returns"]], "the recipe", gb,
                           "on the 100 static test tracks").rstrip(".")  # fmt: skip
-        if r is not None and r.completed and inexact_resumes_txt(r):  # a stopped one: budget_txt
-            txt += f" ({inexact_resumes_txt(r)})"
+        inexact = inexact_resumes_txt(r) if r is not None and r.completed else ""
+        if inexact:  # a stopped run's are in budget_txt
+            txt += f" ({inexact})"
         parts.setdefault(spec_run.factor, []).append(txt)
     return {f: f"{code(c.name)}: " + "; ".join(t) for f, t in parts.items()}
 
