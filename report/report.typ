@@ -120,7 +120,7 @@ own five actions are used; in continuous mode the agent picks one of a named set
 run of negative-reward decisions (`early_stop_patience`), which skips the long off-track tails of
 early episodes; evaluation never cuts.
 
-#fig(data.fig.car_obs, [A raw frame and the stacked, preprocessed frames the network sees.]) <fig:obs>
+#fig(data.fig.car_obs, [A raw frame and the stacked, preprocessed frames the network sees.], width: 80%) <fig:obs>
 
 #figure(tbl(p1.actions, size: 6.5pt, cols: (auto, 1fr)), caption: [Action sets of the committed runs. The
 discrete env's actions are fixed vectors inside the env (its gas is weak); the continuous sets are
@@ -150,7 +150,7 @@ per sample over actions only.
 
 #fig(data.fig.car_network, [The campaigns' Q-networks for CarRacing: the plain head (top) and
 the dueling head (bottom); per layer its kernel/stride, output shape and parameters.],
-width: 85%) <fig:net>
+width: 75%) <fig:net>
 
 == Hyperparameters
 @tab:hp-car lists every agent setting of the committed runs and @tab:env-car every environment
@@ -173,7 +173,7 @@ seeds' runs; frames, episodes and wall time summed, 20-episode means averaged ov
 Best/last 20-episode means are training returns (with exploration and early stop), not test
 scores.]) <tab:runs>
 #fig(data.fig.car_curves, [Training return per episode, 20-episode rolling mean; dashed: the
-brief's 200. A cross marks where a run stopped before its budget.]) <fig:curves>
+brief's 200. A cross marks where a run stopped before its budget.], width: 85%) <fig:curves>
 
 == Evaluation in the 10 scenarios
 @tab:eval gives each cell's test returns with intervals and @tab:scen the brief's ten
@@ -203,7 +203,7 @@ greedy and run 1000 frames.)
 #if data.fig.car_campaign.file != none [
   #fig(data.fig.car_campaign, [The campaign's learning curves per control mode and method:
   training return (20-episode rolling mean, solid) and validation return (dashed), mean over
-  the seeds with their min–max band; dotted: the brief's 200.], width: 72%) <fig:campaign>
+  the seeds with their min–max band; dotted: the brief's 200.], width: 65%) <fig:campaign>
 ]
 #paras(p1.method_text)
 #if p1.method_table != none [
