@@ -60,12 +60,26 @@ def track_colours(seeds: list[int]) -> list[dict[str, list[float]]]:
     return out
 
 
+def contrast(road, fields, w) -> tuple[float, float]:
+    """The road's contrast against the nearest of the field's shades: (gray levels, RGB
+    distance). Gray is the weighted sum ``w`` of the RGB colour, as GrayscaleObservation's."""
+    road, w = np.asarray(road, float), np.asarray(w, float)
+    fields = [np.asarray(f, float) for f in fields]
+    if not fields:
+        raise ValueError("contrast needs at least one field colour")
+    gray = min(abs(float(road @ w - f @ w)) for f in fields)
+    rgb = min(float(np.linalg.norm(road - f)) for f in fields)
+    return gray, rgb
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--campaign", default="results/carracing/part1_900")
     ap.add_argument("--out", default="results/carracing/colour_contrast_900.json")
     a = ap.parse_args(argv)
     root = ROOT / a.campaign
+    if not root.is_dir():
+        raise FileNotFoundError(f"no campaign folder {root}")
     runs = {}
     for d in sorted(p for p in root.iterdir() if (p / "eval_200.json").is_file()):
         ev = json.loads((d / "eval_200.json").read_text())["randomized"]
@@ -80,12 +94,8 @@ def main(argv: list[str] | None = None) -> dict:
         raise ValueError("the runs' random-colour test seeds differ: not one track set")
     w = gray_weights()
     colours = track_colours(seeds)
-    gray, rgb = [], []
-    for c in colours:
-        road, field = np.array(c["road"]), [np.array(c["bg"]), np.array(c["grass"])]
-        gray.append(min(abs(road @ w - f @ w) for f in field))
-        rgb.append(min(float(np.linalg.norm(road - f)) for f in field))
-    gray, rgb = np.array(gray), np.array(rgb)
+    pairs = [contrast(c["road"], [c["bg"], c["grass"]], w) for c in colours]
+    gray, rgb = (np.array(x, float) for x in zip(*pairs, strict=True))
     low = gray < LOW
     summary = {}
     for name, r in runs.items():
@@ -126,12 +136,16 @@ def main(argv: list[str] | None = None) -> dict:
     }
     path = ROOT / a.out
     path.write_text(json.dumps(out, indent=1) + "\n")
+
+    def f(x):
+        return "-" if x is None else f"{x:.0f}"
+
     for name, s in summary.items():
         print(f"{name}: mean {s['mean']:.0f}; {low.sum()} low-contrast tracks "
-              f"{s['mean_low_contrast']:.0f}, the other {(~low).sum()} {s['mean_rest']:.0f}; "
+              f"{f(s['mean_low_contrast'])}, the other {(~low).sum()} {f(s['mean_rest'])}; "
               f"{s['below_300_low_contrast']} of its {s['below_300']} returns below 300 on "
               "low-contrast tracks")  # fmt: skip
-    print(f"wrote {path.relative_to(ROOT)}")
+    print(f"wrote {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
     return out
 
 
