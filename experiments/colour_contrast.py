@@ -92,6 +92,13 @@ def main(argv: list[str] | None = None) -> dict:
     seeds = next(iter(runs.values()))["seeds"]
     if any(r["seeds"] != seeds for r in runs.values()):
         raise ValueError("the runs' random-colour test seeds differ: not one track set")
+    if not seeds:
+        raise ValueError(f"the runs under {root} have no random-colour test tracks")
+    for name, r in runs.items():
+        if len(r["returns"]) != len(seeds):
+            raise ValueError(
+                f"{name}: {len(r['returns'])} random-colour returns for {len(seeds)} test seeds"
+            )
     w = gray_weights()
     colours = track_colours(seeds)
     pairs = [contrast(c["road"], [c["bg"], c["grass"]], w) for c in colours]
@@ -138,10 +145,10 @@ def main(argv: list[str] | None = None) -> dict:
     path.write_text(json.dumps(out, indent=1) + "\n")
 
     def f(x):
-        return "-" if x is None else f"{x:.0f}"
+        return "-" if x is None else f"{round(x)}"  # round: no "-0" for a mean of -0.4
 
     for name, s in summary.items():
-        print(f"{name}: mean {s['mean']:.0f}; {low.sum()} low-contrast tracks "
+        print(f"{name}: mean {f(s['mean'])}; {low.sum()} low-contrast tracks "
               f"{f(s['mean_low_contrast'])}, the other {(~low).sum()} {f(s['mean_rest'])}; "
               f"{s['below_300_low_contrast']} of its {s['below_300']} returns below 300 on "
               "low-contrast tracks")  # fmt: skip

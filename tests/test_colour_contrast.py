@@ -78,3 +78,25 @@ def test_main_refuses_runs_on_different_tracks(cc, tmp_path):
         cc.main(["--campaign", str(tmp_path / "none_here"), "--out", "x.json"])
     with pytest.raises(FileNotFoundError, match="no run under"):
         cc.main(["--campaign", str(tmp_path / "a"), "--out", "x.json"])
+
+
+def test_main_refuses_empty_or_short_evaluations(cc, tmp_path, capsys):
+    def write(seeds, rets):
+        d = tmp_path / "a"
+        d.mkdir(exist_ok=True)
+        (d / "eval_200.json").write_text(
+            json.dumps({"randomized": {"seeds": seeds, "returns": rets}})
+        )
+        (d / "config.json").write_text(json.dumps({"env": {}}))
+
+    args = ["--campaign", str(tmp_path), "--out", str(tmp_path / "o.json")]
+    write([], [])
+    with pytest.raises(ValueError, match="no random-colour test tracks"):
+        cc.main(args)
+    write([1000000122, 1000000113], [5.0])
+    with pytest.raises(ValueError, match="a: 1 random-colour returns for 2 test seeds"):
+        cc.main(args)
+    # a mean of -0.4 prints as 0, not "-0"
+    write([1000000122, 1000000113], [-0.3, -0.5])
+    cc.main(args)
+    assert "a: mean 0;" in capsys.readouterr().out
