@@ -868,6 +868,8 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
         ["network depth/width", "`conv`, `hidden`", factor("network")],
         ["dropout", "`dropout`", lever("dropout", lambda r: (dqn(r, "dropout", 0) or 0) > 0)],
         ["replay size", "`buffer_size`", factor("buffer_size")],
+        ["batch size", "`batch_size`",
+         "; ".join(t for t in (factor("batch_size"), levers.get("batch_size", "")) if t)],
         ["target update", "`target_update`, `tau`",
          factor("target_update") + "; Polyak (`tau` < 1): "
          + users(lambda r: (dqn(r, "tau", 1.0) or 1.0) < 1)],

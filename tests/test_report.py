@@ -319,6 +319,10 @@ def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
     assert status["learning-rate schedule"].startswith("used by 1 run")
     assert status["gradient steps per decision"] == "not measured: no committed run uses it"
     assert "frame_stack 0 of 4 runs done" in status["frame stack, action repeat"]
+    # no levers spec here: the batch-size row is the study's factor only
+    assert status["batch size"] == (
+        "factor of the hyperparameter study (discrete baseline): batch_size 0 of 4 runs done"
+    )
     assert all("`" not in cell for row in out["levers"]["rows"] for cell in row)
 
 
