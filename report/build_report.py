@@ -749,8 +749,9 @@ R900_LEVERS_SPEC = ROOT / "experiments" / "part1_900_levers.toml"
 
 def lever_runs_txt(base: list[Run]) -> dict[str, str]:
     """What the levers campaign (R900_LEVERS_SPEC) has measured, factor -> one text: per
-    planned run its state, and for a tested one its 100 static test tracks against the
-    recipe's completed seeds (``base``) by compare(), a finished run's inexact resumes named;
+    planned run its state, and for a tested one (a stopped one labelled so) its 100 static
+    test tracks against the recipe's completed seeds (``base``) by compare(), a finished
+    run's inexact resumes named;
     {} when the spec cannot be read."""
     from dqnlib.campaign import parse_spec
 
@@ -767,8 +768,12 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
         ev = r.evals.get("eval_200.json") if r else None
         if r is None:
             txt = f"{name} planned, not started"
-        elif not r.completed:
+        elif not r.completed and not (ev and gb):
             txt = f"{name} {budget_txt(r)}, " + ("tested as it stopped" if ev else "not tested")
+        elif not r.completed:  # tested as it stopped: its numbers, labelled so
+            txt = compare(f"{name} ({budget_txt(r)}, tested as it stopped)",
+                          [ev["static"]["returns"]], "the recipe", gb,
+                          "on the 100 static test tracks").rstrip(".")  # fmt: skip
         elif ev is None:
             txt = f"{name} trained, not tested yet"
         elif not gb:

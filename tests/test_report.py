@@ -770,7 +770,7 @@ dqn = { dropout = [0.1] }
 seeds = [0]
 [[vary]]
 factor = "n_step"
-dqn = { n_step = [3] }
+dqn = { n_step = [3, 5] }
 seeds = [0]
 [[vary]]
 factor = "batch_size"
@@ -791,7 +791,8 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
 ):
     """The recipe's two seeds score 500 and 600 on every static test track; dropout=0.1
     scores 800 on each: higher (the difference's CI, resampling the recipe's seeds, lies in
-    [200, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %.
+    [200, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %;
+    n_step=5 stopped at 5 and was tested (300 on each track): its numbers, labelled stopped.
     batch_size=16 finished without its test, resumed once from model.pt (named). lr_decay
     has no run: planned, not started."""
     spec = tmp_path / "tinylevers.toml"
@@ -813,6 +814,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     run("tinybase", "double-continuous-s1", 600.0)
     run("tinylevers", "dropout=0.1-double-continuous-s0", 800.0)
     run("tinylevers", "n_step=3-double-continuous-s0", None, steps=4)
+    run("tinylevers", "n_step=5-double-continuous-s0", 300.0, steps=5)  # closed, then tested
     lost = {"step": 3, "replay": "refilled", "from": "model.pt"}  # its checkpoint was gone
     run("tinylevers", "batch_size=16-double-continuous-s0", None, resumes=[lost])
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
@@ -824,8 +826,14 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     drop = levers["dropout"]
     assert drop.startswith("`tinylevers`: `dropout=0.1-double-continuous-s0` scores higher")
     assert "800 vs 550" in drop
-    assert levers["n_step"] == (
-        "`tinylevers`: `n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested"
+    assert levers["n_step"].startswith(
+        "`tinylevers`: `n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested; "
+    )
+    assert levers["n_step"].endswith(
+        "; `n_step=5-double-continuous-s0` (5 of 10: stopped at 50%, tested as it stopped) "
+        "scores lower than the recipe on the 100 static test tracks: 300 vs 550 (difference "
+        "\u2212250, 95 % CI [\u2212300, \u2212200]; n = 1 seed \u00d7 2 tracks vs n = 2 seeds "
+        "\u00d7 2 tracks)"
     )
     assert levers["batch_size"] == (
         "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet (resumed "
