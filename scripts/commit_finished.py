@@ -23,6 +23,20 @@ run is committed without its policy weights, to keep ``results/`` small: model.p
 evaluation files (measured on those weights before removal) say what they were measured on. Use
 it only where the weights are not a deliverable (e.g. a hyperparameter study's extra seeds).
 
+``--snapshot-every SECONDS`` (with ``--every``, or once without it): besides, commit each run
+that is training right now (state 'running') as it stood at its latest checkpoint, without
+stopping it or touching its files: config.json marked stopped there (``completed: false``,
+``steps_done``, ``stop_reason`` naming the snapshot), the logs cut to that step and model.pt's
+'final' and ``--keep`` policies, written into git's index only (the work tree keeps the
+trainer's files, so ``git status`` shows them modified until the run's next commit). A machine
+lost mid-run then costs at most the time since the last snapshot: a fresh clone continues the
+run from the snapshot like from a ``--partial`` commit (not exact; first discard the recovered
+uncommitted files of the run with ``git checkout -- <run dir>``). At most one snapshot commit
+per SECONDS, since each rebuilds the report beside the training:
+
+    python scripts/commit_finished.py experiments/part1_900_rgb.toml --every 120 \
+        --snapshot-every 1800
+
 ``--partial`` (once, at a session's end, after the campaign workers were stopped with SIGINT,
 which writes their checkpoints): commits every stopped run (state 'resume': config.json says
 ``completed: false`` with its ``steps_done``) as it stands at its checkpoint, labelled by that
@@ -38,11 +52,15 @@ commit.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import fnmatch
 import hashlib
 import json
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -125,6 +143,127 @@ def git(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
 
 
+@contextlib.contextmanager
+def commit_lock():
+    """One committer at a time (several loops, one per spec, share the index and README)."""
+    path = Path(git("rev-parse", "--git-dir").stdout.strip() or ".git")
+    path = (path if path.is_absolute() else ROOT / path) / "commit_finished.lock"
+    with open(path, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+SNAPSHOT_REASON = "snapshot: committed at its checkpoint while it trained on"
+
+
+def snapshot_files(run_dir: Path, keep: list[str]) -> dict[str, bytes] | None:
+    """What a running run commits as it stood at its latest checkpoint, read without touching
+    its files: name -> bytes of config.json (``completed: false``, the checkpoint's
+    ``steps_done`` and ``frames_done``, ``stop_reason`` SNAPSHOT_REASON), episodes.csv and
+    validation.csv cut to the checkpoint step, and model.pt keeping ``keep`` and 'final'.
+    None where there is nothing to commit yet (no checkpoint) or model.pt is not that
+    checkpoint's (the trainer writes it just after checkpoint.pt, and a newer checkpoint may
+    have landed between the two reads): a later pass tries again."""
+    import torch
+
+    from dqnlib.runs import load_json, save_json
+
+    ck_path, model_path = run_dir / "checkpoint.pt", run_dir / "model.pt"
+    if not (ck_path.exists() and model_path.exists()):
+        return None
+    ck = safe_load(ck_path)
+    final = safe_load(model_path)["weights"].get("final") or {}
+    online = ck["agent"]["online"]
+    if set(final) != set(online) or not all(
+        torch.equal(final[k], online[k].to(final[k].dtype)) for k in final
+    ):
+        return None
+    step, frames = int(ck["step"]), int(ck["frames"])
+    with tempfile.TemporaryDirectory() as tmp:
+        t = Path(tmp)
+        meta = load_json(run_dir / "config.json")
+        meta.update(completed=False, stop_reason=SNAPSHOT_REASON, steps_done=step,
+                    frames_done=frames)  # fmt: skip
+        save_json(t / "config.json", meta)
+        for name in ("episodes.csv", "validation.csv"):
+            if (run_dir / name).exists():
+                shutil.copyfile(run_dir / name, t / name)
+        cut_logs(t, step)
+        shutil.copyfile(model_path, t / "model.pt")
+        slim_model(t / "model.pt", kept_policies(keep, partial=True))
+        return {f.name: f.read_bytes() for f in sorted(t.iterdir())}
+
+
+def git_bytes(*args: str, data: bytes) -> str:
+    r = subprocess.run(["git", *args], cwd=ROOT, input=data, capture_output=True, check=True)
+    return r.stdout.decode().strip()
+
+
+def snapshot(spec: str, keep: list[str]) -> list[str]:
+    """Commit every running run of ``spec`` at its latest checkpoint (snapshot_files), its
+    blobs staged into git's index only, with the README table and report rebuilt from the
+    index (``--committed``), in one commit; returns the labels committed. Nothing happens
+    while something else is staged (that would go into this commit)."""
+    campaign = parse_spec(ROOT / spec, results=ROOT / "results")
+    if git("diff", "--cached", "--name-only").stdout.strip():
+        print("snapshot skipped: the index holds staged changes", file=sys.stderr)
+        return []
+    rel, labels = [], []
+    for run in campaign.runs:
+        if not campaign.trains(run) or run_state(campaign, run)[0] != "running":
+            continue
+        d = campaign.run_dir(run)
+        files = snapshot_files(d, keep)
+        if files is None:
+            continue
+        staged = []
+        for name, data in files.items():
+            path = str((d / name).relative_to(ROOT))
+            sha = git_bytes("hash-object", "-w", "--stdin", data=data)
+            if git("rev-parse", "-q", "--verify", f"HEAD:{path}").stdout.strip() == sha:
+                continue
+            git("update-index", "--add", "--cacheinfo", f"100644,{sha},{path}")
+            staged.append(path)
+        if staged:
+            steps = json.loads(files["config.json"])["steps_done"]
+            labels.append(f"{run.name} at {steps:,} of {run.steps:,} steps")
+            rel += staged
+    if not rel:
+        return []
+    err = rebuild_report()
+    if err is not None:
+        git("reset", "-q", "--", *rel)
+        print(f"report rebuild failed, no snapshot committed: {err}", file=sys.stderr)
+        return []
+    report = report_paths()
+    msg = (f"results: {campaign.name} snapshot of running runs at their latest checkpoints, "
+           f"labelled stopped there: {'; '.join(labels)}; the runs train on (logs cut to the "
+           "checkpoint step, model.pt keeping its final weights)")  # fmt: skip
+    git("add", "--", *report)
+    if git("commit", "-q", "-m", msg).returncode != 0:
+        git("reset", "-q", "--", *rel, *report)
+        print(f"could not commit the snapshot of {labels}", file=sys.stderr)
+        return []
+    return labels
+
+
+def rebuild_report() -> str | None:
+    """README table and report from the runs git's index holds; None, or what went wrong."""
+    r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
+                       capture_output=True, text=True)  # fmt: skip
+    return None if r.returncode == 0 else r.stderr.strip()[-500:]
+
+
+def report_paths() -> list[str]:
+    """The README and report files that a rebuild changed."""
+    report = ["README.md", "report/data.json", "report/report.pdf"]
+    report += [str(p.relative_to(ROOT)) for p in sorted((ROOT / "report/figures").glob("report_*"))]
+    return [p for p in report if git("status", "--porcelain", "--", p).stdout.strip()]
+
+
 def once(
     spec: str, keep: list[str], partial: bool = False, drop: tuple[str, ...] = ()
 ) -> list[str]:
@@ -174,16 +313,12 @@ def once(
         rel.append(str(frozen.relative_to(ROOT)))
     # staged runs (a removed model.pt: its deletion) count as committed for build_report --committed
     git("add", "-A", "--", *rel)
-    r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
-                       capture_output=True, text=True)  # fmt: skip
-    if r.returncode != 0:
+    err = rebuild_report()
+    if err is not None:
         git("reset", "-q", "--", *rel)
-        print(f"report rebuild failed, nothing committed: {r.stderr.strip()[-500:]}",
-              file=sys.stderr)  # fmt: skip
+        print(f"report rebuild failed, nothing committed: {err}", file=sys.stderr)
         return []
-    report = ["README.md", "report/data.json", "report/report.pdf"]
-    report += [str(p.relative_to(ROOT)) for p in sorted((ROOT / "report/figures").glob("report_*"))]
-    report = [p for p in report if git("status", "--porcelain", "--", p).stdout.strip()]
+    report = report_paths()
     if partial:
         msg = (f"results: {campaign.name} runs stopped before their budget, committed at their "
                f"checkpoints and labelled so: {'; '.join(labels)}; logs cut to the checkpoint "
@@ -223,14 +358,33 @@ def main(argv=None) -> int:
         action="store_true",
         help="commit the stopped runs at their checkpoints (once, at a session end)",
     )
+    p.add_argument(
+        "--snapshot-every",
+        type=float,
+        default=0,
+        metavar="SECONDS",
+        help="also commit each running run at its latest checkpoint, at most once per SECONDS "
+        "(without --every: once now)",
+    )
     a = p.parse_args(argv)
     if a.partial and a.every:
         p.error("--partial runs once; drop --every")
+    if a.partial and a.snapshot_every:
+        p.error("--partial commits stopped runs; --snapshot-every is for running ones")
+    if a.snapshot_every < 0 or a.every < 0:
+        p.error(
+            "--every and --snapshot-every take seconds >= 0, "
+            f"not {min(a.every, a.snapshot_every):g}"
+        )
     keep = a.keep.split(",")
+    last_snapshot = -float("inf")
     while True:
+        snap = a.snapshot_every > 0 and time.monotonic() - last_snapshot >= a.snapshot_every
         for spec in a.spec:
             try:
-                names = once(spec, keep, a.partial, tuple(a.drop_weights))
+                with commit_lock():
+                    names = once(spec, keep, a.partial, tuple(a.drop_weights))
+                    names += snapshot(spec, keep) if snap else []
             except (OSError, ValueError) as e:  # a spec being edited: say so, try again later
                 if not a.every:
                     raise
@@ -238,6 +392,8 @@ def main(argv=None) -> int:
                 names = []
             for name in names:
                 print(f"committed {name}", flush=True)
+        if snap:
+            last_snapshot = time.monotonic()
         if not a.every:
             return 0
         time.sleep(a.every)

@@ -2,6 +2,7 @@
 checkpoint step, so that the committed files describe exactly the state a resume starts from."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 import pytest
@@ -97,3 +98,169 @@ def test_every_committed_run_ships_its_weights_or_the_record_of_their_removal():
         if has_record:
             info = json.loads((root / run / "model_removed.json").read_text())
             assert "best" in info["policies"] and len(info["sha256"]) == 64, run
+
+
+# --- --snapshot-every: a running run committed at its latest checkpoint, its files untouched ---
+
+
+def _trained(run_dir: Path, steps: int = 300):
+    """A CartPole run trained to ``steps`` with checkpoints every 100 and validation; then, as
+    a trainer that goes on would leave it: config.json without the closing fields, and log
+    rows past the checkpoint (which a resume would log again)."""
+    import gymnasium as gym
+
+    from dqnlib.config import preset
+    from dqnlib.evaluate import Validation
+    from dqnlib.train import train
+
+    cfg = preset("dqn", hidden=(16,), buffer_size=2_000, learning_starts=64, batch_size=32,
+                 target_update=100, eps_decay_steps=500, lr=1e-3, seed=3)  # fmt: skip
+    val = Validation(lambda: gym.make("CartPole-v1"), [11], every=100, gamma=0.99)
+    train(gym.make("CartPole-v1"), cfg, steps, run_dir, env_config={"name": "CartPole-v1"},
+          progress=False, log=lambda *_: None, checkpoint_every=100, validation=val)  # fmt: skip
+    meta = json.loads((run_dir / "config.json").read_text())
+    step = meta["steps_done"]
+    for k in ("completed", "stop_reason", "steps_done", "frames_done"):
+        meta.pop(k)
+    (run_dir / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+    with open(run_dir / "episodes.csv", "a", newline="") as f:
+        f.write(f"999,{step + 50},{step + 50},1.0,50,0.1,9.9,0.5,0\r\n")
+    with open(run_dir / "validation.csv", "a", newline="") as f:
+        f.write(f"{step + 60},{step + 60},1,1,1,0,0,0,9.9\r\n")
+    return step
+
+
+def test_a_snapshot_holds_the_checkpoints_state_and_resumes_from_there(tmp_path, commit_finished):
+    import gymnasium as gym
+    import torch
+
+    from dqnlib import runs
+    from dqnlib.agent import DQNAgent
+    from dqnlib.config import DQNConfig
+    from dqnlib.train import make_replay
+
+    run_dir = tmp_path / "run"
+    step = _trained(run_dir)
+    before = {f.name: f.read_bytes() for f in run_dir.iterdir()}
+    files = commit_finished.snapshot_files(run_dir, ["best"])
+    assert {f.name: f.read_bytes() for f in run_dir.iterdir()} == before  # nothing touched
+    assert sorted(files) == ["config.json", "episodes.csv", "model.pt", "validation.csv"]
+    meta = json.loads(files["config.json"])
+    ck = runs.safe_load(run_dir / "checkpoint.pt")
+    assert (meta["steps_done"], meta["frames_done"]) == (ck["step"], ck["frames"]) == (step, step)
+    assert meta["completed"] is False and meta["stop_reason"] == commit_finished.SNAPSHOT_REASON
+    # the rows past the checkpoint are gone, the ones before it kept byte for byte
+    assert before["episodes.csv"].startswith(files["episodes.csv"])
+    assert f"{step + 50}".encode() not in files["episodes.csv"]
+    assert f"{step + 60}".encode() not in files["validation.csv"]
+    assert files["validation.csv"].count(b"\r\n") == 1 + step // 100  # header + one per 100
+    # a fresh clone of the snapshot (no checkpoint.pt) continues at the checkpoint's step
+    clone = tmp_path / "clone"
+    clone.mkdir()
+    for name, data in files.items():
+        (clone / name).write_bytes(data)
+    cfg = DQNConfig.from_dict(meta["dqn"])
+    agent = DQNAgent((4,), 2, cfg)
+    run = runs.TrainingRun(
+        agent, make_replay(gym.make("CartPole-v1"), cfg, agent.device), cfg, 400, clone,
+        resume=True, env_config={"name": "CartPole-v1"}, obs_shape=(4,), n_actions=2,
+        window=20, stop_at=None, max_episodes=None, checkpoint_every=100, save_replay=False,
+        log=lambda *_: None,
+    )  # fmt: skip
+    run.close()
+    assert run.step == step
+    for k, v in ck["agent"]["online"].items():  # the checkpoint's weights, in float16
+        assert torch.equal(agent.online.state_dict()[k], v.half().float())
+
+
+def test_no_snapshot_without_a_checkpoint_or_with_a_model_of_another_step(
+    tmp_path, commit_finished
+):
+    import torch
+
+    from dqnlib import runs
+
+    run_dir = tmp_path / "run"
+    _trained(run_dir, steps=200)
+    ck = runs.safe_load(run_dir / "checkpoint.pt")
+    first = next(iter(ck["agent"]["online"]))
+    ck["agent"]["online"][first] = ck["agent"]["online"][first] + 1.0  # a newer checkpoint
+    torch.save(ck, run_dir / "checkpoint.pt")
+    assert commit_finished.snapshot_files(run_dir, ["best"]) is None  # model.pt lags: later
+    (run_dir / "checkpoint.pt").unlink()
+    assert commit_finished.snapshot_files(run_dir, ["best"]) is None  # none yet
+
+
+TINY_SPEC = """
+name = "tiny"
+env = "carracing"
+steps = 400
+methods = ["dqn"]
+seeds = [0]
+[modes.discrete]
+continuous = false
+"""
+
+
+def test_snapshot_commits_the_running_run_into_git_and_leaves_its_files(
+    tmp_path, commit_finished, monkeypatch
+):
+    """In a scratch repository: the snapshot commit holds the checkpoint's state, the work
+    tree keeps the trainer's files (shown modified), nothing stays staged, and a second pass
+    with no new checkpoint commits nothing."""
+    import subprocess
+    import sys
+
+    repo = tmp_path / "repo"
+    (repo / "experiments").mkdir(parents=True)
+    (repo / "experiments" / "tiny.toml").write_text(TINY_SPEC)
+    (repo / ".gitignore").write_text("checkpoint.pt\n.lock\n")
+
+    def g(*args):
+        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True,
+                              check=True).stdout  # fmt: skip
+
+    g("init", "-q")
+    g("config", "user.email", "t@t")
+    g("config", "user.name", "t")
+    g("add", "-A")
+    g("commit", "-qm", "spec")
+    run_dir = repo / "results" / "carracing" / "tiny" / "dqn-discrete-s0"
+    step = _trained(run_dir)
+    before = {f.name: f.read_bytes() for f in run_dir.iterdir() if f.name != ".lock"}
+    holder = subprocess.Popen(  # the trainer's lock, held by another process
+        [sys.executable, "-c", "import sys, time; from dqnlib.runs import lock_run_dir; "
+         f"lock_run_dir({str(run_dir)!r}); print('held', flush=True); time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True, cwd=ROOT,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        monkeypatch.setattr(commit_finished, "ROOT", repo)
+        built = []
+        monkeypatch.setattr(commit_finished, "rebuild_report", lambda: built.append(1))
+        labels = commit_finished.snapshot("experiments/tiny.toml", ["best"])
+        assert labels == [f"dqn-discrete-s0 at {step:,} of 400 steps"] and built == [1]
+        rel = "results/carracing/tiny/dqn-discrete-s0"
+        meta = json.loads(g("show", f"HEAD:{rel}/config.json"))
+        assert meta["steps_done"] == step and meta["completed"] is False
+        assert f"{step + 50}," not in g("show", f"HEAD:{rel}/episodes.csv")
+        after = {f.name: f.read_bytes() for f in run_dir.iterdir()}
+        assert {k: v for k, v in after.items() if k != ".lock"} == before  # the holder's pid
+        assert g("diff", "--cached", "--name-only") == ""
+        modified = g("status", "--porcelain").splitlines()
+        assert f" M {rel}/config.json" in modified and f" M {rel}/episodes.csv" in modified
+        assert commit_finished.snapshot("experiments/tiny.toml", ["best"]) == []
+        assert "snapshot of running runs" in g("log", "-1", "--format=%s")
+    finally:
+        holder.kill()
+        holder.wait()
+    # the lock gone, the run is not running: no snapshot of it
+    assert commit_finished.snapshot("experiments/tiny.toml", ["best"]) == []
+
+
+def test_snapshot_every_is_checked(commit_finished, capsys):
+    for args in (["--partial", "--snapshot-every", "60"], ["--snapshot-every", "-1"]):
+        with pytest.raises(SystemExit):
+            commit_finished.main(["experiments/part1_matrix.toml", *args])
+    err = capsys.readouterr().err
+    assert "--snapshot-every is for running ones" in err and "not -1" in err
