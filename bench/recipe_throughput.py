@@ -13,6 +13,8 @@ with overlap on) and ``other`` (replay, wrappers, logging, Python).
         --variants small_inproc,small_inproc_stock --out bench/results/recipe_kernels.json
     python bench/recipe_throughput.py --steps 20000 --rounds 1 \
         --variants small_inproc,small_inproc_noflush --out bench/results/recipe_flush.json
+    python bench/recipe_throughput.py --steps 4000 --rounds 3 \
+        --variants small_inproc,small_inproc_nokeep --out bench/results/recipe_mallopt.json
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ VARIANTS = {  # name: (config overrides, overlap, torch threads)
     "small_inproc_stock": ({"conv": SMALL, "hidden": [256]}, False, 1),
     "nature_inproc_stock": ({"conv": NATURE, "hidden": [512]}, False, 1),
     "small_inproc_noflush": ({"conv": SMALL, "hidden": [256]}, False, 1),
+    "small_inproc_nokeep": ({"conv": SMALL, "hidden": [256]}, False, 1),
 }
 STOCK = {"small_inproc_stock", "nature_inproc_stock"}
 """Variants on torch's stock kernels (--stock-kernels); the others use dqnlib.kernels (the
@@ -61,10 +64,16 @@ default since it was added; results files from before it measured stock kernels)
 NO_FLUSH = {"small_inproc_noflush"}
 """Variants on dqnlib.kernels without denormal flushing (results files from before session 5
 measured without it: it did not exist)."""
+NO_KEEP = {"small_inproc_nokeep"}
+"""Variants with glibc's default freeing (dqnlib.kernels.keep_freed_memory off; results files
+from before session 22 measured that: it did not exist). Every variant records its minor page
+faults per agent step and its user and system CPU seconds."""
 ENV = {"continuous": True, "action_set": "basic5", "early_stop_patience": 25}
 
 
 def child(variant: str, steps: int) -> dict:
+    import resource
+
     import torch
 
     from dqnlib import kernels
@@ -79,6 +88,7 @@ def child(variant: str, steps: int) -> dict:
     torch.set_num_threads(threads)
     set_fast_kernels(variant not in STOCK)
     kernels.FLUSH_ON_CPU = variant not in NO_FLUSH
+    kernels.KEEP_ON_CPU = variant not in NO_KEEP
     cfg = DQNConfig(**{**BASE, **overrides})
     spent = {"act": 0.0, "update": 0.0, "env wait": 0.0}
 
@@ -98,10 +108,12 @@ def child(variant: str, steps: int) -> dict:
     timed(DQNAgent, "update", "update")
     timed(EnvWorker, "step_wait", "env wait")
     timed(InProcessEnv, "step_wait", "env wait")
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     res = train(make_carracing(**ENV), cfg, steps, None, progress=False, overlap=overlap,
                 log=lambda m: None)  # fmt: skip
     wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
     split = {k: round(v / wall, 3) for k, v in spent.items()}
     split["other"] = round(1 - sum(split.values()), 3)
     return {
@@ -117,6 +129,10 @@ def child(variant: str, steps: int) -> dict:
         "frames_per_s": round(res.frames / wall, 1),
         "steps_per_s": round(res.steps / wall, 1),
         "share_of_wall_time": split,
+        "keep_freed_memory": kernels.KEEP_FREED,
+        "minor_faults_per_step": round((r1.ru_minflt - r0.ru_minflt) / res.steps, 1),
+        "user_s": round(r1.ru_utime - r0.ru_utime, 2),
+        "system_s": round(r1.ru_stime - r0.ru_stime, 2),
     }
 
 

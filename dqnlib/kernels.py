@@ -23,8 +23,17 @@ they are a runtime setting like ``torch.set_num_threads``, not a hyperparameter:
   unchanged (tests/test_kernels_denormal.py checks that on such a state). It applies to the
   calling thread (the loop's; with 1 torch thread that is all of the update).
 
-``set_fast_kernels(False)`` (CLI: ``--stock-kernels``) turns all three off for the next agents
-built.
+- Freed heap memory kept on CPU (glibc's ``mallopt``: blocks up to 32 MB come from the heap and
+  the heap is never trimmed; set when ``adam`` builds an optimiser on CPU). Each update's large
+  temporaries (a batch of stacked frames, oneDNN's reordered weights and outputs) are freed and
+  allocated again every step; by default glibc hands such blocks back to the kernel, and each
+  fresh page costs a minor page fault when it is next written: ~500 per agent step, about 13 % of
+  a training's CPU time spent in the kernel (bench/results/recipe_mallopt.json measures the
+  faults, the user/system split and the speed with and without). Process-wide, for what is
+  allocated from then on; the memory a process holds stays near its peak. Off glibc, nothing.
+
+``set_fast_kernels(False)`` (CLI: ``--stock-kernels``) turns them off for the next agents built
+(all but the kept memory, which a process that set it keeps).
 """
 
 from __future__ import annotations
@@ -43,6 +52,41 @@ FLUSH_DENORMAL = False
 FLUSH_ON_CPU = True
 """Whether ``adam`` turns flushing on with the fast kernels (False: fast kernels without it,
 for bench/recipe_throughput.py's A/B)."""
+
+KEEP_FREED = False
+"""Whether this process keeps freed heap memory (see keep_freed_memory)."""
+
+KEEP_ON_CPU = True
+"""Whether ``adam`` keeps freed memory with the fast kernels (False: for the benchmark's A/B)."""
+
+MMAP_THRESHOLD = 32 * 1024 * 1024
+"""Bytes: blocks up to this size come from the heap (glibc's upper limit on 64-bit)."""
+
+
+def keep_freed_memory() -> bool:
+    """Keep freed heap memory in this process (glibc ``mallopt``: M_MMAP_THRESHOLD to
+    MMAP_THRESHOLD, M_TRIM_THRESHOLD to its maximum), so that large temporaries allocated again
+    and again reuse their pages instead of faulting fresh ones in. True where it took effect
+    (glibc); elsewhere nothing changes. It cannot be undone in a process (nor is it needed:
+    the numbers computed do not change)."""
+    global KEEP_FREED
+    if KEEP_FREED:
+        return True
+    import ctypes
+    import ctypes.util
+    import platform
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    except OSError:
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
+    ok = libc.mallopt(m_mmap_threshold, MMAP_THRESHOLD) == 1
+    ok = libc.mallopt(m_trim_threshold, 2**31 - 1) == 1 and ok
+    KEEP_FREED = ok
+    return ok
 
 
 def set_fast_kernels(on: bool) -> None:
@@ -63,6 +107,7 @@ def runtime() -> dict:
     return {
         "fast_kernels": FAST_KERNELS,
         "flush_denormal": FLUSH_DENORMAL,
+        "keep_freed_memory": KEEP_FREED,
         "torch_threads": torch.get_num_threads(),
     }
 
@@ -132,6 +177,8 @@ def adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
     params = list(params)
     if FAST_KERNELS and FLUSH_ON_CPU and device.type == "cpu":
         set_flush_denormal(True)
+    if FAST_KERNELS and KEEP_ON_CPU and device.type == "cpu":
+        keep_freed_memory()
     if FAST_KERNELS and device.type in ("cpu", "cuda"):
         try:
             return torch.optim.Adam(params, lr=lr, fused=True)

@@ -6,12 +6,19 @@ checkpoint's state, ~16 ms with denormals, ~1.4 ms flushed).
 
 from __future__ import annotations
 
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 import torch
 
 from dqnlib import kernels
 from dqnlib.agent import DQNAgent
 from dqnlib.config import DQNConfig
+
+ROOT = Path(__file__).resolve().parents[1]
 
 TINY = torch.finfo(torch.float32).tiny  # 1.18e-38, the smallest normal float32
 
@@ -44,9 +51,10 @@ def test_cpu_agent_turns_flushing_on_and_stock_kernels_turn_it_off(restore_kerne
     kernels.FLUSH_ON_CPU = False
     try:
         DQNAgent((4,), 2, DQNConfig(hidden=(8,)), device="cpu")
-        assert kernels.runtime() | {"torch_threads": 0} == {
+        assert kernels.runtime() | {"torch_threads": 0, "keep_freed_memory": None} == {
             "fast_kernels": True,
             "flush_denormal": False,
+            "keep_freed_memory": None,
             "torch_threads": 0,
         }
     finally:
@@ -93,3 +101,36 @@ def test_adam_with_denormal_moments_gives_the_same_weights_flushed_or_not(restor
     assert bool((m_plain[dead] > 0).all())  # ... the stock ones still denormal
     assert torch.equal(m_plain[~dead], m_flush[~dead])
     assert not torch.equal(w_plain[~dead], w0[~dead])  # the live weights did move
+
+
+FAULTS_SCRIPT = """
+import ctypes, resource, sys
+from dqnlib import kernels
+libc = ctypes.CDLL("libc.so.6")
+libc.malloc.restype = ctypes.c_void_p
+libc.free.argtypes = [ctypes.c_void_p]
+if sys.argv[1] == "keep":
+    assert kernels.keep_freed_memory() and kernels.runtime()["keep_freed_memory"]
+size = 8 << 20  # 8 MiB: above glibc's default mmap threshold, like a batch of frames
+p = libc.malloc(size); ctypes.memset(p, 1, size); libc.free(p)  # the first one faults anyway
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(20):
+    p = libc.malloc(size); ctypes.memset(p, 1, size); libc.free(p)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's mallopt only")
+def test_kept_freed_memory_is_reused_without_page_faults():
+    """20 rounds of allocate / write / free of 8 MiB: by default each round maps fresh pages
+    (8 MiB / 4 KiB = 2048 faults, fewer where the kernel uses huge pages); with the freed
+    memory kept, the rounds reuse the first one's pages (a handful of faults in all)."""
+
+    def faults(mode):
+        out = subprocess.run([sys.executable, "-c", FAULTS_SCRIPT, mode], capture_output=True,
+                             text=True, check=True, cwd=ROOT).stdout  # fmt: skip
+        return int(out.split()[-1])
+
+    stock, kept = faults("stock"), faults("keep")
+    assert stock >= 20 * 8  # at least one fault per 2 MiB huge page per round
+    assert kept <= 20
