@@ -1322,6 +1322,19 @@ def kernels_text(runs: list[Run]) -> str:
         if flushed
         else ""
     )
+    kept = [r for r in fast if r.meta["runtime"].get("keep_freed_memory")]
+    mallopt = ROOT / "bench" / "results" / "recipe_mallopt.json"
+    speed = ""
+    if mallopt.exists():
+        fps = json.loads(mallopt.read_text())[-1]["frames_per_s"]
+        speed = (f" ({fmt(fps['small_inproc'])} env frames/s end to end against "
+                 f"{fmt(fps['small_inproc_nokeep'])} without it, "
+                 "`bench/results/recipe_mallopt.json`)")  # fmt: skip
+    if kept:
+        flush += (
+            f" {len(kept)} (from their last restart) also kept freed heap memory, so the "
+            f"update's temporaries stop faulting fresh pages in{speed}."
+        )
     return (
         f"{len(fast)} of the {len(runs)} runs trained with `dqnlib.kernels` (the first conv "
         "layer's weight gradient computed as a dilated convolution, and fused Adam: the same "
