@@ -20,7 +20,13 @@ import gymnasium as gym
 import numpy as np
 
 from .evaluate import eval_seeds, evaluate
-from .wrappers import ActionRepeat, DiscreteActionSet, FixedSeedReset, NegativeRewardTermination
+from .wrappers import (
+    ActionRepeat,
+    DiscreteActionSet,
+    FixedSeedReset,
+    NegativeRewardTermination,
+    TileSkipTermination,
+)
 
 DISCRETE_ACTIONS = ("nothing", "right", "left", "gas", "brake")
 """Gymnasium's order for ``continuous=False``: steer +-0.6, gas 0.2, brake 0.8 inside the env."""
@@ -62,6 +68,7 @@ DEFAULTS: dict[str, Any] = {
     "crop_bar": False,
     "early_stop_patience": None,
     "early_stop_grace": 12,
+    "tile_skip_stop": False,
     "fast": True,
     "render_skip": True,
     "lap_complete_percent": 0.95,
@@ -98,6 +105,7 @@ def make_carracing(
     crop_bar: bool = False,
     early_stop_patience: int | None = None,
     early_stop_grace: int = 12,
+    tile_skip_stop: bool = False,
     fast: bool = True,
     render_skip: bool = True,
     lap_complete_percent: float = 0.95,
@@ -125,6 +133,9 @@ def make_carracing(
         early_stop_patience: training only: truncate an episode after this many consecutive
             decisions with negative reward (None: off). Keep it off for evaluation.
         early_stop_grace: decisions at the start of an episode that never count towards it.
+        tile_skip_stop: training only: terminate an episode when the car leaves a tile behind
+            unvisited (dqnlib.wrappers.TileSkipTermination: CarRacing-v3 ends a lap early only
+            with every tile visited). Keep it off for evaluation.
         fast: use the pixel-identical vectorized renderer (falls back to stock with a warning if
             the installed Gymnasium's CarRacing is not the one it was written against).
         render_skip: render only the frames the agent sees (the last of each action repeat,
@@ -150,6 +161,7 @@ def make_carracing(
         "crop_bar": crop_bar,
         "fast": fast,
         "render_skip": render_skip,
+        "tile_skip_stop": tile_skip_stop,
     }
     for name, v in flags.items():  # the string "False" would be truthy
         if not isinstance(v, bool | np.bool_):
@@ -229,12 +241,15 @@ def make_carracing(
         env = gym.wrappers.ResizeObservation(env, (resize, resize))
     if early_stop_patience is not None:
         env = NegativeRewardTermination(env, early_stop_patience, early_stop_grace)
+    if tile_skip_stop:
+        env = TileSkipTermination(env)
     return gym.wrappers.FrameStackObservation(env, frame_stack)
 
 
 def eval_env_config(env_config: dict[str, Any], randomize: bool) -> dict[str, Any]:
-    """The evaluation twin of a training config: new tracks, no early stop, given colours."""
-    cfg = {**env_config, "randomize": randomize, "same_track": None, "early_stop_patience": None}
+    """The evaluation twin of a training config: new tracks, no early stops, given colours."""
+    cfg = {**env_config, "randomize": randomize, "same_track": None, "early_stop_patience": None,
+           "tile_skip_stop": False}  # fmt: skip
     cfg.pop("name", None)
     return cfg
 

@@ -1,5 +1,6 @@
 """Small Gymnasium wrappers that are ours: action repeat with a frame count, a named discrete
-action set over a Box action space, a training-only early stop, and a fixed-seed reset.
+action set over a Box action space, two training-only early stops (a run of negative rewards,
+a tile left behind), and a fixed-seed reset.
 
 Frame stacking, grayscale and resize use Gymnasium's own ``FrameStackObservation``,
 ``GrayscaleObservation`` and ``ResizeObservation``.
@@ -135,6 +136,62 @@ class NegativeRewardTermination(gym.Wrapper):
             truncated = True
             info = dict(info)
             info["early_stop"] = True
+        return obs, reward, terminated, truncated, info
+
+
+class TileSkipTermination(gym.Wrapper):
+    """Training-only, CarRacing: terminate the episode when the car leaves a tile behind.
+
+    CarRacing-v3 ends an episode early only when every tile is visited: its lap check (the
+    start tile touched with more than ``lap_complete_percent`` of the tiles) runs only when a
+    tile is visited for the first time, and reset already marks the start tile visited
+    (Gymnasium issue #1269). So at the test a lap that skips one tile (a corner cut, a spin off
+    the road) drives on into a second lap until the 1000-frame limit, losing the time penalty
+    of the frames left. With this wrapper such a skip ends the training episode as terminal
+    (no bootstrap): it costs the agent all the reward to come, which teaches it to keep every
+    tile. The reward is unchanged.
+
+    The car's progress is the furthest tile it has reached going forward (tile indices follow
+    the driving direction; reset leaves tiles 0 and 1 visited). A step that newly visits a tile
+    up to half a lap ahead of it moves it there; if a tile in between is still unvisited, the
+    episode terminates and ``info["tile_skip"]`` is the number left behind. Tiles visited going
+    backwards (the car turned round) move nothing. Never use it at evaluation.
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self._front = 0
+        self._seen = np.zeros(0, bool)
+
+    def _visited(self) -> np.ndarray:
+        road = self.env.unwrapped.road
+        return np.fromiter((t.road_visited for t in road), bool, count=len(road))
+
+    def reset(self, **kwargs):
+        out = self.env.reset(**kwargs)
+        self._seen = v = self._visited()
+        # the start: the last tile of the visited run from tile 0
+        self._front = int(np.argmin(v)) - 1 if not v.all() else len(v) - 1
+        self._front = max(self._front, 0)
+        return out
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        v = self._visited()
+        n = len(v)
+        ahead = (np.arange(n) - self._front) % n  # tiles forward from the front
+        new = v & ~self._seen
+        self._seen = v
+        reach = ahead[new & (ahead <= n // 2)]
+        if reach.size:
+            far = int(reach.max())
+            between = (self._front + np.arange(1, far)) % n
+            left = int((~v[between]).sum())
+            self._front = (self._front + far) % n
+            if left and not (terminated or truncated):
+                terminated = True
+                info = dict(info)
+                info["tile_skip"] = left
         return obs, reward, terminated, truncated, info
 
 

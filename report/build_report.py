@@ -864,6 +864,8 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
         ["early stop after negative rewards", "`early_stop_patience`",
          f"in every run (training only, patience {env.get('early_stop_patience')}); "
          "never switched off, so not measured"],
+        ["stop on a tile left behind (ours)", "`tile_skip_stop`",
+         lever("tile_skip", lambda r: bool(r.env.get("tile_skip_stop")))],
         ["skip the zoom-in", "not built",
          f"the zoom ({FPS} frames) is visual only, the car drives from frame 0; skipping "
          "those decisions costs driving time, and the test episodes run out of time (above)"],
@@ -977,6 +979,48 @@ def goal900_stopped(cell: str, members: list[Run]) -> list[str]:
     return out
 
 
+LAP_ANALYSIS = RESULTS / "carracing" / "lap_analysis_900.json"
+"""experiments/lap_analysis.py's output: why the 900 runs' test episodes time out."""
+
+
+def lap_analysis_txt() -> str:
+    """What experiments/lap_analysis.py found in the replayed static test episodes: how many
+    finished, left tiles behind on their first pass, or never came round, and how many resets
+    left tile 0 visited (which keeps CarRacing-v3's 95 % lap check from ever firing)."""
+    data = load(LAP_ANALYSIS)
+    if not isinstance(data, dict) or not data.get("runs"):
+        return ""
+    rs = data["runs"]
+    eps = [e for r in rs for e in r["episodes"]]
+    kinds = {k: [e for e in eps if e["kind"] == k]
+             for k in ("finished", "left tiles", "slow", "other")}  # fmt: skip
+    left = kinds["left tiles"]
+    cover = np.median([e["first_pass_tiles"] for e in left]) if left else None
+    run = np.median([e["longest_missed_run"] for e in left]) if left else None
+    at_reset = sum(0 in e["visited_at_reset"] for e in eps)
+    names = ", ".join(code(r["run"]) for r in rs)
+    out = (
+        f" {code('experiments/lap_analysis.py')} replays the {len(eps)} static test "
+        f"episodes of {names} (the same returns, checked) and follows the tiles: "
+        f"{len(kinds['finished'])} finished with every tile, {len(left)} came round having "
+        "left tiles behind"
+    )
+    if left:
+        out += (
+            f" (median {pct(cover)} of the tiles at the first pass, the longest run of "
+            f"missed tiles {fmt(run)} tiles in the median)"
+        )
+    out += (f", {len(kinds['slow'])} never came round in time"
+            + (f" and {len(kinds['other'])} came round with every tile yet ran on"
+               if kinds["other"] else "")
+            + f". {at_reset} of the {len(eps)} resets leave tile 0 visited, so CarRacing-v3's "
+            "95 % lap check, which runs only when a tile is first visited, never fires "
+            "(Gymnasium issue #1269): only a lap with every tile ends an episode early, and a "
+            "lap that misses one drives on to the limit. The `tile_skip` lever (@tab:levers) "
+            "answers that in training.")  # fmt: skip
+    return out
+
+
 def goal900_scale(done: list[Run], evs: list[dict], kind: str) -> str:
     """What limits the 900 runs' score: how many test episodes ended before the 1000-frame
     limit, and (standard colours) the action-set pilot's scripted driver through the runs'
@@ -988,7 +1032,9 @@ def goal900_scale(done: list[Run], evs: list[dict], kind: str) -> str:
         early = sum(x < limit for x in lengths)
         text += (f" {early} of its {len(lengths)} test episodes end before the 1000-frame "
                  "limit (a finished lap, or the car off the playfield); the others run out of "
-                 "time with part of the lap still to drive.")  # fmt: skip
+                 "time.")  # fmt: skip
+        if kind == "static":
+            text += lap_analysis_txt()
     pilot = load(RESULTS / "carracing" / "action_set_pilot_900.json")
     aset = done[0].env.get("action_set")
     if kind == "static" and isinstance(pilot, dict) and aset:
@@ -1567,6 +1613,7 @@ ENV_DOCS = {
     "crop_bar": "indicator bar cropped away",
     "early_stop_patience": "training only: episode cut after this many negative-reward decisions in a row; none = off",
     "early_stop_grace": "decisions at an episode's start never cut (the zoom-in)",
+    "tile_skip_stop": "training only: episode ended (terminal) when the car leaves a tile behind",
     "fast": "byte-identical faster renderer (FastCarRacing)",
     "max_episode_steps": "frames per episode (the env's 1000)",
 }

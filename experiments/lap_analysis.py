@@ -1,0 +1,207 @@
+"""Why the 900 recipe's test episodes time out: laps that leave tiles behind, or slow laps.
+
+CarRacing-v3 means to end an episode when the lap is finished: the car touches the start tile
+with more than ``lap_complete_percent`` (95 %) of the tiles visited. But the check runs only
+when a tile is visited for the first time, and the car starts on tile 0, which reset already
+marks visited (Gymnasium issue #1269, open at Gymnasium 1.2): coming round never fires it,
+and an episode ends early only when every tile is visited. A car that comes round with even
+one tile missed drives on into a second lap, and the 1000-frame limit ends the episode. So a
+time-out is either a lap that *left tiles behind* (a corner cut, a spin off the road) or a
+*slow* lap (the car has not come round by frame 1000). This script measures which.
+
+It replays a run's test episodes (its 'best' policy, greedy, on the same 100 static test
+tracks and the same env as its ``eval_200.json``; the returns must come out equal, which it
+checks) and records per decision the tiles visited and the car's place along the track (the
+index of the nearest track point). An episode's *first pass* is the decision at which the car,
+having been past the track's middle, comes back near its start; the tiles visited then, and
+the missed ones in runs of consecutive tiles, tell the kinds apart. It also records which
+tiles each reset leaves visited (the bug above: tile 0 among them).
+
+    python experiments/lap_analysis.py                 # -> results/carracing/lap_analysis_900.json
+    python experiments/lap_analysis.py --runs part1_900/double-continuous-s0 --tracks 10
+
+About 3 minutes per run on an idle core (100 episodes of up to 250 decisions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from dqnlib.carracing import eval_env_config, make_carracing  # noqa: E402
+from dqnlib.evaluate import evaluate  # noqa: E402
+from dqnlib.runs import load_json, load_policy, save_json  # noqa: E402
+
+RESULTS = ROOT / "results" / "carracing"
+RUNS = ("part1_900/double-continuous-s0", "part1_900/double-continuous-s1")
+OUT = RESULTS / "lap_analysis_900.json"
+NEAR_START = 5
+"""Track points: the car is 'back at the start' within this many points of index 0."""
+
+
+def missed_runs(visited: np.ndarray) -> list[int]:
+    """Lengths of the runs of consecutive unvisited tiles (the track is a loop).
+
+    >>> missed_runs(np.array([True, False, False, True, False, True]))
+    [2, 1]
+    >>> missed_runs(np.array([False, True, True, False]))  # wraps round: one run of 2
+    [2]
+    >>> missed_runs(np.array([True, True]))
+    []
+    """
+    v = np.asarray(visited, bool)
+    if v.all():
+        return []
+    if not v.any():
+        return [len(v)]
+    start = int(np.argmax(v))  # rotate so the loop starts on a visited tile
+    v = np.roll(v, -start)
+    runs, n = [], 0
+    for x in v:
+        if x:
+            if n:
+                runs.append(n)
+            n = 0
+        else:
+            n += 1
+    if n:
+        runs.append(n)
+    return runs
+
+
+class Recorder:
+    """The ``record`` hook of dqnlib.evaluate.evaluate: per episode, per decision, the tiles
+    visited and the index of the track point nearest the car. ``env_fn`` builds the env with
+    its reset marking the start of a new episode."""
+
+    def __init__(self, cfg: dict):
+        self.cfg, self.episodes, self._new = cfg, [], False
+
+    def env_fn(self):
+        env = make_carracing(**self.cfg)
+        reset = env.reset
+
+        def marked_reset(**kw):
+            self._new = True
+            return reset(**kw)
+
+        env.reset = marked_reset
+        return env
+
+    def __call__(self, env, obs, info) -> None:
+        u = env.unwrapped
+        track = np.asarray([(x, y) for _, _, x, y in u.track])
+        place = int(np.argmin(((track - np.asarray(u.car.hull.position)) ** 2).sum(1)))
+        step = {"place": place, "visited": np.array([t.road_visited for t in u.road], bool)}
+        if self._new:
+            self.episodes.append({"n": len(track), "steps": []})
+            self._new = False
+        self.episodes[-1]["steps"].append(step)
+
+
+def summarise(ep: dict, ret: float, length: int, max_len: int) -> dict:
+    """One episode: finished or timed out, the first pass (decision, tile share, missed runs),
+    and its kind: 'finished', 'left tiles' (came round with tiles missed), 'slow' (never came
+    round), 'other' (came round with every tile and still ran to the limit: none expected)."""
+    steps, n = ep["steps"], ep["n"]
+    places = np.array([s["place"] for s in steps])
+    halfway = np.flatnonzero(places > n // 2)
+    first = None
+    if halfway.size:
+        back = np.flatnonzero((np.arange(len(places)) > halfway[0]) & (places < NEAR_START))
+        first = int(back[0]) if back.size else None
+    out = {"return": ret, "decisions": length, "finished": length < max_len}
+    if first is not None:
+        v = steps[first]["visited"]
+        runs = missed_runs(v)
+        out |= {"first_pass_decision": first, "first_pass_tiles": float(v.mean()),
+                "missed_runs": len(runs), "longest_missed_run": max(runs, default=0)}  # fmt: skip
+    out["final_tiles"] = float(steps[-1]["visited"].mean())
+    out["visited_at_reset"] = [int(i) for i in np.flatnonzero(steps[0]["visited"])]
+    if out["finished"]:
+        out["kind"] = "finished"
+    elif first is None:
+        out["kind"] = "slow"
+    elif out["first_pass_tiles"] < 1.0:
+        out["kind"] = "left tiles"
+    else:
+        out["kind"] = "other"
+    return out
+
+
+def analyse(run: str, tracks: int) -> dict:
+    d = RESULTS / run
+    meta = load_json(d / "config.json")
+    ev = load_json(d / "eval_200.json")["static"]
+    seeds = ev["seeds"][:tracks]
+    cfg = eval_env_config({k: v for k, v in meta["env"].items() if k != "name"}, False)
+    rec = Recorder(cfg)
+    res = evaluate(load_policy(d, "best"), rec.env_fn, seeds, record=rec)
+    if res["returns"] != ev["returns"][: len(seeds)]:
+        raise RuntimeError(f"{run}: the replayed returns differ from eval_200.json's")
+    if len(rec.episodes) != len(seeds):
+        raise RuntimeError(f"{run}: recorded {len(rec.episodes)} episodes for {len(seeds)}")
+    max_len = int(np.ceil(1000 / int(cfg.get("action_repeat", 4))))
+    probe = make_carracing(**cfg).unwrapped
+    rows = zip(rec.episodes, res["returns"], res["lengths"], strict=True)
+    eps = [summarise(e, r, n, max_len) for e, r, n in rows]
+    kinds = {k: [e for e in eps if e["kind"] == k]
+             for k in ("finished", "left tiles", "slow", "other")}  # fmt: skip
+    fin = kinds["finished"]
+    summary = {
+        k: {"episodes": len(v), "mean_return": float(np.mean([e["return"] for e in v]))
+            if v else None}
+        for k, v in kinds.items()
+    }  # fmt: skip
+    passes = [e["first_pass_decision"] for e in fin if "first_pass_decision" in e]
+    missed = kinds["left tiles"]
+    return {
+        "run": run,
+        "policy": "best",
+        "tracks": len(seeds),
+        "seeds": seeds,
+        "returns_match_eval_200": True,
+        "lap_complete_percent": probe.lap_complete_percent,
+        "episodes_with_tile_0_visited_at_reset": sum(0 in e["visited_at_reset"] for e in eps),
+        "finished_final_tiles_min": min((e["final_tiles"] for e in fin), default=None),
+        "kinds": summary,
+        "finished_first_pass_decisions_median": float(np.median(passes)) if passes else None,
+        "left_first_pass_decisions_median": float(
+            np.median([e["first_pass_decision"] for e in missed])) if missed else None,
+        "left_first_pass_tiles_median": float(
+            np.median([e["first_pass_tiles"] for e in missed])) if missed else None,
+        "left_longest_missed_run_median": float(
+            np.median([e["longest_missed_run"] for e in missed])) if missed else None,
+        "episodes": eps,
+    }  # fmt: skip
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", nargs="+", default=list(RUNS), help="<campaign>/<run> under "
+                   "results/carracing/, each with an eval_200.json")  # fmt: skip
+    p.add_argument("--tracks", type=int, default=100, help="the first N of its static tracks")
+    p.add_argument("--out", type=Path, default=OUT)
+    a = p.parse_args(argv)
+    if a.tracks < 1:
+        p.error(f"--tracks must be at least 1, not {a.tracks}")
+    for run in a.runs:
+        if not (RESULTS / run / "eval_200.json").exists():
+            p.error(f"{RESULTS / run}: no eval_200.json (a tested run of results/carracing/)")
+    out = {"runs": [analyse(r, a.tracks) for r in a.runs]}
+    for r in out["runs"]:
+        k = r["kinds"]
+        print(f"{r['run']}: " + ", ".join(f"{name} {v['episodes']}" for name, v in k.items()))
+    save_json(a.out, out)
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
