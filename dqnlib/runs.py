@@ -50,6 +50,8 @@ EPISODE_FIELDS = (
     "mean_loss",
     "early_stop",
 )
+"""episodes.csv's columns. ``early_stop``: 0 the episode ran to its end, 1 the negative-reward
+stop cut it (NegativeRewardTermination), 2 the car left a tile behind (TileSkipTermination)."""
 
 
 class CheckpointError(ValueError):
@@ -1047,7 +1049,8 @@ class TrainingRun:
         self.frames += int(info.get("frames", 1))
         self.ep_return += float(reward)
         self.ep_len += 1
-        self.ep_early = self.ep_early or bool(info.get("early_stop", False))
+        stop = 2 if info.get("tile_skip") else int(bool(info.get("early_stop", False)))
+        self.ep_early = self.ep_early or stop
 
     def end_episode(self, epsilon: float) -> dict[str, Any] | None:
         """Log the finished episode, update the rolling mean and best weights, checkpoint when

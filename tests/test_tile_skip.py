@@ -111,3 +111,37 @@ def test_on_the_real_track_a_corner_cut_is_caught():
     _, _, term, _, info = env.step(0)
     visited = np.array([t.road_visited for t in road])
     assert term and info["tile_skip"] == int((~visited[2:10]).sum()) > 0
+
+
+class ThreeSteps(gym.Env):
+    """Episodes of 3 steps; the last one ends as ``how`` says."""
+
+    observation_space = gym.spaces.Box(-1, 1, (4,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, how):
+        self.how, self.t = how, 0
+
+    def reset(self, *, seed=None, options=None):
+        self.t = 0
+        return np.zeros(4, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        end = self.t == 3
+        info = {self.how: 1} if end and self.how else {}
+        trunc = end and self.how == "early_stop"
+        return np.zeros(4, np.float32), 1.0, end and not trunc, trunc, info
+
+
+@pytest.mark.parametrize("how, code", [(None, 0), ("early_stop", 1), ("tile_skip", 2)])
+def test_the_episode_log_says_which_stop_ended_an_episode(tmp_path, how, code):
+    from dqnlib.config import preset
+    from dqnlib.runs import read_episodes
+    from dqnlib.train import train
+
+    cfg = preset("dqn", hidden=(8,), learning_starts=100, buffer_size=200, batch_size=8)
+    train(ThreeSteps(how), cfg, 9, tmp_path / "run", env_config={"name": "three"},
+          progress=False, log=lambda *_: None)  # fmt: skip
+    rows = read_episodes(tmp_path / "run")
+    assert [r["early_stop"] for r in rows] == [code] * 3
