@@ -999,9 +999,18 @@ def lap_analysis_txt() -> str:
     run = np.median([e["longest_missed_run"] for e in left]) if left else None
     at_reset = sum(0 in e["visited_at_reset"] for e in eps)
     names = ", ".join(code(r["run"]) for r in rs)
+    same = sum(r.get("returns_equal_to_eval_200", 0) for r in rs)
+    replay = np.mean([e["return"] for e in eps])
+    test = np.mean([r["eval_200_mean"] for r in rs])
+    agree = (
+        "every return equal to its test's"
+        if same == len(eps)
+        else f"{same} returns equal to the test's, replay mean {fmt(replay)} against the "
+        f"test's {fmt(test)}"
+    )
     out = (
         f" {code('experiments/lap_analysis.py')} replays the {len(eps)} static test "
-        f"episodes of {names} (the same returns, checked) and follows the tiles: "
+        f"episodes of {names} ({agree}) and follows the tiles: "
         f"{len(kinds['finished'])} finished with every tile, {len(left)} came round having "
         "left tiles behind"
     )
