@@ -1,0 +1,60 @@
+"""experiments/lap_analysis.py: the kinds of test episode, from hand-made tile records."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+N = 20  # tiles and track points
+MAX = 250  # decisions in a 1000-frame episode at action repeat 4
+
+
+@pytest.fixture(scope="module")
+def la():
+    spec = importlib.util.spec_from_file_location(
+        "lap_analysis", ROOT / "experiments" / "lap_analysis.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    yield mod
+    sys.modules.pop(spec.name, None)
+
+
+def episode(places, missed=()):
+    """One step per place; each step visits the tile at its place unless listed in
+    ``missed``; reset leaves tiles 0 and 1 visited (CarRacing-v3's)."""
+    v = np.zeros(N, bool)
+    v[[0, 1]] = True
+    steps = [{"place": 0, "visited": v.copy()}]
+    for p in places:
+        if p not in missed:
+            v[p] = True
+        steps.append({"place": p, "visited": v.copy()})
+    return {"n": N, "steps": steps}
+
+
+def test_a_lap_that_left_a_tile_behind(la):
+    ep = episode([*range(2, N), 0, 1, 2], missed={7})
+    out = la.summarise(ep, 850.0, MAX, MAX)
+    assert out["kind"] == "left tiles" and not out["finished"]
+    assert out["first_pass_decision"] == N - 1  # the step back at place 0
+    assert out["first_pass_tiles"] == pytest.approx((N - 1) / N)
+    assert (out["missed_runs"], out["longest_missed_run"]) == (1, 1)
+    assert out["visited_at_reset"] == [0, 1]
+
+
+def test_a_finished_a_slow_and_a_full_lap_that_ran_on(la):
+    assert la.summarise(episode([*range(2, N), 0]), 930.0, 180, MAX)["kind"] == "finished"
+    slow = la.summarise(episode(range(2, 9)), 300.0, MAX, MAX)
+    assert slow["kind"] == "slow" and "first_pass_decision" not in slow
+    assert la.summarise(episode([*range(2, N), 0]), 900.0, MAX, MAX)["kind"] == "other"
+
+
+def test_missed_runs_wrap_round_the_loop(la):
+    v = np.ones(N, bool)
+    v[[N - 1, 0, 5, 6, 7]] = False
+    assert sorted(la.missed_runs(v)) == [2, 3]
