@@ -107,10 +107,24 @@ class Recorder:
         self.episodes[-1]["steps"].append(step)
 
 
+KINDS = ("finished", "off playfield", "left tiles", "slow", "other")
+"""An episode ended early with every tile ('finished') or without ('off playfield': the car left
+it, -100), or ran to the limit having come round with tiles missed ('left tiles'), never come
+round ('slow'), or come round with every tile ('other': none expected)."""
+
+
+def kind_of(e: dict) -> str:
+    """The episode's kind (KINDS) from its summary fields."""
+    if e["finished"]:
+        return "finished" if e["final_tiles"] == 1.0 else "off playfield"
+    if "first_pass_tiles" not in e:
+        return "slow"
+    return "left tiles" if e["first_pass_tiles"] < 1.0 else "other"
+
+
 def summarise(ep: dict, ret: float, length: int, max_len: int) -> dict:
-    """One episode: finished or timed out, the first pass (decision, tile share, missed runs),
-    and its kind: 'finished', 'left tiles' (came round with tiles missed), 'slow' (never came
-    round), 'other' (came round with every tile and still ran to the limit: none expected)."""
+    """One episode: ended early or not, the first pass (decision, tile share, missed runs),
+    the tiles at the end and at reset, and its kind (kind_of)."""
     steps, n = ep["steps"], ep["n"]
     places = np.array([s["place"] for s in steps])
     halfway = np.flatnonzero(places > n // 2)
@@ -126,15 +140,34 @@ def summarise(ep: dict, ret: float, length: int, max_len: int) -> dict:
                 "missed_runs": len(runs), "longest_missed_run": max(runs, default=0)}  # fmt: skip
     out["final_tiles"] = float(steps[-1]["visited"].mean())
     out["visited_at_reset"] = [int(i) for i in np.flatnonzero(steps[0]["visited"])]
-    if out["finished"]:
-        out["kind"] = "finished"
-    elif first is None:
-        out["kind"] = "slow"
-    elif out["first_pass_tiles"] < 1.0:
-        out["kind"] = "left tiles"
-    else:
-        out["kind"] = "other"
+    out["kind"] = kind_of(out)
     return out
+
+
+def counts(eps: list[dict]) -> dict:
+    """A run's figures from its episodes' summaries: per kind the episodes and mean return,
+    and the medians of the first pass."""
+    kinds = {k: [e for e in eps if e["kind"] == k] for k in KINDS}
+    fin, left = kinds["finished"], kinds["left tiles"]
+
+    def median(rows, key):
+        vals = [e[key] for e in rows if key in e]
+        return float(np.median(vals)) if vals else None
+
+    return {
+        "episodes_with_tile_0_visited_at_reset": sum(0 in e["visited_at_reset"] for e in eps),
+        "kinds": {
+            k: {
+                "episodes": len(v),
+                "mean_return": float(np.mean([e["return"] for e in v])) if v else None,
+            }
+            for k, v in kinds.items()
+        },  # fmt: skip
+        "finished_first_pass_decisions_median": median(fin, "first_pass_decision"),
+        "left_first_pass_decisions_median": median(left, "first_pass_decision"),
+        "left_first_pass_tiles_median": median(left, "first_pass_tiles"),
+        "left_longest_missed_run_median": median(left, "longest_missed_run"),
+    }
 
 
 def analyse(run: str, tracks: int) -> dict:
@@ -152,16 +185,6 @@ def analyse(run: str, tracks: int) -> dict:
     probe = make_carracing(**cfg).unwrapped
     rows = zip(rec.episodes, res["returns"], res["lengths"], strict=True)
     eps = [summarise(e, r, n, max_len) for e, r, n in rows]
-    kinds = {k: [e for e in eps if e["kind"] == k]
-             for k in ("finished", "left tiles", "slow", "other")}  # fmt: skip
-    fin = kinds["finished"]
-    summary = {
-        k: {"episodes": len(v), "mean_return": float(np.mean([e["return"] for e in v]))
-            if v else None}
-        for k, v in kinds.items()
-    }  # fmt: skip
-    passes = [e["first_pass_decision"] for e in fin if "first_pass_decision" in e]
-    missed = kinds["left tiles"]
     return {
         "run": run,
         "policy": "best",
@@ -174,18 +197,21 @@ def analyse(run: str, tracks: int) -> dict:
         "eval_200_mean": float(np.mean(ev["returns"][: len(seeds)])),
         "replay_mean": float(np.mean(res["returns"])),
         "lap_complete_percent": probe.lap_complete_percent,
-        "episodes_with_tile_0_visited_at_reset": sum(0 in e["visited_at_reset"] for e in eps),
-        "finished_final_tiles_min": min((e["final_tiles"] for e in fin), default=None),
-        "kinds": summary,
-        "finished_first_pass_decisions_median": float(np.median(passes)) if passes else None,
-        "left_first_pass_decisions_median": float(
-            np.median([e["first_pass_decision"] for e in missed])) if missed else None,
-        "left_first_pass_tiles_median": float(
-            np.median([e["first_pass_tiles"] for e in missed])) if missed else None,
-        "left_longest_missed_run_median": float(
-            np.median([e["longest_missed_run"] for e in missed])) if missed else None,
+        **counts(eps),
         "episodes": eps,
-    }  # fmt: skip
+    }
+
+
+def recount(path: Path) -> dict:
+    """An output file's kinds and figures derived again from its episode summaries (after a
+    change to kind_of or counts; no replay)."""
+    data = load_json(path)
+    for r in data["runs"]:
+        for e in r["episodes"]:
+            e["kind"] = kind_of(e)
+        r.update(counts(r["episodes"]))
+        r.pop("finished_final_tiles_min", None)  # an earlier version's field
+    return data
 
 
 def main(argv=None) -> int:
@@ -194,7 +220,15 @@ def main(argv=None) -> int:
                    "results/carracing/, each with an eval_200.json")  # fmt: skip
     p.add_argument("--tracks", type=int, default=100, help="the first N of its static tracks")
     p.add_argument("--out", type=Path, default=OUT)
+    p.add_argument("--recount", action="store_true", help="derive the kinds and figures of "
+                   "--out again from its episode summaries, without replaying")  # fmt: skip
     a = p.parse_args(argv)
+    if a.recount:
+        if not a.out.exists():
+            p.error(f"--recount: {a.out} does not exist (run without --recount first)")
+        save_json(a.out, recount(a.out))
+        print(f"recounted {a.out}")
+        return 0
     import torch
 
     torch.set_num_threads(1)  # as the campaign's test evaluation ran

@@ -993,7 +993,7 @@ def lap_analysis_txt() -> str:
     rs = data["runs"]
     eps = [e for r in rs for e in r["episodes"]]
     kinds = {k: [e for e in eps if e["kind"] == k]
-             for k in ("finished", "left tiles", "slow", "other")}  # fmt: skip
+             for k in ("finished", "off playfield", "left tiles", "slow", "other")}  # fmt: skip
     left = kinds["left tiles"]
     cover = np.median([e["first_pass_tiles"] for e in left]) if left else None
     run = np.median([e["longest_missed_run"] for e in left]) if left else None
@@ -1019,7 +1019,9 @@ def lap_analysis_txt() -> str:
             f" (median {pct(cover)} of the tiles at the first pass, the longest run of "
             f"missed tiles {fmt(run)} tiles in the median)"
         )
+    off = len(kinds["off playfield"])
     out += (f", {len(kinds['slow'])} never came round in time"
+            + (f", {off} left the playfield" if off else "")
             + (f" and {len(kinds['other'])} came round with every tile yet ran on"
                if kinds["other"] else "")
             + f". {at_reset} of the {len(eps)} resets leave tile 0 visited, so CarRacing-v3's "

@@ -49,6 +49,8 @@ def test_a_lap_that_left_a_tile_behind(la):
 
 def test_a_finished_a_slow_and_a_full_lap_that_ran_on(la):
     assert la.summarise(episode([*range(2, N), 0]), 930.0, 180, MAX)["kind"] == "finished"
+    # ended early without every tile: the car left the playfield
+    assert la.summarise(episode(range(2, 9)), -40.0, 30, MAX)["kind"] == "off playfield"
     slow = la.summarise(episode(range(2, 9)), 300.0, MAX, MAX)
     assert slow["kind"] == "slow" and "first_pass_decision" not in slow
     assert la.summarise(episode([*range(2, N), 0]), 900.0, MAX, MAX)["kind"] == "other"
@@ -58,3 +60,18 @@ def test_missed_runs_wrap_round_the_loop(la):
     v = np.ones(N, bool)
     v[[N - 1, 0, 5, 6, 7]] = False
     assert sorted(la.missed_runs(v)) == [2, 3]
+
+
+def test_recount_derives_the_kinds_again_from_the_summaries(la, tmp_path):
+    import json
+
+    eps = [la.summarise(episode([*range(2, N), 0]), 930.0, 180, MAX),
+           la.summarise(episode(range(2, 9)), -40.0, 30, MAX)]  # fmt: skip
+    for e in eps:
+        e["kind"] = "finished"  # as an earlier version counted every early end
+    path = tmp_path / "lap.json"
+    path.write_text(json.dumps({"runs": [{"run": "x", "episodes": eps}]}))
+    r = la.recount(path)["runs"][0]
+    assert [e["kind"] for e in r["episodes"]] == ["finished", "off playfield"]
+    assert r["kinds"]["finished"]["episodes"] == 1
+    assert r["kinds"]["off playfield"] == {"episodes": 1, "mean_return": -40.0}
