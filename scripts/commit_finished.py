@@ -233,6 +233,10 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
             rel += staged
     if not rel:
         return []
+    specs = [str(f.relative_to(ROOT)) for f in sorted(campaign.root.glob("spec.*"))]
+    if specs:  # the report counts planned seeds in the frozen spec
+        git("add", "--", *specs)
+        rel += specs
     err = rebuild_report()
     if err is not None:
         git("reset", "-q", "--", *rel)

@@ -227,6 +227,7 @@ def test_snapshot_commits_the_running_run_into_git_and_leaves_its_files(
     g("commit", "-qm", "spec")
     run_dir = repo / "results" / "carracing" / "tiny" / "dqn-discrete-s0"
     step = _trained(run_dir)
+    (run_dir.parent / "spec.toml").write_text(TINY_SPEC)  # as the campaign's prepare() does
     before = {f.name: f.read_bytes() for f in run_dir.iterdir() if f.name != ".lock"}
     holder = subprocess.Popen(  # the trainer's lock, held by another process
         [sys.executable, "-c", "import sys, time; from dqnlib.runs import lock_run_dir; "
@@ -251,6 +252,8 @@ def test_snapshot_commits_the_running_run_into_git_and_leaves_its_files(
         assert f" M {rel}/config.json" in modified and f" M {rel}/episodes.csv" in modified
         assert commit_finished.snapshot("experiments/tiny.toml", ["best"]) == []
         assert "snapshot of running runs" in g("log", "-1", "--format=%s")
+        # the frozen spec (the campaign writes it beside the runs) went in with the snapshot
+        assert g("show", "HEAD:results/carracing/tiny/spec.toml") == TINY_SPEC
     finally:
         holder.kill()
         holder.wait()
