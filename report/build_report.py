@@ -391,8 +391,12 @@ def budget_txt(run: Run) -> str:
     if run.completed:
         return f"{run.steps:,} (complete{'; ' + inexact if inexact else ''})"
     share = run.steps / run.budget if run.budget else 0
-    return f"{run.steps:,} of {run.budget:,}: stopped at {share:.0%}" + (
-        f" ({inexact})" if inexact else ""
+    # a snapshot (scripts/commit_finished.py --snapshot-every): committed while it trained on
+    still = str(run.meta.get("stop_reason") or "").startswith("snapshot")
+    return (
+        f"{run.steps:,} of {run.budget:,}: stopped at {share:.0%}"
+        + (" (a snapshot taken while it trained)" if still else "")
+        + (f" ({inexact})" if inexact else "")
     )
 
 
