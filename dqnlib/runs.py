@@ -288,17 +288,20 @@ def save_model(
     n_actions: int,
     config: DQNConfig,
     weights: dict[str, dict[str, torch.Tensor]],
+    final_at: dict[str, int] | None = None,
 ) -> None:
-    """Write ``model.pt``: float16 policies by name (e.g. 'best', 'final') and the net's spec."""
-    atomic_torch_save(
-        {
-            "obs_shape": list(obs_shape),
-            "n_actions": int(n_actions),
-            "config": json.dumps(config.to_dict()),
-            "weights": weights,
-        },
-        path,
-    )
+    """Write ``model.pt``: float16 policies by name (e.g. 'best', 'final') and the net's spec.
+    ``final_at``: the counters ('step', 'frames') the 'final' weights belong to, so that a run
+    whose checkpoint.pt is lost (a crash, a machine gone) can still go on from model.pt."""
+    blob = {
+        "obs_shape": list(obs_shape),
+        "n_actions": int(n_actions),
+        "config": json.dumps(config.to_dict()),
+        "weights": weights,
+    }
+    if final_at is not None:
+        blob["final_at"] = {"step": int(final_at["step"]), "frames": int(final_at["frames"])}
+    atomic_torch_save(blob, path)
 
 
 class GreedyPolicy:
@@ -649,7 +652,8 @@ class TrainingRun:
         run_dir: where the files go, or None for nothing on disk.
         resume: continue the run in ``run_dir`` from its checkpoint; without checkpoint.pt (a
             fresh clone of a stopped run's committed files), from model.pt's 'final' weights and
-            the logs (``_resume_from_model``: not exact); a dir whose run was killed before its
+            the logs (``_resume_from_model``: not exact; a run killed mid-way goes back to
+            the step model.pt's 'final' weights record); a dir whose run was killed before its
             first checkpoint starts over from step 0.
         overwrite: start afresh in a ``run_dir`` that holds files (the run's own are removed);
             without it (or ``resume``) a non-empty dir is refused.
@@ -853,8 +857,9 @@ class TrainingRun:
     def _resume_from_model(self, saved: dict[str, Any]) -> bool:
         """Continue a stopped run whose checkpoint.pt is gone (a fresh clone of its committed
         files) from what it committed: model.pt's 'final' float16 weights (online, and the
-        target a copy of them), 'best' / 'best_train', and the counters and best scores read
-        back from config.json, episodes.csv and validation.csv. Not exact: the optimizer's
+        target a copy of them), 'best' / 'best_train', and the counters (model.pt's
+        ``final_at``, else config.json's ``steps_done``) and best scores read back from
+        episodes.csv and validation.csv (rows past the step are dropped). Not exact: the optimizer's
         moments start again, the RNGs are seeded from (seed, step), and the replay refills.
         False (nothing changed) where the files do not allow it."""
         run_dir, agent, c = self.run_dir, self.agent, self.config
@@ -864,10 +869,21 @@ class TrainingRun:
             # killed after such a resume, before its first checkpoint: model.pt is unchanged
             steps, frames = last.get("step"), last.get("frames")
         model_path = run_dir / "model.pt"
-        if not (isinstance(steps, int) and steps > 0 and isinstance(frames, int)
-                and model_path.exists()):  # fmt: skip
+        if not model_path.exists():
             return False
-        weights = safe_load(model_path).get("weights") or {}
+        blob = safe_load(model_path)
+        at = blob.get("final_at") if isinstance(blob, dict) else None
+        if (isinstance(at, dict) and isinstance(at.get("step"), int)
+                and isinstance(at.get("frames"), int)):  # fmt: skip
+            # The counters saved with the weights themselves: a run killed mid-way (no
+            # steps_done in config.json, its logs run on past the checkpoint) goes back there.
+            if steps is not None and steps != at["step"]:
+                self.log(f"{model_path}: its final weights are from step {at['step']}, "
+                         f"config.json says {steps}: going on from {at['step']}")  # fmt: skip
+            steps, frames = at["step"], at["frames"]
+        if not (isinstance(steps, int) and steps > 0 and isinstance(frames, int)):
+            return False
+        weights = (blob.get("weights") if isinstance(blob, dict) else None) or {}
         if "final" not in weights:
             self.log(f"{model_path}: no 'final' weights to continue from")
             return False
@@ -971,6 +987,7 @@ class TrainingRun:
             agent.n_actions,
             self.config,
             self.policies(final),
+            final_at={"step": self.step, "frames": self.frames},
         )
 
     def policies(self, final: dict) -> dict[str, dict]:

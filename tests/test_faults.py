@@ -713,3 +713,47 @@ def test_budget_ending_mid_episode_says_so_and_saves_no_replay(tmp_path):
     assert ckpt["step"] == 600 and ckpt["replay_file"] is None
     said = [m for m in logs if m.startswith("replay not saved")]
     assert said and "the budget ended mid-episode" in said[0] and "interrupt" not in said[0]
+
+
+def test_a_run_killed_mid_way_without_its_checkpoint_goes_back_to_model_pts_step(tmp_path):
+    """A machine gone mid-run: config.json never got steps_done, episodes.csv runs on past the
+    last checkpoint, checkpoint.pt is lost. model.pt's 'final' weights carry the step they
+    were saved at, so the resume goes back to that step (the checkpoint's own, read before it
+    was lost) and drops the log rows after it."""
+    from dqnlib.agent import DQNAgent
+    from dqnlib.train import make_replay
+
+    run_dir = tmp_path / "run"
+    api_train(run_dir, 400, checkpoint_every=100)
+    ck = safe_load(run_dir / "checkpoint.pt")
+    blob = safe_load(run_dir / "model.pt")
+    assert blob["final_at"] == {"step": ck["step"], "frames": ck["frames"]}
+    rows = read_episodes(run_dir)
+    # Turn the clock back: model.pt as at an earlier checkpoint, the log as the run went on.
+    keep = [r for r in rows if r["steps"] <= 250]
+    at = {k: int(keep[-1][k]) for k in ("steps", "frames")}
+    blob["final_at"] = {"step": at["steps"], "frames": at["frames"]}
+    torch.save(blob, run_dir / "model.pt")
+    (run_dir / "checkpoint.pt").unlink()
+    meta = json.loads((run_dir / "config.json").read_text())
+    for k in ("completed", "stop_reason", "steps_done", "frames_done"):
+        meta.pop(k, None)  # killed: _mark_completion never ran
+    (run_dir / "config.json").write_text(json.dumps(meta))
+
+    cfg = small()
+    env = gym.make("CartPole-v1")
+    agent = DQNAgent((4,), 2, cfg)
+    run = runs.TrainingRun(
+        agent, make_replay(env, cfg, agent.device), cfg, 800, run_dir, resume=True,
+        env_config={"name": "CartPole-v1"}, obs_shape=(4,), n_actions=2, window=20,
+        stop_at=None, max_episodes=None, checkpoint_every=100, save_replay=False,
+        log=lambda *_: None,
+    )  # fmt: skip
+    run.close()
+    assert (run.step, run.frames, run.episode) == (at["steps"], at["frames"], len(keep))
+    assert [r["steps"] for r in read_episodes(run_dir)] == [r["steps"] for r in keep]
+    for k, v in blob["weights"]["final"].items():
+        assert torch.equal(agent.online.state_dict()[k], v.float())
+    meta = json.loads((run_dir / "config.json").read_text())
+    assert meta["resumes"][-1] == {"step": at["steps"], "replay": "refilled",
+                                   "from": "model.pt", "frames": at["frames"]}  # fmt: skip
