@@ -2235,6 +2235,72 @@ def robotnav_env_facts() -> dict:
 
 
 # ----------------------------------------------------------------------------- figures
+def levers900_curves(runs: list[Run]) -> dict | None:
+    """What fig_levers900 draws: 'recipe' (the 900 recipe's completed static seeds' validation
+    means interpolated on a common grid of env frames: 'x', 'mean', 'min', 'max', 'n'; None
+    without such a seed) and 'levers' (per run of the levers campaign with a validation row:
+    'label', 'x', 'y', 'stopped'); None where no lever run has validated yet."""
+
+    def curve(r: Run) -> tuple[np.ndarray, np.ndarray] | None:
+        rows = validation_rows(r)
+        if not rows:
+            return None
+        return (np.array([float(v["frames"]) for v in rows]),
+                np.array([float(v["mean"]) for v in rows]))  # fmt: skip
+
+    levers = []
+    for r in sorted((r for r in runs if r.campaign == R900_LEVERS_SPEC.stem), key=lambda r: r.name):
+        c = curve(r)
+        if c is None:
+            continue
+        label = r.path.name.replace("-double-continuous", "")
+        if not r.completed:
+            label += f" (stopped at {r.steps / max(r.budget, 1):.0%})"
+        levers.append({"label": label, "x": c[0], "y": c[1], "stopped": not r.completed})
+    if not levers:
+        return None
+    base = [c for r in runs if r.campaign == "part1_900" and r.completed
+            and not r.env.get("randomize") and r.path.name.startswith("double-continuous-")
+            for c in [curve(r)] if c]  # fmt: skip
+    recipe = None
+    if base:
+        grid = np.linspace(max(x[0] for x, _ in base), min(x[-1] for x, _ in base), 200)
+        ys = np.array([np.interp(grid, x, y) for x, y in base])
+        recipe = {"x": grid, "mean": ys.mean(axis=0), "min": ys.min(axis=0),
+                  "max": ys.max(axis=0), "n": len(base)}  # fmt: skip
+    return {"recipe": recipe, "levers": levers}
+
+
+def fig_levers900(runs: list[Run]) -> str | None:
+    """Issue 13's levers as they learn (levers900_curves): each lever run's validation mean
+    (10 tracks every 25,000 steps) against the 900 recipe's completed static seeds (their mean,
+    with a min-max band), over env frames; a run stopped before its budget ends in a cross."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = levers900_curves(runs)
+    if data is None:
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 2.7))
+    rec = data["recipe"]
+    if rec is not None:
+        ax.plot(rec["x"], rec["mean"], color="k", lw=1.4,
+                label=f"the recipe, {rec['n']} seeds (min–max band)")  # fmt: skip
+        ax.fill_between(rec["x"], rec["min"], rec["max"], color="k", alpha=0.12)
+    for c in data["levers"]:
+        (line,) = ax.plot(c["x"], c["y"], lw=1.0, label=c["label"])
+        if c["stopped"]:
+            ax.plot([c["x"][-1]], [c["y"][-1]], "x", color=line.get_color(), ms=6)
+    ax.set_xlabel("env frames (millions)")
+    ax.xaxis.set_major_formatter(lambda v, _: f"{v / 1e6:.1f}")
+    ax.set_ylabel("validation mean return", fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6.5, loc="lower right")
+    return savefig(fig, "report_carracing_levers.png")
+
+
 def savefig(fig, name: str) -> str:
     FIG.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
@@ -2771,6 +2837,9 @@ def build_data() -> dict:
             "car_eps": figure(fig_epsilon(car), "no CarRacing run committed yet"),
             "car_q": figure(fig_q_estimates(car), "no run logs Q estimates yet"),
             "car_campaign": figure(fig_campaign_curves(car), "no campaign run logs validation yet"),
+            "car_levers": figure(
+                fig_levers900(discover("carracing")), "no lever run has validated yet"
+            ),
             "rn_network": figure(fig_rn_network(rn), "no robot run committed yet"),
             "rn_scenarios": notebook_figure("robotnav_scenarios.png"),
             "rn_curves": notebook_figure("robotnav_learning_curves.png"),

@@ -259,6 +259,12 @@ harder learning problem within the same budget.
   #figure(tbl(p1.r900.levers, size: 6.5pt, cols: (auto, auto, 1fr)), caption: [The levers of
   issue 13 and what of each is measured, read from the committed runs and the specs.]) <tab:levers>
 ]
+#if data.fig.car_levers.file != none [
+  #fig(data.fig.car_levers, [The levers' runs as they learn (@tab:levers): the validation
+  mean over 10 tracks every 25,000 steps, one seed each, against the recipe's completed seeds.
+  A cross marks a run stopped before its budget; its test score, where it has one, is in
+  @tab:levers.], width: 72%) <fig:levers>
+]
 
 = Part II: robot navigation <sec-p2>
 == The environment

@@ -845,3 +845,36 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     # lever runs are never pooled with the main runs of their method and mode
     assert all(build_report.is_study(r) for r in build_report.discover("carracing")
                if r.campaign == "tinylevers")  # fmt: skip
+
+
+def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(monkeypatch, tmp_path):
+    # The recipe's two completed static seeds validate at frames 100 and 200 (means 0 and
+    # 100, 100 and 300): at frame 200 their mean is 200, the band 100-300. A randomized seed
+    # and a stopped one are not the recipe's curve. One lever run stopped at 50 % of its budget.
+    def run(camp, name, rows, completed=True, randomize=False, steps=20):
+        meta = {"env": {"name": "carracing", "continuous": True, "randomize": randomize},
+                "seed": 0, "dqn": {"double": True}, "total_steps": 20, "steps_done": steps,
+                "completed": completed}  # fmt: skip
+        val = "steps,frames,mean\n" + "".join(f"{f // 4},{f},{m}\n" for f, m in rows)
+        car_run(tmp_path / "carracing" / camp / name, meta, text={"validation.csv": val})
+
+    run("part1_900", "double-continuous-s0", [(100, 0), (200, 100)])
+    run("part1_900", "double-continuous-s1", [(100, 100), (200, 300)])
+    run("part1_900", "randomized-double-continuous-s0", [(100, 900), (200, 900)], randomize=True)
+    run("part1_900", "double-continuous-s2", [(100, 900)], completed=False, steps=10)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    assert build_report.levers900_curves(build_report.discover("carracing")) is None  # no lever
+    # episodes.csv's last row (ONE_EPISODE: 10 steps) of a 20-step budget: stopped at 50 %
+    run("part1_900_levers", "tile_skip=true-double-continuous-s0", [(100, 50), (200, 400)],
+        completed=False, steps=10)  # fmt: skip
+    data = build_report.levers900_curves(build_report.discover("carracing"))
+    rec = data["recipe"]
+    assert rec["n"] == 2 and rec["x"][0] == 100 and rec["x"][-1] == 200
+    assert (rec["mean"][-1], rec["min"][-1], rec["max"][-1]) == (200, 100, 300)
+    assert rec["mean"][0] == 50
+    (lever,) = data["levers"]
+    assert lever["label"] == "tile_skip=true-s0 (stopped at 50%)" and lever["stopped"]
+    assert list(lever["y"]) == [50, 400]
+    monkeypatch.setattr(build_report, "FIG", tmp_path / "fig")
+    assert build_report.fig_levers900(build_report.discover("carracing")) is not None
+    assert (tmp_path / "fig" / "report_carracing_levers.png").is_file()
