@@ -2641,6 +2641,23 @@ def train_txt(members: list[Run]) -> str:
     return f"{mean} ({seeds})"
 
 
+def short_episodes_txt(members: list[Run]) -> str:
+    """A note for rows whose training episodes end early by a training-only stop that the
+    evaluation never uses (``tile_skip_stop``): their training returns are of part-laps, not
+    comparable with other rows' or with their own test.
+
+    >>> class R:
+    ...     def __init__(self, env): self.env = env
+    >>> short_episodes_txt([R({}), R({"tile_skip_stop": True})])
+    ' (part-laps: training episodes end at a skipped tile)'
+    >>> short_episodes_txt([R({"tile_skip_stop": False})])
+    ''
+    """
+    if any(m.env.get("tile_skip_stop") for m in members):
+        return " (part-laps: training episodes end at a skipped tile)"
+    return ""
+
+
 def readme_table() -> str:
     """The README's results table: one row per committed run, from results/."""
     lines = [
@@ -2661,7 +2678,7 @@ def readme_table() -> str:
             steps = seeds_budget_txt(members)
         lines.append(
             f"| I | {name} | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
-            f"{steps} | {train_txt(members)} | "
+            f"{steps} | {train_txt(members)}{short_episodes_txt(members)} | "
             f"{car_test_txt(members, cell)} | {sum(m.wall_s() for m in members) / 60:.0f} |"
         )
     for cfg, members in rn_configs(discover("robotnav")).items():
