@@ -2254,8 +2254,9 @@ def levers900_curves(runs: list[Run]) -> dict | None:
         if c is None:
             continue
         label = r.path.name.replace("-double-continuous", "")
-        if not r.completed:
-            label += f" (stopped at {r.steps / max(r.budget, 1):.0%})"
+        if not r.completed:  # a snapshot (commit_finished --snapshot-every): it trains on
+            still = str(r.meta.get("stop_reason") or "").startswith("snapshot")
+            label += f" ({'snapshot' if still else 'stopped'} at {r.steps / max(r.budget, 1):.0%})"
         levers.append({"label": label, "x": c[0], "y": c[1], "stopped": not r.completed})
     if not levers:
         return None

@@ -847,7 +847,16 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
                if r.campaign == "tinylevers")  # fmt: skip
 
 
+def build_report_snapshot_reason() -> str:
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from commit_finished import SNAPSHOT_REASON
+
+    return SNAPSHOT_REASON
+
+
 def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(monkeypatch, tmp_path):
+    import json
+
     # The recipe's two completed static seeds validate at frames 100 and 200 (means 0 and
     # 100, 100 and 300): at frame 200 their mean is 200, the band 100-300. A randomized seed
     # and a stopped one are not the recipe's curve. One lever run stopped at 50 % of its budget.
@@ -875,6 +884,11 @@ def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(monkey
     (lever,) = data["levers"]
     assert lever["label"] == "tile_skip=true-s0 (stopped at 50%)" and lever["stopped"]
     assert list(lever["y"]) == [50, 400]
+    cfg = tmp_path / "carracing/part1_900_levers/tile_skip=true-double-continuous-s0/config.json"
+    meta = json.loads(cfg.read_text())
+    cfg.write_text(json.dumps({**meta, "stop_reason": build_report_snapshot_reason()}))
+    (lever,) = build_report.levers900_curves(build_report.discover("carracing"))["levers"]
+    assert lever["label"] == "tile_skip=true-s0 (snapshot at 50%)" and lever["stopped"]
     monkeypatch.setattr(build_report, "FIG", tmp_path / "fig")
     assert build_report.fig_levers900(build_report.discover("carracing")) is not None
     assert (tmp_path / "fig" / "report_carracing_levers.png").is_file()
