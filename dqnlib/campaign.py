@@ -74,6 +74,7 @@ vary value equal to the baseline's own setting is an error too (the baseline has
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -875,10 +876,15 @@ def prepare(campaign: Campaign) -> None:
 
 def remove_replays(run_dir: Path) -> list[str]:
     """Delete a finished run's replay files (GBs for CarRacing; only a resume needs them)."""
+    from .runs import REPLAY_CHUNKS
+
     gone = []
     for p in sorted(run_dir.glob("replay*.pt")):
         p.unlink()
         gone.append(p.name)
+    if (run_dir / REPLAY_CHUNKS).is_dir():
+        shutil.rmtree(run_dir / REPLAY_CHUNKS)
+        gone.append(REPLAY_CHUNKS)
     return gone
 
 

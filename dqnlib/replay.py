@@ -308,8 +308,9 @@ class ReplayBuffer(_Base):
         idx = self.rng.integers(0, n, size=int(batch_size))
         return self.batch_at(idx)
 
-    def state_dict(self) -> dict[str, Any]:
-        """Return arrays (copies), ``pos``/``full`` and the rng state.
+    def state_dict(self, copy: bool = True) -> dict[str, Any]:
+        """Return arrays (copies; ``copy=False``: the buffer's own, to write out at once),
+        ``pos``/``full`` and the rng state.
 
         Example:
             >>> a = ReplayBuffer(4, (1,), seed=1)
@@ -319,7 +320,7 @@ class ReplayBuffer(_Base):
             >>> len(b), b.sample(1).obs.tolist()
             (1, [[1.0]])
         """
-        d: dict[str, Any] = {k: v.copy() for k, v in self._arrays().items()}
+        d: dict[str, Any] = {k: v.copy() if copy else v for k, v in self._arrays().items()}
         d.update(pos=self.pos, full=self.full, rng_state=self.rng.bit_generator.state)
         return d
 
@@ -609,8 +610,9 @@ class FrameReplayBuffer(_Base):
         t = self.rng.integers(self.oldest, self.num_added, size=int(batch_size))
         return self.batch_at(t % self.capacity)
 
-    def state_dict(self) -> dict[str, Any]:
-        """Return arrays (copies), ring counters and the rng state.
+    def state_dict(self, copy: bool = True) -> dict[str, Any]:
+        """Return arrays (copies; ``copy=False``: the buffer's own, to write out at once), ring
+        counters and the rng state.
 
         Example:
             >>> a = FrameReplayBuffer(4, (1,), stack=2, seed=3)
@@ -621,7 +623,7 @@ class FrameReplayBuffer(_Base):
             >>> b.sample(1).next_obs.flatten().tolist()
             [0, 7]
         """
-        d: dict[str, Any] = {k: v.copy() for k, v in self._arrays().items()}
+        d: dict[str, Any] = {k: v.copy() if copy else v for k, v in self._arrays().items()}
         d.update(
             pos=self.pos,
             full=self.full,

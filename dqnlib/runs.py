@@ -5,8 +5,11 @@ Run directory layout (every file written atomically: a temp file, then ``os.repl
     config.json     every hyperparameter and env setting, package versions, the seed
     episodes.csv    one row per finished training episode (see EPISODE_FIELDS)
     checkpoint.pt   online + target weights, optimizer, counters, RNG states (to resume)
-    replay-*.pt     the replay buffer, only when asked for (it can be GBs); checkpoint.pt names
+    replay-*.pt     the replay buffer, only when asked for: its counters and RNG state, and
+                    for its large arrays the chunk files that hold them; checkpoint.pt names
                     the one that belongs to it, so a kill between the two writes is harmless
+    replay_chunks/  those chunks (content-addressed: a checkpoint writes only the chunks that
+                    changed since the last one, not the GBs of the whole ring)
     .lock           fcntl.flock-ed by the training process (one trainer per dir), its pid
     model.pt        float16 weights of the best and the final policy + what rebuilds the net
     eval.json       evaluation results, where an evaluation ran
@@ -21,12 +24,14 @@ Run directory layout (every file written atomically: a temp file, then ``os.repl
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import os
 import pickle
 import platform
 import secrets
+import shutil
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -171,6 +176,87 @@ def from_torch_tree(obj: Any) -> Any:
     if isinstance(obj, list | tuple):
         return type(obj)(from_torch_tree(v) for v in obj)
     return obj
+
+
+REPLAY_CHUNKS = "replay_chunks"
+"""The directory (in a run dir) of the replay's content-addressed array chunks."""
+CHUNK_BYTES = 16 << 20
+"""Arrays of a replay state at least this large are stored in chunks of about this size."""
+
+
+def _chunk_name(part: np.ndarray) -> str:
+    """A chunk's file name: sha256 of its dtype, shape and bytes (equal names, equal arrays)."""
+    h = hashlib.sha256(f"{part.dtype.str}{part.shape}".encode())
+    h.update(memoryview(np.ascontiguousarray(part)).cast("B"))
+    return f"{h.hexdigest()[:40]}.npy"
+
+
+def save_replay_state(state: dict[str, Any], run_dir: str | os.PathLike, name: str) -> None:
+    """Write a replay buffer's ``state_dict`` as ``run_dir/name``: its small entries, and for
+    each array of at least CHUNK_BYTES the names of the chunk files (row blocks of about that
+    size, under ``run_dir/replay_chunks/``, named by their content) that hold it. A chunk that
+    is on disk already is not written again: a replay ring changes only where it was written
+    since the last checkpoint, so a checkpoint writes that part, not the whole GBs. Every file
+    is written atomically and a chunk is never changed, so a kill at any point leaves the
+    previous replay file whole with all its chunks (``TrainingRun._remove_replays`` removes
+    the chunks no kept replay file names). The arrays are read in place (no copy)."""
+    run_dir = Path(run_dir)
+    chunk_dir = run_dir / REPLAY_CHUNKS
+    out: dict[str, Any] = {}
+    for key, v in state.items():
+        if not (isinstance(v, np.ndarray) and v.ndim >= 1 and v.nbytes >= CHUNK_BYTES):
+            out[key] = v
+            continue
+        rows = max(1, CHUNK_BYTES // max(1, v[:1].nbytes))
+        names = []
+        for i in range(0, len(v), rows):
+            part = v[i : i + rows]
+            chunk = _chunk_name(part)
+            if not (chunk_dir / chunk).is_file():
+                buf = io.BytesIO()
+                np.save(buf, np.ascontiguousarray(part), allow_pickle=False)
+                atomic_write_bytes(chunk_dir / chunk, buf.getvalue())
+            names.append(chunk)
+        out[key] = {"__chunks__": names, "dtype": v.dtype.str, "shape": list(v.shape)}
+    atomic_torch_save(to_torch_tree(out), run_dir / name)
+
+
+def replay_chunks_of(path: str | os.PathLike) -> set[str]:
+    """The chunk files a replay file (save_replay_state's) names; none for an older, whole one."""
+    tree = safe_load(path)
+    return {c for v in tree.values() if isinstance(v, dict) and "__chunks__" in v
+            for c in v["__chunks__"]}  # fmt: skip
+
+
+def load_replay_state(run_dir: str | os.PathLike, name: str) -> dict[str, Any]:
+    """The ``state_dict`` that save_replay_state wrote as ``run_dir/name`` (or an older replay
+    file holding the whole arrays), each chunk checked against its content name.
+
+    Raises:
+        CheckpointError: a chunk missing, unreadable, or not what its name says.
+    """
+    run_dir = Path(run_dir)
+    state = from_torch_tree(safe_load(run_dir / name))
+    for key, v in list(state.items()):
+        if not (isinstance(v, dict) and "__chunks__" in v):
+            continue
+        arr = np.empty(tuple(v["shape"]), dtype=np.dtype(v["dtype"]))
+        at = 0
+        for chunk in v["__chunks__"]:
+            path = run_dir / REPLAY_CHUNKS / chunk
+            try:
+                part = np.load(path, allow_pickle=False)
+            except (OSError, ValueError) as e:
+                raise CheckpointError(f"{run_dir / name}: chunk {chunk} of {key!r}: {e}") from e
+            if _chunk_name(part) != chunk or at + len(part) > len(arr):
+                raise CheckpointError(f"{path}: not the chunk of {key!r} its name says")
+            arr[at : at + len(part)] = part
+            at += len(part)
+        if at != len(arr):
+            raise CheckpointError(f"{run_dir / name}: the chunks of {key!r} hold {at} of "
+                                  f"{len(arr)} rows")  # fmt: skip
+        state[key] = arr
+    return state
 
 
 def load_into(module: torch.nn.Module, state: dict, path: str | os.PathLike) -> None:
@@ -582,6 +668,9 @@ def remove_run_files(run_dir: str | os.PathLike) -> list[str]:
         if p.is_file() and ours:
             p.unlink()
             removed.append(p.name)
+        elif p.is_dir() and p.name == REPLAY_CHUNKS:
+            shutil.rmtree(p)
+            removed.append(p.name)
     return removed
 
 
@@ -816,7 +905,7 @@ class TrainingRun:
         replay_file = ck.get("replay_file") or ("replay.pt" if ck.get("replay_saved") else None)
         replay_state = None
         if replay_file is not None and (run_dir / replay_file).exists():
-            replay_state = from_torch_tree(safe_load(run_dir / replay_file))
+            replay_state = load_replay_state(run_dir, replay_file)
         try:
             agent.load_state_dict(ck["agent"])
         except RuntimeError as e:
@@ -928,13 +1017,22 @@ class TrainingRun:
         return True
 
     def _remove_replays(self, keep: str | None) -> None:
-        """Remove replay files other than ``keep`` (the one the current checkpoint names)."""
+        """Remove replay files other than ``keep`` (the one the current checkpoint names), and
+        the chunks (and chunk temp files) that ``keep`` does not name."""
         for p in self.run_dir.iterdir():
             is_replay = p.name == "replay.pt" or (
                 p.name.startswith("replay-") and p.name.endswith(".pt")
             )
             if is_replay and p.name != keep:
                 p.unlink()
+        chunk_dir = self.run_dir / REPLAY_CHUNKS
+        if chunk_dir.is_dir():
+            kept = replay_chunks_of(self.run_dir / keep) if keep else set()
+            for p in chunk_dir.iterdir():
+                if p.name not in kept:
+                    p.unlink()
+            if not kept:
+                chunk_dir.rmdir()
 
     def close(self) -> None:
         """Release the run dir's lock (idempotent)."""
@@ -958,7 +1056,7 @@ class TrainingRun:
         replay_file = None
         if with_replay:
             replay_file = f"replay-{self.step}-{secrets.token_hex(4)}.pt"
-            atomic_torch_save(to_torch_tree(self.replay.state_dict()), self.run_dir / replay_file)
+            save_replay_state(self.replay.state_dict(copy=False), self.run_dir, replay_file)
             pause_for_tests("replay-saved")
         atomic_torch_save(
             {
