@@ -766,12 +766,17 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
     have = {r.path.name: r for r in discover("carracing") if r.campaign == c.name}
     gb = [e["static"]["returns"] for r in base for e in [r.evals.get("eval_200.json")] if e]
     parts: dict[str, list[str]] = {}
+    planned: dict[str, list[str]] = {}  # factor -> its runs not started, in one entry
     for spec_run in (r for r in c.runs if r.factor):
         r = have.get(spec_run.name)
         name = code(spec_run.name)
         ev = r.evals.get("eval_200.json") if r else None
         if r is None:
-            txt = f"{name} planned, not started"
+            names = planned.setdefault(spec_run.factor, [])
+            if not names:
+                parts.setdefault(spec_run.factor, []).append(spec_run.factor)  # its place
+            names.append(spec_run.name)
+            continue
         elif not r.completed and not (ev and gb):
             txt = f"{name} {budget_txt(r)}, " + ("tested as it stopped" if ev else "not tested")
         elif not r.completed:  # tested as it stopped: its numbers, labelled so
@@ -789,6 +794,10 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
         if inexact:  # a stopped run's are in budget_txt
             txt += f" ({inexact})"
         parts.setdefault(spec_run.factor, []).append(txt)
+    for f, names in planned.items():  # the later ones by their seed only: "`x-s1`, `-s2`"
+        later = [n[n.rindex("-") :] for n in names[1:]]
+        txt = ", ".join(code(n) for n in names[:1] + later) + " planned, not started"
+        parts[f] = [txt if t == f else t for t in parts[f]]
     return {f: f"{code(c.name)}: " + "; ".join(t) for f, t in parts.items()}
 
 
@@ -901,10 +910,55 @@ GOAL900 = {"static": 900.0, "randomized": 800.0}
 """Issue 13's goals: the mean over 100 unseen tracks of each colour kind."""
 
 
-def goal900_sentences(cells: dict[str, list[Run]], scale: bool = True) -> list[str]:
+GOAL900_ADOPTED = {
+    "static": ("part1_900_levers", "tile_skip=true-double-continuous-s", "`tile_skip`",
+               "lap_analysis_tile_skip.json"),
+}  # fmt: skip
+"""Per colour kind, the recipe adopted for issue 13's goal in place of part1_900's: (its
+campaign, its run names up to the seed, the lever that makes it, the lap analysis of its
+test episodes under results/carracing/). tile_skip was adopted in session 24, when its seed 0
+led the recipe's seeds both on validation and on the 100 static test tracks; its seeds 1 and
+2 were started after that choice. Until one of its runs is complete and tested, the goal
+sentence reads part1_900's runs as before."""
+
+
+def recipe_runs(campaign: str, prefix: str) -> list[Run]:
+    """The committed runs ``<campaign>/<prefix><seed>`` (the seeds of one recipe)."""
+    return [r for r in discover("carracing") if r.campaign == campaign
+            and r.path.name.startswith(prefix) and r.path.name[len(prefix):].isdigit()]  # fmt: skip
+
+
+def goal900_verdict(kind: str, subject: str, g: list[list[float]], est, n_done: int) -> str:
+    """One goal's clause: ``subject``'s pooled score over seeds x tracks (``g``, with its
+    bootstrap estimate ``est``), the per-seed means, and the verdict: met only with the whole
+    interval at or above the goal and 3 seeds done (the issue's count), 'above it so far' with
+    fewer seeds."""
+    goal = GOAL900[kind]
+    m, lo, hi = est
+    verdict = (
+        ("met" if n_done >= 3 else "above it so far") if lo >= goal
+        else "not settled (the interval straddles it)" if hi >= goal else "missed"
+    )  # fmt: skip
+    seeds = ", ".join(fmt(float(np.mean(x))) for x in g)
+    colours = "random-colour" if kind == "randomized" else "static-colour"
+    return (
+        f"Issue 13's {colours} goal ({fmt(goal)} on 100 unseen {colours} tracks): {subject} "
+        f"scores {ci_txt(est)} ({n_txt(g)}; per seed {seeds}): {verdict}"
+        + (""
+           if n_done >= 3
+           else f"; only {n_done} of its 3 seeds {'is' if n_done == 1 else 'are'} done")
+    )  # fmt: skip
+
+
+def goal900_sentences(
+    cells: dict[str, list[Run]], scale: bool = True, adopted: dict | None = None
+) -> list[str]:
     """Issue 13's goals against the part1_900 campaign's completed runs: per colour kind the
     pooled mean over seeds x 100 test tracks with its two-level bootstrap CI, the per-seed
-    means, and whether the goal is met (the whole CI at or above it)."""
+    means, and whether the goal is met (goal900_verdict). Where a recipe is adopted for the
+    kind (``adopted``, by default GOAL900_ADOPTED) and one of its runs is complete and tested,
+    the sentence is that recipe's, part1_900's score given after it."""
+    adopted = GOAL900_ADOPTED if adopted is None else adopted
     out = []
     for cell, members in cells.items():
         done = [r for r in members if r.campaign == "part1_900" and r.completed]
@@ -918,40 +972,46 @@ def goal900_sentences(cells: dict[str, list[Run]], scale: bool = True) -> list[s
             continue
         g = [e[kind]["returns"] for e in evs]
         # the same bootstrap draws as the evaluation table's cell (@tab:eval)
-        m, lo, hi = estimate(g, f"{cell}|best|large|{kind}")
-        goal = GOAL900[kind]
-        verdict = (
-            "met" if lo >= goal else "not settled (the interval straddles it)" if hi >= goal
-            else "missed"
-        )  # fmt: skip
-        seeds = ", ".join(fmt(float(np.mean(x))) for x in g)
-        colours = "random-colour" if randomized else "static-colour"
-        out.append(
-            f"Issue 13's {colours} goal ({fmt(goal)} on 100 unseen {colours} tracks): "
-            f"`part1_900` trained {'with' if randomized else 'without'} random colours scores "
-            f"{ci_txt((m, lo, hi))} ({n_txt(g)}; per seed {seeds}): {verdict}"
-            + (
-                ""
-                if len(done) >= 3
-                else f"; only {len(done)} of its 3 seeds {'is' if len(done) == 1 else 'are'} done"
-            )
-            + goal900_caveats(cell, members, done, kind)
-            + "."
-            + (goal900_scale(done, evs, kind) if scale else " (@sec-900)")
+        base = estimate(g, f"{cell}|best|large|{kind}")
+        subject = f"`part1_900` trained {'with' if randomized else 'without'} random colours"
+        text = goal900_verdict(kind, subject, g, base, len(done)) + goal900_caveats(
+            cell, members, done, kind
         )
+        lap = None
+        if kind in adopted:
+            campaign, prefix, lever, lap_file = adopted[kind]
+            a_members = recipe_runs(campaign, prefix)
+            a_done = [r for r in a_members if r.completed]
+            a_evs = [e for r in a_done for e in [r.evals.get("eval_200.json")] if e and kind in e]
+            if a_evs:
+                ga = [e[kind]["returns"] for e in a_evs]
+                key = f"{campaign}/{prefix}"
+                subject = (f"the recipe with the {lever} lever (`{campaign}`, adopted on its "
+                           "seed 0's validation and test scores)")  # fmt: skip
+                text = (
+                    goal900_verdict(kind, subject, ga, estimate(ga, f"{key}|best|large|{kind}"),
+                                    len(a_done))
+                    + goal900_caveats(key, a_members, a_done, kind, campaign)
+                    + f"; `part1_900` scores {ci_txt(base)} ({n_txt(g)})"
+                )  # fmt: skip
+                done, evs, lap = a_done, a_evs, lap_file
+        out.append(text + "." + (goal900_scale(done, evs, kind, lap) if scale else " (@sec-900)"))
     return out
 
 
-def goal900_caveats(cell: str, members: list[Run], done: list[Run], kind: str) -> str:
+def goal900_caveats(
+    cell: str, members: list[Run], done: list[Run], kind: str, campaign: str = "part1_900"
+) -> str:
     """What the goal's number leaves out or rests on: each completed seed's inexact resumes,
-    and each stopped seed of the cell that was tested (left out of the number, its own score
-    given as a stopped run's, with goal900_stopped's bootstrap draws)."""
+    and each stopped seed of ``campaign`` among ``members`` that was tested (left out of the
+    number, its own score given as a stopped run's, drawn with the bootstrap label of
+    ``cell``, as goal900_stopped does)."""
     text = "".join(
         f"; seed {r.seed} {inexact_resumes_txt(r)}" for r in done if inexact_resumes_txt(r)
     )
     for r in members:
         ev = r.evals.get("eval_200.json") or {}
-        if r.campaign != "part1_900" or r.completed or kind not in ev:
+        if r.campaign != campaign or r.completed or kind not in ev:
             continue
         one = estimate([ev[kind]["returns"]], f"{cell}|best|large|{kind}")
         text += (
@@ -987,6 +1047,30 @@ LAP_ANALYSIS = RESULTS / "carracing" / "lap_analysis_900.json"
 """experiments/lap_analysis.py's output: why the 900 runs' test episodes time out."""
 
 
+def lap_kinds(data: dict) -> tuple[list[dict], dict[str, list[dict]]]:
+    """A lap analysis's replayed episodes, and them grouped by the kind of their end."""
+    eps = [e for r in data["runs"] for e in r["episodes"]]
+    kinds = {k: [e for e in eps if e["kind"] == k]
+             for k in ("finished", "off playfield", "left tiles", "slow", "other")}  # fmt: skip
+    return eps, kinds
+
+
+def lap_analysis_brief(file: str) -> str:
+    """The kinds of end in another lap analysis (results/carracing/<file>), in one sentence
+    after lap_analysis_txt's; '' when the file is missing."""
+    data = load(RESULTS / "carracing" / file)
+    if not isinstance(data, dict) or not data.get("runs"):
+        return ""
+    eps, kinds = lap_kinds(data)
+    names = ", ".join(code(r["run"]) for r in data["runs"])
+    off, other = len(kinds["off playfield"]), len(kinds["other"])
+    return (f" Replayed the same way, the {len(eps)} test episodes of {names}: "
+            f"{len(kinds['finished'])} finished with every tile, {len(kinds['left tiles'])} "
+            f"left tiles behind, {len(kinds['slow'])} never came round in time"
+            + (f", {off} left the playfield" if off else "")
+            + (f", {other} came round with every tile yet ran on" if other else "") + ".")  # fmt: skip
+
+
 def lap_analysis_txt() -> str:
     """What experiments/lap_analysis.py found in the replayed static test episodes: how many
     finished, left tiles behind on their first pass, or never came round, and how many resets
@@ -995,9 +1079,7 @@ def lap_analysis_txt() -> str:
     if not isinstance(data, dict) or not data.get("runs"):
         return ""
     rs = data["runs"]
-    eps = [e for r in rs for e in r["episodes"]]
-    kinds = {k: [e for e in eps if e["kind"] == k]
-             for k in ("finished", "off playfield", "left tiles", "slow", "other")}  # fmt: skip
+    eps, kinds = lap_kinds(data)
     left = kinds["left tiles"]
     cover = np.median([e["first_pass_tiles"] for e in left]) if left else None
     run = np.median([e["longest_missed_run"] for e in left]) if left else None
@@ -1009,8 +1091,8 @@ def lap_analysis_txt() -> str:
     agree = (
         "every return equal to its test's"
         if same == len(eps)
-        else f"{same} returns equal to the test's, replay mean {fmt(replay)} against the "
-        f"test's {fmt(test)}"
+        else f"{same} of {len(eps)} returns equal to the test's, mean {fmt(replay)} against "
+        f"{fmt(test)}"
     )
     out = (
         f" {code('experiments/lap_analysis.py')} replays the {len(eps)} static test "
@@ -1029,17 +1111,17 @@ def lap_analysis_txt() -> str:
             + (f" and {len(kinds['other'])} came round with every tile yet ran on"
                if kinds["other"] else "")
             + f". {at_reset} of the {len(eps)} resets leave tile 0 visited, so CarRacing-v3's "
-            "95 % lap check, which runs only when a tile is first visited, never fires "
-            "(Gymnasium issue #1269): only a lap with every tile ends an episode early, and a "
-            "lap that misses one drives on to the limit. The `tile_skip` lever (@tab:levers) "
-            "answers that in training.")  # fmt: skip
+            "95 % lap check never fires (it runs only when a tile is first visited; Gymnasium "
+            "issue #1269): a lap that misses a tile drives on to the limit, which the "
+            "`tile_skip` lever (@tab:levers) answers in training.")  # fmt: skip
     return out
 
 
-def goal900_scale(done: list[Run], evs: list[dict], kind: str) -> str:
+def goal900_scale(done: list[Run], evs: list[dict], kind: str, lap: str | None = None) -> str:
     """What limits the 900 runs' score: how many test episodes ended before the 1000-frame
-    limit, and (standard colours) the action-set pilot's scripted driver through the runs'
-    action set, for scale."""
+    limit, (standard colours) the lap analyses (part1_900's, then ``lap``, the adopted
+    recipe's file), and the action-set pilot's scripted driver through the runs' action set,
+    for scale."""
     lengths = [x for e in evs for x in e[kind].get("lengths", [])]
     limit = 1000 / max(1, int(done[0].env.get("action_repeat", 4)))  # decisions per episode
     text = ""
@@ -1049,7 +1131,7 @@ def goal900_scale(done: list[Run], evs: list[dict], kind: str) -> str:
                  "limit (a finished lap, or the car off the playfield); the others run out of "
                  "time.")  # fmt: skip
         if kind == "static":
-            text += lap_analysis_txt()
+            text += lap_analysis_txt() + (lap_analysis_brief(lap) if lap else "")
     pilot = load(RESULTS / "carracing" / "action_set_pilot_900.json")
     aset = done[0].env.get("action_set")
     if kind == "static" and isinstance(pilot, dict) and aset:

@@ -263,7 +263,7 @@ harder learning problem within the same budget.
   #fig(data.fig.car_levers, [The levers' runs as they learn (@tab:levers): the validation
   mean over 10 tracks every 25,000 steps, one seed each, against the recipe's completed seeds.
   A cross marks a run stopped before its budget; its test score, where it has one, is in
-  @tab:levers.], width: 72%) <fig:levers>
+  @tab:levers.], width: 64%) <fig:levers>
 ]
 
 = Part II: robot navigation <sec-p2>

@@ -360,7 +360,9 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "static-colour goal (900" in static and "915 [880, 950]" in static
     assert "per seed 950, 880" in static and "not settled" in static
     assert "only 2 of its 3 seeds" in static and "n = 2 seeds × 100 tracks" in static
-    assert "random-colour goal (800" in rand and "820 [820, 820]" in rand and ": met" in rand
+    # above 800 with its whole interval, but on 1 seed: the issue's goal counts 3
+    assert "random-colour goal (800" in rand and "820 [820, 820]" in rand
+    assert ": above it so far; only 1 of its 3 seeds is done" in rand
     assert "30 of its 200 test episodes end before the 1000-frame limit" in static
     assert "scores 880 [860, 900] through `race8` and 905 with the exact continuous" in static
     assert "scripted driver" not in rand
@@ -378,7 +380,7 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     (d0 / "config.json").write_text(json.dumps(meta | {"resumes": [resume]}))
     cells = build_report.group_cells(build_report.discover("carracing"))
     rand = build_report.goal900_sentences(cells)[1]
-    assert "820 [820, 820]" in rand and "per seed 820" in rand and ": met" in rand
+    assert "820 [820, 820]" in rand and "per seed 820" in rand and ": above it so far" in rand
     assert "; seed 0 resumed at 7 (from its committed float16 weights: optimizer new" in rand
     assert "; seed 1, stopped at 10 of 40 steps, is left out (it scores 600 [600, 600]" in rand
 
@@ -391,6 +393,63 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "no run of `part1_900` trained with random colours has completed its budget" in rand
     assert "stopped at 10 of 40 steps, scores 820 [820, 820] on them (n = 1 seed" in rand
     assert "not the goal's measurement" in rand and "met" not in rand
+
+
+def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypatch, tmp_path):
+    """An adopted lever's runs replace part1_900's in the static goal sentence once one is
+    complete and tested, part1_900's score named after it; its stopped tested seed is left
+    out; with 3 complete seeds whose interval is above 900 the goal is met."""
+    import json
+
+    def run(campaign, name, static, completed=True, lengths=None):
+        env = {"name": "carracing", "continuous": True, "action_set": "race8"}
+        meta = {"env": env, "dqn": {"double": True}, "seed": int(name[-1]),
+                "total_steps": 10 if completed else 40, "completed": completed}  # fmt: skip
+        d = car_run(tmp_path / "carracing" / campaign / name, meta)
+        ev = {"static": {"returns": static, "lengths": lengths or [250] * len(static)},
+              "randomized": {"returns": [100.0] * 100}, "policy": "best"}  # fmt: skip
+        (d / "eval_200.json").write_text(json.dumps(ev))
+
+    run("part1_900", "double-continuous-s0", [880.0] * 100)
+    run("part1_900", "double-continuous-s1", [880.0] * 100)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    monkeypatch.setattr(build_report, "LAP_ANALYSIS", tmp_path / "none.json")
+    adopted = {"static": ("levers", "skip=1-double-continuous-s", "`skip`", "lap_skip.json")}
+
+    def static_sentence() -> str:
+        cells = build_report.group_cells(build_report.discover("carracing"))
+        return build_report.goal900_sentences(cells, adopted=adopted)[0]
+
+    # no run of the adopted recipe yet: part1_900's sentence
+    assert "`part1_900` trained without random colours scores 880 [880, 880]" in static_sentence()
+    run("levers", "skip=1-double-continuous-s1", [990.0] * 100, completed=False)
+    assert "`part1_900` trained without random colours scores 880" in static_sentence()
+
+    # one complete tested seed (20 of its 100 episodes end early), a lap analysis of it
+    run("levers", "skip=1-double-continuous-s0", [950.0] * 100, lengths=[200] * 20 + [250] * 80)
+    ep = {"kind": "finished", "return": 950.0}
+    lap = {"runs": [{"run": "levers/skip=1-double-continuous-s0",
+                     "episodes": [ep] * 3 + [ep | {"kind": "left tiles"}] * 2}]}  # fmt: skip
+    (tmp_path / "carracing" / "lap_skip.json").write_text(json.dumps(lap))
+    text = static_sentence()
+    assert "the recipe with the `skip` lever (`levers`, adopted on its seed 0's" in text
+    assert "scores 950 [950, 950] (n = 1 seed × 100 tracks; per seed 950): above it so far" in text
+    assert "only 1 of its 3 seeds is done" in text
+    assert "; seed 1, stopped at 10 of 40 steps, is left out (it scores 990 [990, 990]" in text
+    assert "; `part1_900` scores 880 [880, 880] (n = 2 seeds × 100 tracks)." in text
+    assert " 20 of its 100 test episodes end before the 1000-frame limit" in text
+    assert ("the 5 test episodes of `levers/skip=1-double-continuous-s0`: 3 finished with every "
+            "tile, 2 left tiles behind, 0 never came round in time.") in text  # fmt: skip
+
+    # three complete seeds, every resample above 900: met
+    d = tmp_path / "carracing" / "levers" / "skip=1-double-continuous-s1"
+    meta = json.loads((d / "config.json").read_text())
+    (d / "config.json").write_text(json.dumps(meta | {"completed": True, "total_steps": 10}))
+    run("levers", "skip=1-double-continuous-s2", [930.0] * 100)
+    text = static_sentence()
+    assert "scores 957 [930, 990] (n = 3 seeds × 100 tracks; per seed 950, 990, 930): met" in text
+    assert "seeds is done" not in text and "seeds are done" not in text
+    assert "left out" not in text
 
 
 def test_rgb_runs_are_their_own_cell_and_say_so(monkeypatch, tmp_path):
@@ -779,7 +838,7 @@ seeds = [0]
 [[vary]]
 factor = "lr_decay"
 labels = ["small"]
-seeds = [0]
+seeds = [0, 1]
 [vary.dqn]
 lr_end = [1e-5]
 lr_decay_steps = [10]
@@ -794,7 +853,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     [200, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %;
     n_step=5 stopped at 5 and was tested (300 on each track): its numbers, labelled stopped.
     batch_size=16 finished without its test, resumed once from model.pt (named). lr_decay
-    has no run: planned, not started."""
+    has no run: its two seeds planned, not started, in one entry."""
     spec = tmp_path / "tinylevers.toml"
     spec.write_text(LEVERS_SPEC_TEXT)
 
@@ -839,8 +898,8 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
         "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet (resumed "
         "at 3 (from its committed float16 weights: optimizer new, replay refilled))"
     )
-    assert levers["lr_decay"] == (
-        "`tinylevers`: `lr_decay=small-double-continuous-s0` planned, not started"
+    assert levers["lr_decay"] == (  # its two seeds in one entry
+        "`tinylevers`: `lr_decay=small-double-continuous-s0`, `-s1` planned, not started"
     )
     # lever runs are never pooled with the main runs of their method and mode
     assert all(build_report.is_study(r) for r in build_report.discover("carracing")
