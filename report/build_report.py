@@ -752,11 +752,11 @@ R900_LEVERS_SPEC = ROOT / "experiments" / "part1_900_levers.toml"
 
 
 def lever_runs_txt(base: list[Run]) -> dict[str, str]:
-    """What the levers campaign (R900_LEVERS_SPEC) has measured, factor -> one text: per
-    planned run its state, and for a tested one (a stopped one labelled so) its 100 static
-    test tracks against the recipe's completed seeds (``base``) by compare(), a finished
-    run's inexact resumes named;
-    {} when the spec cannot be read."""
+    """What the levers campaign (R900_LEVERS_SPEC) has measured, factor -> one text: its
+    runs not started in one entry; its complete tested runs pooled in one comparison of their
+    100 static test tracks against the recipe's completed seeds (``base``) by compare(), with
+    their inexact resumes named; every other run on its own (a stopped run tested as it
+    stopped compared alone, labelled so); {} when the spec cannot be read."""
     from dqnlib.campaign import parse_spec
 
     try:
@@ -765,19 +765,22 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
         return {}
     have = {r.path.name: r for r in discover("carracing") if r.campaign == c.name}
     gb = [e["static"]["returns"] for r in base for e in [r.evals.get("eval_200.json")] if e]
-    parts: dict[str, list[str]] = {}
-    planned: dict[str, list[str]] = {}  # factor -> its runs not started, in one entry
+    parts: dict[str, list[str]] = {}  # factor -> its texts, and where a group's text goes
+    planned: dict[str, list[str]] = {}  # factor -> its runs not started: one entry
+    pooled: dict[str, list[tuple[str, list, str]]] = {}  # its complete tested runs: one test
     for spec_run in (r for r in c.runs if r.factor):
-        r = have.get(spec_run.name)
+        f, r = spec_run.factor, have.get(spec_run.name)
         name = code(spec_run.name)
         ev = r.evals.get("eval_200.json") if r else None
-        if r is None:
-            names = planned.setdefault(spec_run.factor, [])
-            if not names:
-                parts.setdefault(spec_run.factor, []).append(spec_run.factor)  # its place
-            names.append(spec_run.name)
+        if r is None or (r.completed and ev is not None and gb):
+            group, slot = (planned, PLANNED) if r is None else (pooled, POOLED)
+            if f not in group:
+                parts.setdefault(f, []).append(slot)
+            item = spec_run.name if r is None else (
+                spec_run.name, ev["static"]["returns"], inexact_resumes_txt(r))  # fmt: skip
+            group.setdefault(f, []).append(item)
             continue
-        elif not r.completed and not (ev and gb):
+        if not r.completed and not (ev and gb):
             txt = f"{name} {budget_txt(r)}, " + ("tested as it stopped" if ev else "not tested")
         elif not r.completed:  # tested as it stopped: its numbers, labelled so
             txt = compare(f"{name} ({budget_txt(r)}, tested as it stopped)",
@@ -785,20 +788,35 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
                           "on the 100 static test tracks").rstrip(".")  # fmt: skip
         elif ev is None:
             txt = f"{name} trained, not tested yet"
-        elif not gb:
-            txt = f"{name} tested, no finished recipe seed to compare with"
         else:
-            txt = compare(name, [ev["static"]["returns"]], "the recipe", gb,
-                          "on the 100 static test tracks").rstrip(".")  # fmt: skip
-        inexact = inexact_resumes_txt(r) if r is not None and r.completed else ""
+            txt = f"{name} tested, no finished recipe seed to compare with"
+        inexact = inexact_resumes_txt(r) if r.completed else ""
         if inexact:  # a stopped run's are in budget_txt
             txt += f" ({inexact})"
-        parts.setdefault(spec_run.factor, []).append(txt)
-    for f, names in planned.items():  # the later ones by their seed only: "`x-s1`, `-s2`"
-        later = [n[n.rindex("-") :] for n in names[1:]]
-        txt = ", ".join(code(n) for n in names[:1] + later) + " planned, not started"
-        parts[f] = [txt if t == f else t for t in parts[f]]
-    return {f: f"{code(c.name)}: " + "; ".join(t) for f, t in parts.items()}
+        parts.setdefault(f, []).append(txt)
+
+    def names_txt(names: list[str]) -> str:  # the later ones by their seed: "`x-s0`, `-s1`"
+        return ", ".join(code(n) for n in names[:1] + [n[n.rindex("-") :] for n in names[1:]])
+
+    def slot_txt(f: str, t: str) -> str:
+        if t is PLANNED:
+            return names_txt(planned[f]) + " planned, not started"
+        if t is not POOLED:
+            return t
+        runs = pooled[f]
+        txt = compare(names_txt([n for n, _, _ in runs]), [g for _, g, _ in runs],
+                      "the recipe", gb, "on the 100 static test tracks").rstrip(".")  # fmt: skip
+        inexact = [(n[n.rindex("-") + 1 :], x) for n, _, x in runs if x]
+        if inexact:  # by seed where several are pooled
+            txt += " (" + "; ".join(x if len(runs) == 1 else f"{s} {x}" for s, x in inexact) + ")"
+        return txt
+
+    return {f: f"{code(c.name)}: " + "; ".join(slot_txt(f, t) for t in ts)
+            for f, ts in parts.items()}  # fmt: skip
+
+
+PLANNED, POOLED = "<planned>", "<pooled>"
+"""lever_runs_txt's places of a factor's grouped runs among its texts (compared by identity)."""
 
 
 def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) -> dict:
@@ -2626,11 +2644,17 @@ def bench_data() -> dict:
     header = ["renderer", "threads"]
     for system in systems:
         header += [f"{system}: runs", "median env frames/s", "range"]
+    medians = "; ".join(  # the table's medians in one line (page limit): its rows stay in data
+        f"{r[0]} renderer, {r[1]} thread{'' if r[1] == '1' else 's'}: "
+        + " vs ".join(r[3 + 3 * i] for i in range(len(systems)))
+        for r in rows
+    )
     return {
         "header": header,
         "text": "Training throughput of a short DQN run on CarRacing pixels (3,000 agent steps, the "
         "same settings in both libraries), dqnlib against Stable-Baselines3 as a reference, on the "
-        f"2-core CPU the runs used; {len(files)} result files in {code('bench/results/')}, settings "
+        f"2-core CPU the runs used, median env frames/s ({' vs '.join(systems)}): {medians}. "
+        f"{len(files)} result files in {code('bench/results/')}; settings, run counts, ranges "
         f"and the remaining tables in {code('bench/README.md')}.",
         "rows": rows,
     }

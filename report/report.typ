@@ -361,8 +361,3 @@ The library, the notebooks and this report are generated from one set of committ
 
 #heading(numbering: none)[Appendix: benchmarks]
 #md(data.bench.text)
-#if data.bench.rows.len() > 0 [
-  #figure(tbl((header: data.bench.header, rows: data.bench.rows), size: 6pt), caption: [Training
-  throughput, env frames per second: per renderer and torch threads, each system's runs, their
-  median and range.]) <tab:bench>
-]

@@ -739,6 +739,8 @@ def test_bench_table_puts_the_systems_side_by_side_per_renderer_and_threads(monk
         ["stock", "2", "1", "50", "50–50", "–", "–", "–"],
     ]
     assert "1 result files" in d["text"]
+    assert "(dqnlib vs sb3): fast renderer, 1 thread: 200 vs 120; stock renderer, 2 threads: " \
+        "50 vs –." in d["text"]  # fmt: skip
 
 
 def test_readme_run_times_come_from_the_timing_records():
@@ -826,7 +828,7 @@ per_kind = [2]
 [[vary]]
 factor = "dropout"
 dqn = { dropout = [0.1] }
-seeds = [0]
+seeds = [0, 1]
 [[vary]]
 factor = "n_step"
 dqn = { n_step = [3, 5] }
@@ -848,9 +850,9 @@ lr_decay_steps = [10]
 def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_rest(
     monkeypatch, tmp_path
 ):
-    """The recipe's two seeds score 500 and 600 on every static test track; dropout=0.1
-    scores 800 on each: higher (the difference's CI, resampling the recipe's seeds, lies in
-    [200, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %;
+    """The recipe's two seeds score 500 and 600 on every static test track; dropout=0.1's two
+    seeds, 800 and 700 on each, pooled: higher (750 vs 550; the difference's CI, resampling
+    both sides' seeds, lies in [100, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %;
     n_step=5 stopped at 5 and was tested (300 on each track): its numbers, labelled stopped.
     batch_size=16 finished without its test, resumed once from model.pt (named). lr_decay
     has no run: its two seeds planned, not started, in one entry."""
@@ -872,6 +874,8 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     run("tinybase", "double-continuous-s0", 500.0)
     run("tinybase", "double-continuous-s1", 600.0)
     run("tinylevers", "dropout=0.1-double-continuous-s0", 800.0)
+    run("tinylevers", "dropout=0.1-double-continuous-s1", 700.0, resumes=[{"step": 2,
+        "replay": "refilled", "from": "model.pt"}])  # fmt: skip
     run("tinylevers", "n_step=3-double-continuous-s0", None, steps=4)
     run("tinylevers", "n_step=5-double-continuous-s0", 300.0, steps=5)  # closed, then tested
     lost = {"step": 3, "replay": "refilled", "from": "model.pt"}  # its checkpoint was gone
@@ -882,9 +886,13 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     assert len(base) == 2
     levers = build_report.lever_runs_txt(base)
     assert set(levers) == {"dropout", "n_step", "batch_size", "lr_decay"}
-    drop = levers["dropout"]
-    assert drop.startswith("`tinylevers`: `dropout=0.1-double-continuous-s0` scores higher")
-    assert "800 vs 550" in drop
+    drop = levers["dropout"]  # its two seeds pooled in one comparison, s1's resume named
+    assert drop.startswith(
+        "`tinylevers`: `dropout=0.1-double-continuous-s0`, `-s1` scores higher than the recipe"
+    )
+    assert "750 vs 550" in drop and "n = 2 seeds \u00d7 2 tracks vs n = 2 seeds" in drop
+    assert drop.endswith("tracks) (s1 resumed at 2 (from its committed float16 weights: "
+                         "optimizer new, replay refilled))")  # fmt: skip
     assert levers["n_step"].startswith(
         "`tinylevers`: `n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested; "
     )
