@@ -852,8 +852,9 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
 ):
     """The recipe's two seeds score 500 and 600 on every static test track; dropout=0.1's two
     seeds, 800 and 700 on each, pooled: higher (750 vs 550; the difference's CI, resampling
-    both sides' seeds, lies in [100, 300]). n_step=3 stopped at 4 of its 10 steps, untested: labelled stopped at 40 %;
-    n_step=5 stopped at 5 and was tested (300 on each track): its numbers, labelled stopped.
+    both sides' seeds, lies in [100, 300]). n_step=3 stopped at 4 of its 10 steps, untested:
+    labelled stopped at 40 %; n_step=5 stopped at 5 and was tested (300 on each track): its
+    numbers, labelled stopped.
     batch_size=16 finished without its test, resumed once from model.pt (named). lr_decay
     has no run: its two seeds planned, not started, in one entry."""
     spec = tmp_path / "tinylevers.toml"
