@@ -936,7 +936,7 @@ GOAL900_ADOPTED = {
 campaign, its run names up to the seed, the lever that makes it, the lap analysis of its
 test episodes under results/carracing/). tile_skip was adopted in session 24, when its seed 0
 led the recipe's seeds both on validation and on the 100 static test tracks; its seeds 1 and
-2 were started after that choice. Until one of its runs is complete and tested, the goal
+2 are trained only after that choice. Until one of its runs is complete and tested, the goal
 sentence reads part1_900's runs as before."""
 
 
