@@ -719,21 +719,24 @@ def part1_data() -> dict:
     reached = [r for r in runs if r.last20() > GOAL]
     stopped = [r for r in reached if not r.completed]
     missed = [r for r in runs if r not in reached]
-    d["goal_text"] = (
+    goal_head = (
         f"{len(reached)} of {len(runs)} CarRacing runs meet the brief's bar, a mean training "
         f"return above {GOAL:.0f} over their last {WINDOW} episodes"
         + (" (not: " + ", ".join(code(r.name) for r in missed) + ")" if missed else "")
         + (f"; {len(stopped)} of them stopped before their budget, so theirs are the last "
-           f"{WINDOW} episodes so far: " + ", ".join(code(r.name) for r in stopped)
-           if stopped else "")
-        + "."
+           f"{WINDOW} episodes so far" if stopped else "")
     )  # fmt: skip
+    # the body's sentence follows p1.unfinished, which names the stopped runs (page limit)
+    d["goal_text"] = goal_head + (" (named above)." if stopped else ".")
+    d["goal_conclusion"] = goal_head + (
+        ": " + ", ".join(code(r.name) for r in stopped) + "." if stopped else "."
+    )
     d["train_vs_eval"] = train_vs_eval(runs)
     d["kernels_text"] = kernels_text(runs)
     d["randomized"] = randomized_data(cells)
     d["goal900"] = goal900_sentences(cells)
     d["conclusion"] = (  # the pairwise comparisons stay in the body (page limit)
-        [d["goal_text"]]
+        [d["goal_conclusion"]]
         + goal900_sentences(cells, scale=False)
         + [t for t in d["eval_text"] if "is noisy" not in t][:1]
         + d["randomized"]["summary"]
@@ -975,7 +978,9 @@ def goal900_sentences(
     pooled mean over seeds x 100 test tracks with its two-level bootstrap CI, the per-seed
     means, and whether the goal is met (goal900_verdict). Where a recipe is adopted for the
     kind (``adopted``, by default GOAL900_ADOPTED) and one of its runs is complete and tested,
-    the sentence is that recipe's, part1_900's score given after it."""
+    the sentence is that recipe's, part1_900's score given after it. With ``scale`` off (the
+    conclusion) a sentence is the verdict alone and points to @sec-900 for the caveats (resumes,
+    stopped seeds) and the scale."""
     adopted = GOAL900_ADOPTED if adopted is None else adopted
     out = []
     for cell, members in cells.items():
@@ -992,8 +997,9 @@ def goal900_sentences(
         # the same bootstrap draws as the evaluation table's cell (@tab:eval)
         base = estimate(g, f"{cell}|best|large|{kind}")
         subject = f"`part1_900` trained {'with' if randomized else 'without'} random colours"
-        text = goal900_verdict(kind, subject, g, base, len(done)) + goal900_caveats(
-            cell, members, done, kind
+        # the conclusion (``scale`` off) gives the verdicts; their caveats stay in @sec-900
+        text = goal900_verdict(kind, subject, g, base, len(done)) + (
+            goal900_caveats(cell, members, done, kind) if scale else ""
         )
         lap = None
         if kind in adopted:
@@ -1009,7 +1015,7 @@ def goal900_sentences(
                 text = (
                     goal900_verdict(kind, subject, ga, estimate(ga, f"{key}|best|large|{kind}"),
                                     len(a_done))
-                    + goal900_caveats(key, a_members, a_done, kind, campaign)
+                    + (goal900_caveats(key, a_members, a_done, kind, campaign) if scale else "")
                     + f"; `part1_900` scores {ci_txt(base)} ({n_txt(g)})"
                 )  # fmt: skip
                 done, evs, lap = a_done, a_evs, lap_file
@@ -1282,9 +1288,12 @@ def method_table(cells: dict[str, list[Run]]) -> dict | None:
 
 def verdicts(head: str, rows: list[list[str]], describe, tie: str = "not told apart") -> str:
     """'<head>: k of n differences have a 95 % interval that excludes zero: <each such row>',
-    for a comparison table whose last column is the verdict (``tie`` where the CI holds 0)."""
+    for a comparison table whose last column is the verdict (``tie`` where the CI holds 0);
+    ``describe`` None gives the count alone."""
     sure = [r for r in rows if r[-1] != tie]
     txt = f"{head}: {len(sure)} of {len(rows)} differences have a 95 % interval that excludes zero"
+    if describe is None:
+        return txt
     return txt + (": " + "; ".join(esc(describe(r)) for r in sure) if sure else "")
 
 
@@ -2282,15 +2291,13 @@ def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
     ]
     table = part2_compare_table(configs)
     if table:
+        # the count only: the table's verdict column names each (page limit)
         txt = verdicts(
             "@tab:rn-compare compares configurations on the same start/goal pairs",
             table["rows"],
-            lambda r: (
-                f"{r[0]} {'above' if r[-1] == 'A more goals' else 'below'} {r[1]} "
-                f"({r[6].split(' [')[0]} points)"
-            ),
+            None,
         )
-        out.append(txt + ".")
+        out.append(txt + " (its verdict column).")
     return out
 
 
@@ -2580,9 +2587,14 @@ def fig_rn_network(runs: list[Run]) -> str | None:
             shapes.setdefault(key, []).append(r)
     if not shapes:
         return None
-    fig, axes = plt.subplots(len(shapes), 1, figsize=(7.5, 1.45 * len(shapes)), squeeze=False)
+    # two per row (page limit): each diagram keeps its single-column scale
+    cols = min(2, len(shapes))
+    rows = -(-len(shapes) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 1.45 * rows), squeeze=False)
+    for ax in axes.flat[len(shapes) :]:
+        ax.set_axis_off()
     for ax, ((shape, n_act, hidden, dueling), members) in zip(
-        axes[:, 0], shapes.items(), strict=True
+        axes.flat, shapes.items(), strict=False
     ):
         net = build_qnet(shape, n_act, (), hidden, dueling)
         modes = sorted({str(r.env.get("mode")) for r in members})

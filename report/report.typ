@@ -161,7 +161,7 @@ baseline in the one setting its factor names.
 #figure(tbl(p1.hp, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the CarRacing runs.]) <tab:hp-car>
 #figure(tbl(p1.env_settings, size: 6.5pt, cols: (auto, 1fr, 1.6fr)), caption: [Environment settings of the CarRacing runs.]) <tab:env-car>
 #fig(data.fig.car_eps, [Exploration schedule of the committed runs: one line per distinct
-schedule, ending at the last logged step; dots are the $epsilon$ logged at episode ends.], width: 55%) <fig:eps>
+schedule, ending at the last logged step; dots are the $epsilon$ logged at episode ends.], width: 45%) <fig:eps>
 
 == Training runs and rewards per episode
 @tab:runs lists the committed runs and their budgets; @fig:curves shows the reward per training
@@ -263,7 +263,7 @@ harder learning problem within the same budget.
   #fig(data.fig.car_levers, [The levers' runs as they learn (@tab:levers): the validation
   mean over 10 tracks every 25,000 steps, one seed each, against the recipe's completed seeds.
   A cross marks a run stopped before its budget; its test score, where it has one, is in
-  @tab:levers.], width: 64%) <fig:levers>
+  @tab:levers.], width: 56%) <fig:levers>
 ]
 
 = Part II: robot navigation <sec-p2>
@@ -280,7 +280,7 @@ $-#p2.env.distance_scale$ × distance to the goal per step, #p2.env.collision on
 time limit is #p2.env.max_steps steps. With `random_start_goal`, start pose and goal are drawn at
 random, at least #p2.env.min_dist m apart and clear of obstacles.
 
-#fig(data.fig.rn_scenarios, [The two scenarios with the default start (blue) and goal (green).], width: 70%) <fig:scen>
+#fig(data.fig.rn_scenarios, [The two scenarios with the default start (blue) and goal (green).], width: 45%) <fig:scen>
 
 *Changes to the environment.* The robot environment is our own implementation of the brief's
 description; its defaults follow the brief. Changes against those defaults used by any run:
@@ -302,7 +302,7 @@ trunk of the `hidden` sizes in @tab:hp-rn followed by the dueling head (@fig:rnn
 an image (`map_conv`, 'same' padding), whose features join the three pose values before the head.
 
 #fig(data.fig.rn_network, [Q-networks of the robot runs, one per distinct input size and hidden
-layout.], width: 55%) <fig:rnnet>
+layout.], width: 85%) <fig:rnnet>
 
 == Training
 The headline configurations are one campaign (`experiments/part2.toml`): obstacles with the local
@@ -317,7 +317,7 @@ validation pairs. `ablation/` holds the single-seed runs behind @tab:changes.
 
 #figure(tbl(p2.runs, size: 6pt), caption: [Robot training per configuration (returns are training returns, means over seeds).]) <tab:rn-runs>
 #figure(tbl(p2.hp, size: 6pt, cols: (auto, 1fr, 1.6fr)), caption: [Agent settings of the robot configurations.]) <tab:hp-rn>
-#fig(data.fig.rn_curves, [Training return of the headline configurations: mean of the seeds with their range, 20-episode rolling mean, and the validation return.], width: 80%) <fig:rncurves>
+#fig(data.fig.rn_curves, [Training return of the headline configurations: mean of the seeds with their range, 20-episode rolling mean, and the validation return.], width: 68%) <fig:rncurves>
 
 == Tests with different start and goal positions, in both modes
 Each finished run is tested with both policies on 500 held-out random start/goal pairs (seeds
@@ -328,11 +328,11 @@ and on named hard cases (@tab:hard). Seeds of one configuration are pooled in @t
 #figure(tbl(p2.tests, size: 6pt), caption: [Outcomes per configuration and policy (the final policy for the headline configurations only) on the held-out pairs: success per seed, pooled success with its Wilson 95 % interval, collision and timeout rates; the default pair's outcome per seed (S success, C collision, T timeout).]) <tab:tests>
 #figure(tbl(p2.hard, size: 6pt, cols: (auto, 1fr)), caption: [Named hard cases per headline configuration: outcome per seed (S success, C collision, T timeout), best policy.]) <tab:hard>
 #fig(data.fig.rn_traj, [Greedy trajectories from held-out start/goal pairs and the default pair
-(S success, C collision, T timeout).], width: 75%) <fig:traj>
+(S success, C collision, T timeout).], width: 62%) <fig:traj>
 
 #fig(data.fig.rn_levers, [Levers of the obstacle-map configuration: held-out success of the best
 policy per seed (dots) and pooled over the seeds with its Wilson 95 % interval, against the same
-seeds of the headline runs.], width: 50%) <fig:levers>
+seeds of the headline runs.], width: 50%) <fig:rnlevers>
 
 #if p2.compare != none [
   #figure(tbl(p2.compare, size: 6pt), caption: [Configurations compared on held-out

@@ -22,7 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT = 15
 SPECS = ("experiments/part1_matrix.toml", "experiments/part1_study.toml",
-         "experiments/part1_900.toml")  # fmt: skip
+         "experiments/part1_900.toml", "experiments/part1_900_levers.toml",
+         "experiments/part1_900_rgb.toml")  # fmt: skip
 COPY = ("dqnlib", "robotnav_env", "report", "experiments", "results", "bench", "README.md")
 FLAGS = {"dqn": (False, False), "double": (True, False), "dueling": (False, True),
          "double_dueling": (True, True)}  # fmt: skip

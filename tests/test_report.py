@@ -193,7 +193,9 @@ def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatc
     assert row[1] == "part2/o-obstacles_map" and row[2] == "same seeds (2)"
     assert row[3:6] == ["1000 / 1000", "98.0 %", "94.0 %"] and row[6].startswith("+4.0 [")
     assert row[7] == "A more goals"
-    assert any("part2\\_long/o-obstacles\\_map above part2/o-obstacles" in t for t in d["text"])
+    n = len(d["compare"]["rows"])
+    assert any(f"pairs: 1 of {n} differences have a 95 % interval that excludes zero (its verdict"
+               in t for t in d["text"])  # fmt: skip
     head, long = d["summary"]
     assert "part2/o-obstacles" in head and "94.0 % of 1500" in head
     assert "part2\\_long/o-obstacles" in long and "98.0 % of 1000" in long
@@ -383,6 +385,10 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "820 [820, 820]" in rand and "per seed 820" in rand and ": above it so far" in rand
     assert "; seed 0 resumed at 7 (from its committed float16 weights: optimizer new" in rand
     assert "; seed 1, stopped at 10 of 40 steps, is left out (it scores 600 [600, 600]" in rand
+    # the conclusion's form: the same verdict, its caveats left to the section it points to
+    short = build_report.goal900_sentences(cells, scale=False)[1]
+    assert short.startswith(rand.split("; seed 0 resumed")[0]) and short.endswith(". (@sec-900)")
+    assert "resumed" not in short and "left out" not in short
 
     # The random-colour run stopped before its budget: its score is given as that, no verdict.
     d = tmp_path / "carracing" / "part1_900" / "randomized-double_dueling-continuous-s0"
