@@ -6,9 +6,14 @@ they differ in hue but hardly in luminance: in gray the road all but vanishes. T
 reads each random-colour test track's colours (stock CarRacing-v3, ``domain_randomize=True``,
 reset with the test seed, as the evaluation does), computes the road's contrast against the
 field in gray levels and in RGB, and sets it beside each part1_900 run's return on that track
-(its eval_200.json).
+(its eval_200.json). The RGB runs of part1_900_rgb (which see colour, not gray) are set beside
+them on the same tracks.
 
     python experiments/colour_contrast.py        # -> results/carracing/colour_contrast_900.json
+    python experiments/colour_contrast.py --campaign results/carracing/part1_900  # one campaign
+
+With several campaign folders, a run is named ``<campaign folder>/<run>``; with one, by its run
+name alone.
 
 No training, no policy runs: about a minute on one core (100 env resets).
 """
@@ -74,21 +79,28 @@ def contrast(road, fields, w) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--campaign", default="results/carracing/part1_900")
+    ap.add_argument("--campaign", nargs="+", metavar="FOLDER",
+                    default=["results/carracing/part1_900", "results/carracing/part1_900_rgb"],
+                    help="campaign folders whose runs' eval_200.json are read")  # fmt: skip
     ap.add_argument("--out", default="results/carracing/colour_contrast_900.json")
     a = ap.parse_args(argv)
-    root = ROOT / a.campaign
-    if not root.is_dir():
-        raise FileNotFoundError(f"no campaign folder {root}")
+    roots = [ROOT / c for c in a.campaign]
+    for root in roots:
+        if not root.is_dir():
+            raise FileNotFoundError(f"no campaign folder {root}")
     runs = {}
-    for d in sorted(p for p in root.iterdir() if (p / "eval_200.json").is_file()):
-        ev = json.loads((d / "eval_200.json").read_text())["randomized"]
-        meta = json.loads((d / "config.json").read_text())
-        runs[d.name] = {"seeds": ev["seeds"], "returns": ev["returns"],
-                        "trained_with_random_colours": bool(meta["env"].get("randomize")),
-                        "completed": bool(meta.get("completed"))}  # fmt: skip
+    for root in roots:
+        for d in sorted(p for p in root.iterdir() if (p / "eval_200.json").is_file()):
+            ev = json.loads((d / "eval_200.json").read_text())["randomized"]
+            meta = json.loads((d / "config.json").read_text())
+            name = d.name if len(roots) == 1 else f"{root.name}/{d.name}"
+            runs[name] = {"seeds": ev["seeds"], "returns": ev["returns"],
+                          "trained_with_random_colours": bool(meta["env"].get("randomize")),
+                          "frames": "gray" if meta["env"].get("grayscale", True) else "RGB",
+                          "completed": bool(meta.get("completed"))}  # fmt: skip
     if not runs:
-        raise FileNotFoundError(f"no run under {root} has an eval_200.json")
+        where = ", ".join(str(r) for r in roots)
+        raise FileNotFoundError(f"no run under {where} has an eval_200.json")
     seeds = next(iter(runs.values()))["seeds"]
     if any(r["seeds"] != seeds for r in runs.values()):
         raise ValueError("the runs' random-colour test seeds differ: not one track set")
@@ -109,6 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
         ret = np.array(r["returns"], float)
         summary[name] = {
             "trained_with_random_colours": r["trained_with_random_colours"],
+            "frames": r["frames"],
             "completed": r["completed"],
             "mean": float(ret.mean()),
             "mean_low_contrast": float(ret[low].mean()) if low.any() else None,
@@ -118,10 +131,11 @@ def main(argv: list[str] | None = None) -> dict:
             "corr_gray_contrast_return": float(np.corrcoef(gray, ret)[0, 1]),
         }
     out = {
-        "what": "random-colour test tracks of part1_900: the road's contrast against the field "
-        "(the nearer of its two shades, bg and grass), in gray levels (Gymnasium's "
-        "GrayscaleObservation weights) and as an RGB distance, beside each run's return",
-        "command": "python experiments/colour_contrast.py",
+        "what": "random-colour test tracks of part1_900 (and part1_900_rgb): the road's "
+        "contrast against the field (the nearer of its two shades, bg and grass), in gray "
+        "levels (Gymnasium's GrayscaleObservation weights) and as an RGB distance, beside "
+        "each run's return",
+        "command": "python experiments/colour_contrast.py --campaign " + " ".join(a.campaign),
         "gray_weights": w.tolist(),
         "low_contrast_below": LOW,
         "tracks": len(seeds),

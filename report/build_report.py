@@ -728,9 +728,7 @@ def part1_data() -> dict:
     )  # fmt: skip
     # the body's sentence follows p1.unfinished, which names the stopped runs (page limit)
     d["goal_text"] = goal_head + (" (named above)." if stopped else ".")
-    d["goal_conclusion"] = goal_head + (
-        ": " + ", ".join(code(r.name) for r in stopped) + "." if stopped else "."
-    )
+    d["goal_conclusion"] = goal_head + (" (named in @sec-runs)." if stopped else ".")
     d["train_vs_eval"] = train_vs_eval(runs)
     d["kernels_text"] = kernels_text(runs)
     d["randomized"] = randomized_data(cells)
@@ -816,6 +814,75 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
 
     return {f: f"{code(c.name)}: " + "; ".join(slot_txt(f, t) for t in ts)
             for f, ts in parts.items()}  # fmt: skip
+
+
+R900_RGB_SPEC = ROOT / "experiments" / "part1_900_rgb.toml"
+COLOUR_CONTRAST = RESULTS / "carracing" / "colour_contrast_900.json"
+"""experiments/colour_contrast.py's output: each random-colour test track's road contrast."""
+
+
+def stopped_brief(run: Run) -> str:
+    """A stopped, tested run's label in a table cell: its share of the budget and how many of
+    its resumes were inexact (inexact_resumes_txt names them)."""
+    from dqnlib.analysis import inexact_resumes
+
+    n = len(inexact_resumes(run.meta))
+    share = run.steps / run.budget if run.budget else 0
+    return (f"stopped at {share:.0%}" + (f", {n} inexact resume{'s' * (n > 1)}" if n else "")
+            + ", tested as it stopped")  # fmt: skip
+
+
+def _mean_of(rows: list[dict], key: str) -> str:
+    """The mean of ``key`` over colour_contrast rows (one per run), formatted."""
+    return fmt(float(np.mean([r[key] for r in rows])))
+
+
+def rgb_lever_txt(car: list[Run]) -> str:
+    """The RGB-frame lever (R900_RGB_SPEC: part1_900's random-colour runs with
+    ``grayscale = false``): its tested runs against part1_900's complete random-colour seeds on
+    the 100 random-colour test tracks (a stopped run labelled so), its seeds not started, and
+    the split of the returns by the road's gray contrast (COLOUR_CONTRAST, where it has the
+    runs)."""
+    from dqnlib.campaign import parse_spec
+
+    try:
+        c = parse_spec(R900_RGB_SPEC, results=RESULTS)
+    except (OSError, ValueError):
+        return "not measured: its spec cannot be read"
+    have = {r.path.name: r for r in car if r.campaign == c.name}
+    base = [r for r in car if r.campaign == "part1_900" and r.completed and r.env.get("randomize")]
+    gb = [e["randomized"]["returns"] for r in base for e in [r.evals.get("eval_200.json")] if e]
+    tested = [r for r in have.values() if "randomized" in (r.evals.get("eval_200.json") or {})]
+    parts = []
+    if tested and gb:
+        done = [r for r in tested if r.completed]
+        for group in ([done] if done else []) + [[r] for r in tested if not r.completed]:
+            names = ", ".join(code(r.path.name) for r in group)
+            label = "" if group[0].completed else f" ({stopped_brief(group[0])})"
+            ga = [r.evals["eval_200.json"]["randomized"]["returns"] for r in group]
+            parts.append(compare(f"{names}{label}", ga, "the gray recipe", gb,
+                                 "on the 100 random-colour test tracks").rstrip("."))  # fmt: skip
+    elif tested:
+        parts.append(", ".join(code(r.path.name) for r in tested) + " tested, no complete gray "
+                     "random-colour seed to compare with")  # fmt: skip
+    cc = load(COLOUR_CONTRAST)
+    if isinstance(cc, dict) and tested:
+        rows = cc.get("runs", {})
+        mine = [rows.get(r.name) for r in tested]
+        gray = [rows.get(r.name) for r in base]
+        if all(mine) and all(gray) and gray:
+            parts.append(
+                f"on the {cc['low_contrast_tracks']} tracks whose road lies within "
+                f"{fmt(cc['low_contrast_below'])} gray levels of the field "
+                f"(`experiments/colour_contrast.py`) {_mean_of(mine, 'mean_low_contrast')} vs "
+                f"{_mean_of(gray, 'mean_low_contrast')}, on the other "
+                f"{cc['tracks'] - cc['low_contrast_tracks']} {_mean_of(mine, 'mean_rest')} vs "
+                f"{_mean_of(gray, 'mean_rest')}"
+            )
+    planned = [r.name for r in c.runs if r.name not in have]
+    if planned:
+        parts.append(", ".join(code(n) for n in planned) + " planned, not started")
+    return f"{code(c.name)}: " + "; ".join(parts) if parts else "not measured"
 
 
 PLANNED, POOLED = "<planned>", "<pooled>"
@@ -904,6 +971,7 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
          f"the zoom ({FPS} frames) is visual only, the car drives from frame 0; skipping "
          "those decisions costs driving time, and the test episodes run out of time (above)"],
         ["crop the indicator bar", "`crop_bar`", users(lambda r: r.env.get("crop_bar"))],
+        ["RGB frames, not gray (ours; random colours)", "`grayscale`", rgb_lever_txt(car)],
         ["frame stack, action repeat", "`frame_stack`, `action_repeat`",
          factor("frame_stack", "action_repeat")],
         ["network depth/width", "`conv`, `hidden`", factor("network")],
@@ -934,13 +1002,35 @@ GOAL900 = {"static": 900.0, "randomized": 800.0}
 GOAL900_ADOPTED = {
     "static": ("part1_900_levers", "tile_skip=true-double-continuous-s", "`tile_skip`",
                "lap_analysis_tile_skip.json"),
+    "randomized": ("part1_900_rgb", "double-continuous-s", "RGB-frame", None),
 }  # fmt: skip
 """Per colour kind, the recipe adopted for issue 13's goal in place of part1_900's: (its
 campaign, its run names up to the seed, the lever that makes it, the lap analysis of its
-test episodes under results/carracing/). tile_skip was adopted in session 24, when its seed 0
-led the recipe's seeds both on validation and on the 100 static test tracks; its seeds 1 and
-2 are trained only after that choice. Until one of its runs is complete and tested, the goal
-sentence reads part1_900's runs as before."""
+test episodes under results/carracing/, or None). tile_skip was adopted in session 24, when its
+seed 0 led the recipe's seeds both on validation and on the 100 static test tracks; its seeds
+1 and 2 are trained only after that choice. The RGB-frame recipe was adopted for random
+colours in session 26, when its seed 0 (stopped at 93 % of its budget) led part1_900's
+random-colour seed 1 on the 100 random-colour test tracks (the lever table's row). Until one
+of a recipe's runs is complete and tested, the goal sentence reads part1_900's runs as before
+and names the adopted recipe's stopped tested runs after them (adopted_stopped_txt)."""
+
+
+def adopted_stopped_txt(runs: list[Run], kind: str, key: str, lever: str) -> str:
+    """The adopted recipe's runs that stopped before their budget but were tested: each one's
+    score on the 100 test tracks of ``kind``, labelled a stopped run's ('' when none)."""
+    parts = []
+    for r in runs:
+        ev = r.evals.get("eval_200.json") or {}
+        if r.completed or kind not in ev:
+            continue
+        one = estimate([ev[kind]["returns"]], f"{key}|best|large|{kind}")
+        share = r.steps / r.budget if r.budget else 0
+        parts.append(f"seed {r.seed} (stopped at {share:.0%}) {ci_txt(one)} "
+                     f"(n = {len(ev[kind]['returns'])} tracks)")  # fmt: skip
+    if not parts:
+        return ""
+    return (f"; the adopted {lever} recipe (`{runs[0].campaign}`), no seed complete yet, "
+            "scores as stopped: " + ", ".join(parts))  # fmt: skip
 
 
 def recipe_runs(campaign: str, prefix: str) -> list[Run]:
@@ -949,22 +1039,24 @@ def recipe_runs(campaign: str, prefix: str) -> list[Run]:
             and r.path.name.startswith(prefix) and r.path.name[len(prefix):].isdigit()]  # fmt: skip
 
 
-def goal900_verdict(kind: str, subject: str, g: list[list[float]], est, n_done: int) -> str:
+def goal900_verdict(
+    kind: str, subject: str, g: list[list[float]], est, n_done: int, brief: bool = False
+) -> str:
     """One goal's clause: ``subject``'s pooled score over seeds x tracks (``g``, with its
     bootstrap estimate ``est``), the per-seed means, and the verdict: met only with the whole
     interval at or above the goal and 3 seeds done (the issue's count), 'above it so far' with
-    fewer seeds."""
+    fewer seeds. ``brief`` (the conclusion): without the per-seed means."""
     goal = GOAL900[kind]
     m, lo, hi = est
     verdict = (
         ("met" if n_done >= 3 else "above it so far") if lo >= goal
         else "not settled (the interval straddles it)" if hi >= goal else "missed"
     )  # fmt: skip
-    seeds = ", ".join(fmt(float(np.mean(x))) for x in g)
+    seeds = "" if brief else "; per seed " + ", ".join(fmt(float(np.mean(x))) for x in g)
     colours = "random-colour" if kind == "randomized" else "static-colour"
     return (
         f"Issue 13's {colours} goal ({fmt(goal)} on 100 unseen {colours} tracks): {subject} "
-        f"scores {ci_txt(est)} ({n_txt(g)}; per seed {seeds}): {verdict}"
+        f"scores {ci_txt(est)} ({n_txt(g)}{seeds}): {verdict}"
         + (""
            if n_done >= 3
            else f"; only {n_done} of its 3 seeds {'is' if n_done == 1 else 'are'} done")
@@ -998,7 +1090,7 @@ def goal900_sentences(
         base = estimate(g, f"{cell}|best|large|{kind}")
         subject = f"`part1_900` trained {'with' if randomized else 'without'} random colours"
         # the conclusion (``scale`` off) gives the verdicts; their caveats stay in @sec-900
-        text = goal900_verdict(kind, subject, g, base, len(done)) + (
+        text = goal900_verdict(kind, subject, g, base, len(done), brief=not scale) + (
             goal900_caveats(cell, members, done, kind) if scale else ""
         )
         lap = None
@@ -1011,14 +1103,17 @@ def goal900_sentences(
                 ga = [e[kind]["returns"] for e in a_evs]
                 key = f"{campaign}/{prefix}"
                 subject = (f"the recipe with the {lever} lever (`{campaign}`, adopted on its "
-                           "seed 0's validation and test scores)")  # fmt: skip
+                           "seed 0's validation and test scores)" if scale
+                           else f"the {lever} recipe (`{campaign}`)")  # fmt: skip
                 text = (
                     goal900_verdict(kind, subject, ga, estimate(ga, f"{key}|best|large|{kind}"),
-                                    len(a_done))
+                                    len(a_done), brief=not scale)
                     + (goal900_caveats(key, a_members, a_done, kind, campaign) if scale else "")
-                    + f"; `part1_900` scores {ci_txt(base)} ({n_txt(g)})"
+                    + (f"; `part1_900` scores {ci_txt(base)} ({n_txt(g)})" if scale else "")
                 )  # fmt: skip
                 done, evs, lap = a_done, a_evs, lap_file
+            else:
+                text += adopted_stopped_txt(a_members, kind, f"{campaign}/{prefix}", lever)
         out.append(text + "." + (goal900_scale(done, evs, kind, lap) if scale else " (@sec-900)"))
     return out
 
@@ -1569,7 +1664,7 @@ RANDOM_KINDS = (("randomized", "random"), ("static", "standard"))
 
 def randomized_data(cells: dict[str, list[Run]]) -> dict:
     """Random-colour training against its standard-colour twin: one table row per pair, test
-    set and test colours (means, the difference with its 95 % bootstrap CI, the verdict); one
+    set and test colours (the 10 scenarios only for a pair without a larger test set; means, the difference with its 95 % bootstrap CI, the verdict); one
     sentence per pair for the body (on equal terms or why not) and one per pair on equal terms
     for the conclusion (the larger test set)."""
     pairs = randomized_pairs(cells)
@@ -1583,8 +1678,10 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
         camps = f"{ra[0].campaign or '–'} / {rb[0].campaign or '–'}"
         text.append(f"*{esc(rnd)}* with *{esc(std)}*"
                     + (" (not on equal terms: " + "; ".join(why) + ")" if why else ""))  # fmt: skip
-        parts = []
+        parts, large = [], False
         for proto, proto_txt in (("large", "larger test set"), ("brief", "10 scenarios")):
+            if proto == "brief" and large:  # its 10 scenarios are in the evaluation table
+                continue
             for kind, kind_txt in RANDOM_KINDS:
                 ga, gb = eval_groups(ra, proto, "best", kind), eval_groups(rb, proto, "best", kind)
                 if not (ga and gb):
@@ -1597,6 +1694,7 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
                              fmt(xa), fmt(xb), f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]",
                              verdict])  # fmt: skip
                 if proto == "large":
+                    large = True
                     parts.append(f"{kind_txt}-colour tracks {fmt(xa)} vs {fmt(xb)}, "
                                  f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]: "
                                  f"{verdict.removeprefix('random ')}")  # fmt: skip
@@ -2194,8 +2292,10 @@ def part2_data() -> dict:
     return d
 
 
-def rn_goal_sentence(cfg: str, members: list[Run], p: dict) -> str:
-    """One configuration's pooled held-out success with its interval, checked against its goal."""
+def rn_goal_sentence(cfg: str, members: list[Run], p: dict, brief: bool = False) -> str:
+    """One configuration's pooled held-out success with its interval, checked against its goal;
+    ``brief`` (the conclusion): without the per-seed rates and the collision rate, which the
+    body's tables give."""
     r0 = members[0]
     key = (str(r0.env.get("scenario")), str(r0.env.get("mode")))
     n_all, n_done = rn_planned(members), len(p["done"])
@@ -2203,16 +2303,21 @@ def rn_goal_sentence(cfg: str, members: list[Run], p: dict) -> str:
         return esc(f"{cfg}: no finished, evaluated run yet ({n_all} planned).")
     oc = p["outcomes"]
     rate, (lo, hi) = oc.count("success") / len(oc), wilson(oc.count("success"), len(oc))[1:]
-    txt = (
-        f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds finished): best policies "
-        f"reach the goal on {pct1(rate)} of {len(oc)} held-out pairs pooled (Wilson 95 % "
-        f"{pct1(lo)} to {pct1(hi)}; per seed {', '.join(pct1(x) for x in p['per_seed'])}), "
-        f"{pct1(oc.count('collision') / len(oc))} collisions"
-    )
+    if brief:
+        txt = (f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds): {pct1(rate)} of "
+               f"{len(oc)} held-out pairs (Wilson 95 % {pct1(lo)} to {pct1(hi)})")  # fmt: skip
+    else:
+        txt = (
+            f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds finished): best policies "
+            f"reach the goal on {pct1(rate)} of {len(oc)} held-out pairs pooled (Wilson 95 % "
+            f"{pct1(lo)} to {pct1(hi)}; per seed {', '.join(pct1(x) for x in p['per_seed'])}), "
+            f"{pct1(oc.count('collision') / len(oc))} collisions"
+        )
     goal = RN_GOALS.get(key)
     if goal is not None:
         if lo >= goal:
-            verdict = f"the goal of {pct(goal)} is met, with the whole interval above it"
+            verdict = f"the goal of {pct(goal)} is met" + ("" if brief else ", with the whole "
+                                                            "interval above it")  # fmt: skip
         elif rate >= goal:
             verdict = f"the goal of {pct(goal)} is met by the point estimate, not by the interval"
         else:
@@ -2284,11 +2389,12 @@ def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
     main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
     if not main:
         return ["No Part II campaign run (experiments/part2.toml) is committed yet."]
-    # the goal sentences of part2_summary close the report (Conclusion); here the others
-    shown = set(part2_summary(configs))
-    out = [
-        t for cfg, m in main.items() if (t := rn_goal_sentence(cfg, m, rn_pooled(m))) not in shown
-    ]
+    # the goal sentences of part2_summary close the report (Conclusion); here the others, in
+    # one paragraph of brief sentences (@tab:tests has their per-seed rates)
+    shown = {best for best, _ in part2_goal_configs(main)}
+    others = [rn_goal_sentence(cfg, m, rn_pooled(m), brief=True)
+              for cfg, m in main.items() if cfg not in shown]  # fmt: skip
+    out = [" ".join(others)] if others else []
     table = part2_compare_table(configs)
     if table:
         # the count only: the table's verdict column names each (page limit)
@@ -2302,10 +2408,25 @@ def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
 
 
 def part2_summary(configs: dict[str, list[Run]]) -> list[str]:
-    """For the conclusion: per goal, the goal sentence of part2's headline configuration and,
-    where another main configuration reaches more held-out goals, that one's too (the body's
-    tables show every configuration on the same pairs)."""
+    """For the conclusion: per goal, the brief goal sentence of the main configuration that
+    reaches the most held-out goals, and part2's headline configuration's rate after it where
+    that is another (the body's tables show every configuration on the same pairs)."""
     main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
+    out = []
+    for best, head in part2_goal_configs(main):
+        pb, ph = rn_pooled(main[best]), rn_pooled(main[head])
+        text = rn_goal_sentence(best, main[best], pb, brief=True)
+        if best != head:
+            n, k = len(ph["outcomes"]), ph["outcomes"].count("success")
+            text = text[:-1] + esc(f" ({head}: {pct1(k / n)} of {n} pairs).")
+        out.append(text)
+    return out
+
+
+def part2_goal_configs(main: dict[str, list[Run]]) -> list[tuple[str, str]]:
+    """Per goal of RN_GOALS with an evaluated main configuration: (the one that reaches the most
+    held-out goals, part2's headline configuration, else the first), the two alike where the
+    headline one is not beaten."""
     out = []
     for key in RN_GOALS:
         cands = {c: rn_pooled(m) for c, m in main.items()
@@ -2315,10 +2436,8 @@ def part2_summary(configs: dict[str, list[Run]]) -> list[str]:
             continue
         rate = {c: p["outcomes"].count("success") / len(p["outcomes"]) for c, p in cands.items()}
         head = next((c for c in cands if main[c][0].campaign == "part2"), next(iter(cands)))
-        out.append(rn_goal_sentence(head, main[head], cands[head]))
         best = max(rate, key=rate.get)
-        if rate[best] > rate[head]:
-            out.append(rn_goal_sentence(best, main[best], cands[best]))
+        out.append((best if rate[best] > rate[head] else head, head))
     return out
 
 

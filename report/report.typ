@@ -163,7 +163,7 @@ baseline in the one setting its factor names.
 #fig(data.fig.car_eps, [Exploration schedule of the committed runs: one line per distinct
 schedule, ending at the last logged step; dots are the $epsilon$ logged at episode ends.], width: 45%) <fig:eps>
 
-== Training runs and rewards per episode
+== Training runs and rewards per episode <sec-runs>
 @tab:runs lists the committed runs and their budgets; @fig:curves shows the reward per training
 episode (20-episode rolling mean) against environment frames. #md(p1.unfinished) #md(p1.goal_text)
 #md(p1.kernels_text)
@@ -247,7 +247,7 @@ that choice did in our runs. #md(p1.mode_scale)
   #figure(tbl(p1.randomized.table, size: 6.5pt), caption: [Random-colour training against the
   same recipe trained on standard colours: best policies' mean test return per test set and
   test colours (seeds: random / standard), the difference with its 95 % bootstrap CI over seeds
-  and tracks.]) <tab:random>
+  and tracks; the 10 scenarios (@tab:eval) only where a pair has no larger test set.]) <tab:random>
 ]
 A policy trained only on the standard grey road and green grass meets a new input distribution
 when the colours change; training with `randomize` shows it that variation, at the price of a

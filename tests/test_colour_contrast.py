@@ -100,3 +100,30 @@ def test_main_refuses_empty_or_short_evaluations(cc, tmp_path, capsys):
     write([1000000122, 1000000113], [-0.3, -0.5])
     cc.main(args)
     assert "a: mean 0;" in capsys.readouterr().out
+
+
+def test_main_reads_several_campaigns_by_folder_and_run(cc, tmp_path):
+    # Two campaign folders on the same two tracks (gray 2.786 and 116.855 levels apart, as
+    # above): a run is named <folder>/<run>, and whether it saw gray or RGB frames is kept.
+    seeds = [1000000122, 1000000113]
+    for camp, gray in (("grey", None), ("rgb", False)):
+        d = tmp_path / camp / "r-s0"
+        d.mkdir(parents=True)
+        ev = {
+            "randomized": {
+                "seeds": seeds,
+                "returns": [0.0, 800.0] if gray is None else [600.0, 800.0],
+            }
+        }
+        (d / "eval_200.json").write_text(json.dumps(ev))
+        env = {"randomize": True} | ({} if gray is None else {"grayscale": gray})
+        (d / "config.json").write_text(json.dumps({"env": env, "completed": gray is None}))
+    out = cc.main(["--campaign", str(tmp_path / "grey"), str(tmp_path / "rgb"),
+                   "--out", str(tmp_path / "o.json")])  # fmt: skip
+    assert sorted(out["runs"]) == ["grey/r-s0", "rgb/r-s0"]
+    g, c = out["runs"]["grey/r-s0"], out["runs"]["rgb/r-s0"]
+    assert (g["frames"], c["frames"]) == ("gray", "RGB")
+    assert (g["mean_low_contrast"], c["mean_low_contrast"]) == (0.0, 600.0)
+    assert (g["completed"], c["completed"]) == (True, False)
+    with pytest.raises(FileNotFoundError, match="no campaign folder"):
+        cc.main(["--campaign", str(tmp_path / "grey"), str(tmp_path / "none"), "--out", "x.json"])

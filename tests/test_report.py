@@ -173,9 +173,16 @@ def test_part2_goal_sentences_follow_the_pooled_interval(monkeypatch, tmp_path):
     empty = next(t for t in d["summary"] if "e-empty" in t)  # the goal sentences close it
     obst = next(t for t in d["summary"] if "o-obstacles" in t)
     assert empty not in d["text"] and obst not in d["text"]  # and are not repeated before
-    assert "99.8 %" in empty and "the goal of 99 % is met, with the whole interval above" in empty
-    assert "3 of 3 seeds" in empty and "per seed 99.6 %, 99.8 %, 100.0 %" in empty
+    # the conclusion's brief form: pooled rate, Wilson interval, verdict (no per-seed rates)
+    assert "99.8 % of 1500 held-out pairs (Wilson 95 % 99.4 % to 99.9 %)" in empty
+    assert "3 of 3 seeds" in empty and "the goal of 99 % is met" in empty
+    assert "per seed" not in empty and "collisions" not in empty
     assert "94.0 %" in obst and "the goal of 95 % is not met" in obst
+    # the body's full form of the same configuration gives the per-seed rates
+    configs = build_report.rn_configs(build_report.discover("robotnav"))
+    cfg = next(c for c in configs if "e-empty" in c)
+    full = build_report.rn_goal_sentence(cfg, configs[cfg], build_report.rn_pooled(configs[cfg]))
+    assert "per seed 99.6 %, 99.8 %, 100.0 %" in full and "whole interval above" in full
     assert d["summary"] == [empty, obst]
 
 
@@ -196,10 +203,10 @@ def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatc
     n = len(d["compare"]["rows"])
     assert any(f"pairs: 1 of {n} differences have a 95 % interval that excludes zero (its verdict"
                in t for t in d["text"])  # fmt: skip
-    head, long = d["summary"]
-    assert "part2/o-obstacles" in head and "94.0 % of 1500" in head
-    assert "part2\\_long/o-obstacles" in long and "98.0 % of 1000" in long
-    assert "96.9 % to 98.7 %" in long and "the goal of 95 % is met, with the whole" in long
+    (long,) = d["summary"]  # the better configuration's sentence, part2's rate after it
+    assert long.startswith("part2\\_long/o-obstacles") and "98.0 % of 1000" in long
+    assert long.endswith("(part2/o-obstacles\\_map: 94.0 % of 1500 pairs).")
+    assert "96.9 % to 98.7 %" in long and "the goal of 95 % is met" in long
     assert "(only 2 seed(s); the goal asks for 3)" in long
 
 
@@ -387,7 +394,9 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "; seed 1, stopped at 10 of 40 steps, is left out (it scores 600 [600, 600]" in rand
     # the conclusion's form: the same verdict, its caveats left to the section it points to
     short = build_report.goal900_sentences(cells, scale=False)[1]
-    assert short.startswith(rand.split("; seed 0 resumed")[0]) and short.endswith(". (@sec-900)")
+    head = rand.split("; seed 0 resumed")[0].replace("; per seed 820", "")
+    assert short.startswith(head) and short.endswith(". (@sec-900)")
+    assert "per seed" not in short
     assert "resumed" not in short and "left out" not in short
 
     # The random-colour run stopped before its budget: its score is given as that, no verdict.
@@ -429,7 +438,14 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     # no run of the adopted recipe yet: part1_900's sentence
     assert "`part1_900` trained without random colours scores 880 [880, 880]" in static_sentence()
     run("levers", "skip=1-double-continuous-s1", [990.0] * 100, completed=False)
-    assert "`part1_900` trained without random colours scores 880" in static_sentence()
+    text = static_sentence()
+    assert "`part1_900` trained without random colours scores 880" in text
+    # ... and after it the adopted recipe's stopped, tested seed (10 of 40 steps), labelled so
+    assert ("; the adopted `skip` recipe (`levers`), no seed complete yet, scores as stopped: "
+            "seed 1 (stopped at 25%) 990 [990, 990] (n = 100 tracks).") in text  # fmt: skip
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    short = build_report.goal900_sentences(cells, scale=False, adopted=adopted)[0]
+    assert "seed 1 (stopped at 25%) 990 [990, 990]" in short and "per seed" not in short
 
     # one complete tested seed (20 of its 100 episodes end early), a lap analysis of it
     run("levers", "skip=1-double-continuous-s0", [950.0] * 100, lengths=[200] * 20 + [250] * 80)
@@ -446,6 +462,13 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     assert " 20 of its 100 test episodes end before the 1000-frame limit" in text
     assert ("the 5 test episodes of `levers/skip=1-double-continuous-s0`: 3 finished with every "
             "tile, 2 left tiles behind, 0 never came round in time.") in text  # fmt: skip
+    assert "no seed complete yet" not in text
+    # the conclusion's form: the recipe by its lever, its score and verdict, no caveats
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    short = build_report.goal900_sentences(cells, scale=False, adopted=adopted)[0]
+    assert short == ("Issue 13's static-colour goal (900 on 100 unseen static-colour tracks): the "
+                     "`skip` recipe (`levers`) scores 950 [950, 950] (n = 1 seed × 100 tracks): "
+                     "above it so far; only 1 of its 3 seeds is done. (@sec-900)")  # fmt: skip
 
     # three complete seeds, every resample above 900: met
     d = tmp_path / "carracing" / "levers" / "skip=1-double-continuous-s1"
@@ -966,3 +989,46 @@ def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(monkey
     monkeypatch.setattr(build_report, "FIG", tmp_path / "fig")
     assert build_report.fig_levers900(build_report.discover("carracing")) is not None
     assert (tmp_path / "fig" / "report_carracing_levers.png").is_file()
+
+
+def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
+    monkeypatch, tmp_path
+):
+    """The lever table's RGB row: a stopped, tested RGB seed against part1_900's complete
+    random-colour seed on the random-colour test tracks (labelled a stopped run's), the seeds
+    not started, and the low-contrast split read from colour_contrast_900.json."""
+    import json
+
+    def run(campaign, name, rets, completed, gray=None):
+        env = {"name": "carracing", "continuous": True, "action_set": "race8", "randomize": True}
+        if gray is not None:
+            env["grayscale"] = gray
+        resumes = [{"step": 5, "replay": "refilled", "from": "model.pt"}]
+        meta = {"env": env, "dqn": {"double": True}, "seed": int(name[-1]), "resumes": resumes,
+                "total_steps": 10 if completed else 40, "completed": completed}  # fmt: skip
+        ev = {"static": {"returns": [0.0] * 100}, "randomized": {"returns": rets}}
+        car_run(tmp_path / "carracing" / campaign / name, meta, {"eval_200.json": ev})
+
+    run("part1_900", "randomized-double-continuous-s1", [700.0] * 100, True)
+    run("part1_900_rgb", "double-continuous-s0", [800.0] * 100, False, gray=False)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    monkeypatch.setattr(build_report, "COLOUR_CONTRAST", tmp_path / "cc.json")
+    car = build_report.discover("carracing")
+    text = build_report.rgb_lever_txt(car)
+    head = ("`part1_900_rgb`: `double-continuous-s0` (stopped at 25%, 1 inexact resume, "
+            "tested as it stopped) scores higher than the gray recipe on the 100 random-colour "
+            "test tracks: 800 vs 700 (difference 100")  # fmt: skip
+    assert text.startswith(head)
+    assert text.endswith("; `double-continuous-s1`, `double-continuous-s2` planned, not started")
+    assert "gray levels" not in text  # no contrast file yet
+    cc = {"tracks": 100, "low_contrast_tracks": 20, "low_contrast_below": 12.0,
+          "runs": {"part1_900_rgb/double-continuous-s0": {"mean_low_contrast": 690.0,
+                                                          "mean_rest": 827.5},
+                   "part1_900/randomized-double-continuous-s1": {"mean_low_contrast": 260.0,
+                                                                 "mean_rest": 810.0}}}  # fmt: skip
+    (tmp_path / "cc.json").write_text(json.dumps(cc))
+    text = build_report.rgb_lever_txt(car)
+    assert (
+        "; on the 20 tracks whose road lies within 12 gray levels of the field "
+        "(`experiments/colour_contrast.py`) 690 vs 260, on the other 80 828 vs 810;"
+    ) in text
