@@ -1001,12 +1001,13 @@ GOAL900 = {"static": 900.0, "randomized": 800.0}
 
 GOAL900_ADOPTED = {
     "static": ("part1_900_levers", "tile_skip=true-double-continuous-s", "`tile_skip`",
-               "lap_analysis_tile_skip.json"),
-    "randomized": ("part1_900_rgb", "double-continuous-s", "RGB-frame", None),
+               "lap_analysis_tile_skip.json", "its seed 0's validation and test scores"),
+    "randomized": ("part1_900_rgb", "double-continuous-s", "RGB-frame", None,
+                   "its stopped seed 0's test score"),
 }  # fmt: skip
 """Per colour kind, the recipe adopted for issue 13's goal in place of part1_900's: (its
 campaign, its run names up to the seed, the lever that makes it, the lap analysis of its
-test episodes under results/carracing/, or None). tile_skip was adopted in session 24, when its
+test episodes under results/carracing/ or None, what it was adopted on). tile_skip was adopted in session 24, when its
 seed 0 led the recipe's seeds both on validation and on the 100 static test tracks; its seeds
 1 and 2 are trained only after that choice. The RGB-frame recipe was adopted for random
 colours in session 26, when its seed 0 (stopped at 93 % of its budget) led part1_900's
@@ -1095,15 +1096,15 @@ def goal900_sentences(
         )
         lap = None
         if kind in adopted:
-            campaign, prefix, lever, lap_file = adopted[kind]
+            campaign, prefix, lever, lap_file, basis = adopted[kind]
             a_members = recipe_runs(campaign, prefix)
             a_done = [r for r in a_members if r.completed]
             a_evs = [e for r in a_done for e in [r.evals.get("eval_200.json")] if e and kind in e]
             if a_evs:
                 ga = [e[kind]["returns"] for e in a_evs]
                 key = f"{campaign}/{prefix}"
-                subject = (f"the recipe with the {lever} lever (`{campaign}`, adopted on its "
-                           "seed 0's validation and test scores)" if scale
+                subject = (f"the recipe with the {lever} lever (`{campaign}`, adopted on "
+                           f"{basis})" if scale
                            else f"the {lever} recipe (`{campaign}`)")  # fmt: skip
                 text = (
                     goal900_verdict(kind, subject, ga, estimate(ga, f"{key}|best|large|{kind}"),

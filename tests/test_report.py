@@ -429,7 +429,8 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     run("part1_900", "double-continuous-s1", [880.0] * 100)
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     monkeypatch.setattr(build_report, "LAP_ANALYSIS", tmp_path / "none.json")
-    adopted = {"static": ("levers", "skip=1-double-continuous-s", "`skip`", "lap_skip.json")}
+    adopted = {"static": ("levers", "skip=1-double-continuous-s", "`skip`", "lap_skip.json",
+                          "its seed 0's validation and test scores")}  # fmt: skip
 
     def static_sentence() -> str:
         cells = build_report.group_cells(build_report.discover("carracing"))
