@@ -1007,9 +1007,9 @@ GOAL900_ADOPTED = {
 }  # fmt: skip
 """Per colour kind, the recipe adopted for issue 13's goal in place of part1_900's: (its
 campaign, its run names up to the seed, the lever that makes it, the lap analysis of its
-test episodes under results/carracing/ or None, what it was adopted on). tile_skip was adopted in session 24, when its
-seed 0 led the recipe's seeds both on validation and on the 100 static test tracks; its seeds
-1 and 2 are trained only after that choice. The RGB-frame recipe was adopted for random
+test episodes under results/carracing/ or None, what it was adopted on). tile_skip was
+adopted in session 24, when its seed 0 led the recipe's seeds both on validation and on the
+100 static test tracks; its seeds 1 and 2 are trained only after that choice. The RGB-frame recipe was adopted for random
 colours in session 26, when its seed 0 (stopped at 93 % of its budget) led part1_900's
 random-colour seed 1 on the 100 random-colour test tracks (the lever table's row). Until one
 of a recipe's runs is complete and tested, the goal sentence reads part1_900's runs as before
@@ -1665,9 +1665,10 @@ RANDOM_KINDS = (("randomized", "random"), ("static", "standard"))
 
 def randomized_data(cells: dict[str, list[Run]]) -> dict:
     """Random-colour training against its standard-colour twin: one table row per pair, test
-    set and test colours (the 10 scenarios only for a pair without a larger test set; means, the difference with its 95 % bootstrap CI, the verdict); one
-    sentence per pair for the body (on equal terms or why not) and one per pair on equal terms
-    for the conclusion (the larger test set)."""
+    set and test colours (the 10 scenarios only for a pair without a larger test set; means,
+    the difference with its 95 % bootstrap CI, the verdict); one sentence per pair for the body
+    (on equal terms or why not) and one per pair on equal terms for the conclusion (the larger
+    test set)."""
     pairs = randomized_pairs(cells)
     if not pairs:
         return {"text": ["No run trained with random colours is committed yet."],
