@@ -386,11 +386,16 @@ def seeds_budget_txt(members: list[Run]) -> str:
     return text
 
 
+def budget_share(run: Run) -> float:
+    """The share of its budget a run has trained (0 without a budget)."""
+    return run.steps / run.budget if run.budget else 0
+
+
 def budget_txt(run: Run) -> str:
     inexact = inexact_resumes_txt(run)
     if run.completed:
         return f"{run.steps:,} (complete{'; ' + inexact if inexact else ''})"
-    share = run.steps / run.budget if run.budget else 0
+    share = budget_share(run)
     # a snapshot (scripts/commit_finished.py --snapshot-every): committed while it trained on
     still = str(run.meta.get("stop_reason") or "").startswith("snapshot")
     return (
@@ -817,8 +822,9 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
 
 
 R900_RGB_SPEC = ROOT / "experiments" / "part1_900_rgb.toml"
-COLOUR_CONTRAST = RESULTS / "carracing" / "colour_contrast_900.json"
-"""experiments/colour_contrast.py's output: each random-colour test track's road contrast."""
+COLOUR_CONTRAST = "colour_contrast_900.json"
+"""experiments/colour_contrast.py's output under RESULTS/carracing/ (read at call time, so that
+``--committed`` reads the committed file): each random-colour test track's road contrast."""
 
 
 def stopped_brief(run: Run) -> str:
@@ -827,8 +833,8 @@ def stopped_brief(run: Run) -> str:
     from dqnlib.analysis import inexact_resumes
 
     n = len(inexact_resumes(run.meta))
-    share = run.steps / run.budget if run.budget else 0
-    return (f"stopped at {share:.0%}" + (f", {n} inexact resume{'s' * (n > 1)}" if n else "")
+    return (f"stopped at {budget_share(run):.0%}"
+            + (f", {n} inexact resume{'s' * (n > 1)}" if n else "")
             + ", tested as it stopped")  # fmt: skip
 
 
@@ -865,7 +871,7 @@ def rgb_lever_txt(car: list[Run]) -> str:
     elif tested:
         parts.append(", ".join(code(r.path.name) for r in tested) + " tested, no complete gray "
                      "random-colour seed to compare with")  # fmt: skip
-    cc = load(COLOUR_CONTRAST)
+    cc = load(RESULTS / "carracing" / COLOUR_CONTRAST)
     if isinstance(cc, dict) and tested:
         rows = cc.get("runs", {})
         mine = [rows.get(r.name) for r in tested]
@@ -1025,8 +1031,7 @@ def adopted_stopped_txt(runs: list[Run], kind: str, key: str, lever: str) -> str
         if r.completed or kind not in ev:
             continue
         one = estimate([ev[kind]["returns"]], f"{key}|best|large|{kind}")
-        share = r.steps / r.budget if r.budget else 0
-        parts.append(f"seed {r.seed} (stopped at {share:.0%}) {ci_txt(one)} "
+        parts.append(f"seed {r.seed} (stopped at {budget_share(r):.0%}) {ci_txt(one)} "
                      f"(n = {len(ev[kind]['returns'])} tracks)")  # fmt: skip
     if not parts:
         return ""

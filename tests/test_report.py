@@ -1013,7 +1013,6 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
     run("part1_900", "randomized-double-continuous-s1", [700.0] * 100, True)
     run("part1_900_rgb", "double-continuous-s0", [800.0] * 100, False, gray=False)
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    monkeypatch.setattr(build_report, "COLOUR_CONTRAST", tmp_path / "cc.json")
     car = build_report.discover("carracing")
     text = build_report.rgb_lever_txt(car)
     head = ("`part1_900_rgb`: `double-continuous-s0` (stopped at 25%, 1 inexact resume, "
@@ -1027,7 +1026,7 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
                                                           "mean_rest": 827.5},
                    "part1_900/randomized-double-continuous-s1": {"mean_low_contrast": 260.0,
                                                                  "mean_rest": 810.0}}}  # fmt: skip
-    (tmp_path / "cc.json").write_text(json.dumps(cc))
+    (tmp_path / "carracing" / "colour_contrast_900.json").write_text(json.dumps(cc))
     text = build_report.rgb_lever_txt(car)
     assert (
         "; on the 20 tracks whose road lies within 12 gray levels of the field "
