@@ -21,6 +21,8 @@ tiles each reset leaves visited (the bug above: tile 0 among them).
 
     python experiments/lap_analysis.py                 # -> results/carracing/lap_analysis_900.json
     python experiments/lap_analysis.py --runs part1_900/double-continuous-s0 --tracks 10
+    python experiments/lap_analysis.py --add --out results/carracing/lap_analysis_tile_skip.json \
+        --runs part1_900_levers/tile_skip=true-double-continuous-s1     # one more run into a file
 
 About 3 minutes per run on an idle core (100 episodes of up to 250 decisions).
 """
@@ -214,12 +216,28 @@ def recount(path: Path) -> dict:
     return data
 
 
+def add_run(runs: list[dict], new: dict) -> list[dict]:
+    """``runs`` with ``new`` in the place of the run of its name, or after them.
+
+    >>> add_run([{"run": "a", "x": 1}, {"run": "b"}], {"run": "a", "x": 2})
+    [{'run': 'a', 'x': 2}, {'run': 'b'}]
+    >>> add_run([{"run": "a"}], {"run": "c"})
+    [{'run': 'a'}, {'run': 'c'}]
+    """
+    names = [r["run"] for r in runs]
+    if new["run"] in names:
+        return [new if r["run"] == new["run"] else r for r in runs]
+    return [*runs, new]
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", nargs="+", default=list(RUNS), help="<campaign>/<run> under "
                    "results/carracing/, each with an eval_200.json")  # fmt: skip
     p.add_argument("--tracks", type=int, default=100, help="the first N of its static tracks")
     p.add_argument("--out", type=Path, default=OUT)
+    p.add_argument("--add", action="store_true", help="keep --out's other runs and replay "
+                   "only --runs into it (one already there is replaced in its place)")  # fmt: skip
     p.add_argument("--recount", action="store_true", help="derive the kinds and figures of "
                    "--out again from its episode summaries, without replaying")  # fmt: skip
     a = p.parse_args(argv)
@@ -238,9 +256,13 @@ def main(argv=None) -> int:
         if not (RESULTS / run / "eval_200.json").exists():
             p.error(f"{RESULTS / run}: no eval_200.json (a tested run of results/carracing/)")
     out = {"runs": []}
+    if a.add:
+        if not a.out.exists():
+            p.error(f"--add: {a.out} does not exist (run without --add first)")
+        out = load_json(a.out)
     for run in a.runs:
         r = analyse(run, a.tracks)
-        out["runs"].append(r)
+        out["runs"] = add_run(out["runs"], r)
         k = r["kinds"]
         print(f"{run}: " + ", ".join(f"{name} {v['episodes']}" for name, v in k.items())
               + f"; {r['returns_equal_to_eval_200']} of {r['tracks']} returns equal to "

@@ -1168,8 +1168,9 @@ def goal900_stopped(cell: str, members: list[Run]) -> list[str]:
     return out
 
 
-LAP_ANALYSIS = RESULTS / "carracing" / "lap_analysis_900.json"
-"""experiments/lap_analysis.py's output: why the 900 runs' test episodes time out."""
+LAP_ANALYSIS = "lap_analysis_900.json"
+"""experiments/lap_analysis.py's output under RESULTS/carracing/ (read at call time, as
+COLOUR_CONTRAST): why the 900 runs' test episodes time out."""
 
 
 def lap_kinds(data: dict) -> tuple[list[dict], dict[str, list[dict]]]:
@@ -1200,7 +1201,7 @@ def lap_analysis_txt() -> str:
     """What experiments/lap_analysis.py found in the replayed static test episodes: how many
     finished, left tiles behind on their first pass, or never came round, and how many resets
     left tile 0 visited (which keeps CarRacing-v3's 95 % lap check from ever firing)."""
-    data = load(LAP_ANALYSIS)
+    data = load(RESULTS / "carracing" / LAP_ANALYSIS)
     if not isinstance(data, dict) or not data.get("runs"):
         return ""
     rs = data["runs"]

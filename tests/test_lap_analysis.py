@@ -75,3 +75,33 @@ def test_recount_derives_the_kinds_again_from_the_summaries(la, tmp_path):
     assert [e["kind"] for e in r["episodes"]] == ["finished", "off playfield"]
     assert r["kinds"]["finished"]["episodes"] == 1
     assert r["kinds"]["off playfield"] == {"episodes": 1, "mean_return": -40.0}
+
+
+def test_add_replays_only_the_named_runs_into_the_file(la, tmp_path, monkeypatch):
+    import json
+
+    for run in ("c/a", "c/b", "c/n"):
+        (tmp_path / run).mkdir(parents=True)
+        (tmp_path / run / "eval_200.json").write_text("{}")
+    replayed = []
+
+    def analyse(run, tracks):
+        replayed.append(run)
+        return {"run": run, "tracks": tracks, "new": True, "returns_equal_to_eval_200": tracks,
+                "kinds": {"finished": {"episodes": tracks}}}  # fmt: skip
+
+    monkeypatch.setattr(la, "RESULTS", tmp_path)
+    monkeypatch.setattr(la, "analyse", analyse)
+    out = tmp_path / "lap.json"
+    with pytest.raises(SystemExit):  # nothing to add to yet
+        la.main(["--add", "--out", str(out), "--runs", "c/a"])
+    out.write_text(json.dumps({"runs": [{"run": "c/a"}, {"run": "c/b"}]}))
+    assert la.main(["--add", "--out", str(out), "--runs", "c/n", "c/a", "--tracks", "3"]) == 0
+    assert replayed == ["c/n", "c/a"]
+    runs = json.loads(out.read_text())["runs"]
+    # c/a replaced in its place, c/b kept unreplayed, c/n after them
+    assert [(r["run"], r.get("new", False)) for r in runs] == [
+        ("c/a", True), ("c/b", False), ("c/n", True)]  # fmt: skip
+    # without --add the file holds just the runs named
+    assert la.main(["--out", str(out), "--runs", "c/b", "--tracks", "2"]) == 0
+    assert [r["run"] for r in json.loads(out.read_text())["runs"]] == ["c/b"]

@@ -428,7 +428,7 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     run("part1_900", "double-continuous-s0", [880.0] * 100)
     run("part1_900", "double-continuous-s1", [880.0] * 100)
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    monkeypatch.setattr(build_report, "LAP_ANALYSIS", tmp_path / "none.json")
+    monkeypatch.setattr(build_report, "LAP_ANALYSIS", "none.json")
     adopted = {"static": ("levers", "skip=1-double-continuous-s", "`skip`", "lap_skip.json",
                           "its seed 0's validation and test scores")}  # fmt: skip
 
