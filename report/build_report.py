@@ -1181,14 +1181,32 @@ def lap_kinds(data: dict) -> tuple[list[dict], dict[str, list[dict]]]:
     return eps, kinds
 
 
+def recipe_seeds_txt(runs: list[str]) -> str:
+    """Run names ``<campaign>/<prefix><seed>`` of one recipe as its seeds, else the names.
+
+    >>> recipe_seeds_txt(["c/x-s0", "c/x-s1", "c/x-s2"])
+    "the adopted recipe's seeds 0, 1 and 2"
+    >>> recipe_seeds_txt(["c/x-s1"])
+    "the adopted recipe's seed 1"
+    >>> recipe_seeds_txt(["c/x-s0", "d/y-s1"])
+    '`c/x-s0`, `d/y-s1`'
+    """
+    parts = [re.fullmatch(r"(.+-s)(\d+)", r) for r in runs]
+    if not all(parts) or len({m[1] for m in parts}) != 1:
+        return ", ".join(code(r) for r in runs)
+    seeds = [m[2] for m in parts]
+    listed = seeds[0] if len(seeds) == 1 else ", ".join(seeds[:-1]) + " and " + seeds[-1]
+    return f"the adopted recipe's seed{'s' if len(seeds) > 1 else ''} {listed}"
+
+
 def lap_analysis_brief(file: str) -> str:
-    """The kinds of end in another lap analysis (results/carracing/<file>), in one sentence
-    after lap_analysis_txt's; '' when the file is missing."""
+    """The kinds of end in the adopted recipe's lap analysis (results/carracing/<file>), in
+    one sentence after lap_analysis_txt's; '' when the file is missing."""
     data = load(RESULTS / "carracing" / file)
     if not isinstance(data, dict) or not data.get("runs"):
         return ""
     eps, kinds = lap_kinds(data)
-    names = ", ".join(code(r["run"]) for r in data["runs"])
+    names = recipe_seeds_txt([r["run"] for r in data["runs"]])
     off, other = len(kinds["off playfield"]), len(kinds["other"])
     return (f" Replayed the same way, the {len(eps)} test episodes of {names}: "
             f"{len(kinds['finished'])} finished with every tile, {len(kinds['left tiles'])} "

@@ -461,7 +461,7 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     assert "; seed 1, stopped at 10 of 40 steps, is left out (it scores 990 [990, 990]" in text
     assert "; `part1_900` scores 880 [880, 880] (n = 2 seeds × 100 tracks)." in text
     assert " 20 of its 100 test episodes end before the 1000-frame limit" in text
-    assert ("the 5 test episodes of `levers/skip=1-double-continuous-s0`: 3 finished with every "
+    assert ("the 5 test episodes of the adopted recipe's seed 0: 3 finished with every "
             "tile, 2 left tiles behind, 0 never came round in time.") in text  # fmt: skip
     assert "no seed complete yet" not in text
     # the conclusion's form: the recipe by its lever, its score and verdict, no caveats
