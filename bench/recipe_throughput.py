@@ -15,6 +15,15 @@ with overlap on) and ``other`` (replay, wrappers, logging, Python).
         --variants small_inproc,small_inproc_noflush --out bench/results/recipe_flush.json
     python bench/recipe_throughput.py --steps 4000 --rounds 3 \
         --variants small_inproc,small_inproc_nokeep --out bench/results/recipe_mallopt.json
+    python bench/recipe_throughput.py --steps 4000 --rounds 2 --pair \
+        --variants small_inproc,rgb_inproc --out bench/results/recipe_pair.json
+
+``--pair`` runs each variant alone and then two copies of it at once (each its own process,
+as ``campaign --jobs 2`` runs two trainings), round by round: whether a second training beside
+the first pays on this machine (``pair_gain``: the pair's summed frames/s over the lone run's;
+2 would be two independent cores, 1 no gain). The ``rgb_`` variants train on random-colour RGB
+frames (``grayscale=False, randomize=True``, as experiments/part1_900_rgb.toml), the others on
+gray frames of the standard colours.
 """
 
 from __future__ import annotations
@@ -57,6 +66,7 @@ VARIANTS = {  # name: (config overrides, overlap, torch threads)
     "nature_inproc_stock": ({"conv": NATURE, "hidden": [512]}, False, 1),
     "small_inproc_noflush": ({"conv": SMALL, "hidden": [256]}, False, 1),
     "small_inproc_nokeep": ({"conv": SMALL, "hidden": [256]}, False, 1),
+    "rgb_inproc": ({"conv": SMALL, "hidden": [256]}, False, 1),
 }
 STOCK = {"small_inproc_stock", "nature_inproc_stock"}
 """Variants on torch's stock kernels (--stock-kernels); the others use dqnlib.kernels (the
@@ -69,6 +79,8 @@ NO_KEEP = {"small_inproc_nokeep"}
 from before session 22 measured that: it did not exist). Every variant records its minor page
 faults per agent step and its user and system CPU seconds."""
 ENV = {"continuous": True, "action_set": "basic5", "early_stop_patience": 25}
+RGB = {"grayscale": False, "randomize": True}
+"""The env settings of the ``rgb_`` variants, on top of ENV."""
 
 
 def child(variant: str, steps: int) -> dict:
@@ -110,7 +122,8 @@ def child(variant: str, steps: int) -> dict:
     timed(InProcessEnv, "step_wait", "env wait")
     r0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
-    res = train(make_carracing(**ENV), cfg, steps, None, progress=False, overlap=overlap,
+    env = ENV | (RGB if variant.startswith("rgb_") else {})
+    res = train(make_carracing(**env), cfg, steps, None, progress=False, overlap=overlap,
                 log=lambda m: None)  # fmt: skip
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_SELF)
@@ -118,6 +131,7 @@ def child(variant: str, steps: int) -> dict:
     split["other"] = round(1 - sum(split.values()), 3)
     return {
         "variant": variant,
+        "env": env,
         "overlap": overlap,
         "config": overrides,
         "threads": threads,
@@ -136,11 +150,42 @@ def child(variant: str, steps: int) -> dict:
     }
 
 
+def run_children(variant: str, steps: int, at_once: int) -> list[dict]:
+    """``at_once`` measurements of ``variant``, each in its own process, started together."""
+    cmd = [sys.executable, __file__, "--child", variant, "--steps", str(steps)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(at_once)]
+    outs = [p.communicate()[0] for p in procs]
+    for p in procs:
+        if p.returncode:
+            raise RuntimeError(f"{variant}: a child exited with {p.returncode}")
+    return [json.loads(o.strip().splitlines()[-1]) for o in outs]
+
+
+def pair_gain(records: list[dict], variant: str) -> float | None:
+    """Per round, the two concurrent copies' summed frames/s over the lone run's; the median.
+
+    >>> recs = [{"variant": "v", "round": 0, "at_once": 1, "frames_per_s": 100.0},
+    ...         {"variant": "v", "round": 0, "at_once": 2, "frames_per_s": 80.0},
+    ...         {"variant": "v", "round": 0, "at_once": 2, "frames_per_s": 90.0}]
+    >>> pair_gain(recs, "v")
+    1.7
+    """
+    gains = []
+    for r in sorted({x["round"] for x in records if x["variant"] == variant}):
+        sel = [x for x in records if x["variant"] == variant and x["round"] == r]
+        one = [x["frames_per_s"] for x in sel if x.get("at_once") == 1]
+        two = [x["frames_per_s"] for x in sel if x.get("at_once") == 2]
+        if one and len(two) == 2:
+            gains.append(sum(two) / one[0])
+    return round(statistics.median(gains), 3) if gains else None
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=20_000, help="agent steps per measurement")
     p.add_argument("--rounds", type=int, default=1)
     p.add_argument("--variants", default="small_overlap,small_inproc,nature_overlap")
+    p.add_argument("--pair", action="store_true", help="each variant alone, then two at once")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
@@ -155,14 +200,18 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(records[0]), flush=True)
     for r in range(a.rounds):
         for n in names:
-            cmd = [sys.executable, __file__, "--child", n, "--steps", str(a.steps)]
-            out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
-            rec = json.loads(out.strip().splitlines()[-1]) | {"round": r}
-            records.append(rec)
-            print(json.dumps(rec), flush=True)
-    fps = {n: statistics.median([x["frames_per_s"] for x in records[1:] if x["variant"] == n])
+            for at_once in (1, 2) if a.pair else (1,):
+                for i, rec in enumerate(run_children(n, a.steps, at_once)):
+                    rec |= {"round": r} | ({"at_once": at_once, "copy": i} if a.pair else {})
+                    records.append(rec)
+                    print(json.dumps(rec), flush=True)
+    runs = records[1:]
+    alone = [x for x in runs if x.get("at_once", 1) == 1]
+    fps = {n: statistics.median([x["frames_per_s"] for x in alone if x["variant"] == n])
            for n in names}  # fmt: skip
     summary = {"summary": "median env frames/s", "cpu": records[0]["cpu"], "frames_per_s": fps}
+    if a.pair:
+        summary["pair_gain"] = {n: pair_gain(runs, n) for n in names}
     records.append(summary)
     print(json.dumps(summary), flush=True)
     if a.out:
