@@ -75,7 +75,9 @@ def main() -> None:
     ck = safe_load(a.ckpt_dir / "checkpoint.pt")
     replay_state = from_torch_tree(safe_load(a.ckpt_dir / ck["replay_file"]))
     obs_shape, n_actions = tuple(meta["obs_shape"]), int(meta["n_actions"])
-    replay = FrameReplayBuffer(cfg.buffer_size, obs_shape[1:], obs_shape[0], seed=1)
+    replay = FrameReplayBuffer(
+        cfg.buffer_size, obs_shape[1:], obs_shape[0], seed=1, channels_first=len(obs_shape) == 4
+    )  # as dqnlib.train stores RGB
     replay.load_state_dict(replay_state)
     kernels.set_fast_kernels(True)
     kernels.set_flush_denormal(False)

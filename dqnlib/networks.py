@@ -105,8 +105,11 @@ class ConvQNet(nn.Module):
     """Q-net for stacked images: conv trunk (configurable) -> flatten -> MLP or dueling head.
 
     Accepts ``(C, H, W)`` observations (e.g. a grayscale frame stack) or ``(S, H, W, 3)`` stacks of
-    RGB frames, which are folded to ``3S`` channels. uint8 pixels are scaled to [0, 1] inside the
-    net, so replay can keep 1 byte per pixel.
+    RGB frames, which are folded to ``3S`` channels (frame by frame, colour within frame). Built
+    for ``(S, H, W, 3)``, it also takes batches of the same stacks channel-first,
+    ``(B, S, 3, H, W)`` (``FrameReplayBuffer(channels_first=True)``'s), which fold without a
+    copy; both give the same Q-values. uint8 pixels are scaled to [0, 1] inside the net, so
+    replay can keep 1 byte per pixel.
     """
 
     def __init__(
@@ -120,11 +123,13 @@ class ConvQNet(nn.Module):
     ):
         super().__init__()
         obs_shape = tuple(obs_shape)
+        self._stack_chw: tuple[int, ...] | None = None  # RGB stacks: their channel-first form
         if len(obs_shape) == 3:
             channels, height, width = obs_shape
         elif len(obs_shape) == 4:
             stack, height, width, rgb = obs_shape
             channels = stack * rgb
+            self._stack_chw = (stack, rgb, height, width)
         else:
             raise ValueError(f"ConvQNet needs (C,H,W) or (S,H,W,C) observations, got {obs_shape}")
         self.obs_shape = obs_shape
@@ -144,7 +149,9 @@ class ConvQNet(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         obs = scale_pixels(obs)
-        if obs.dim() == 5:  # (B, S, H, W, 3) -> (B, 3S, H, W)
+        if obs.dim() == 5 and tuple(obs.shape[1:]) == self._stack_chw:  # (B, S, 3, H, W)
+            obs = obs.flatten(1, 2)  # a view of contiguous frames
+        elif obs.dim() == 5:  # (B, S, H, W, 3) -> (B, 3S, H, W): a transposing copy
             b, s, h, w, c = obs.shape
             obs = obs.permute(0, 1, 4, 2, 3).reshape(b, s * c, h, w)
         # channels_last (NHWC) was tried and measured no faster here (bench/learner_update.py).

@@ -379,6 +379,11 @@ class FrameReplayBuffer(_Base):
         n_step: > 1: batches hold n-step transitions (``Batch.discount``; ``next_obs`` is
             rebuilt from the window's last transition); 1: one-step.
         gamma: The discount of the n-step returns (used only when ``n_step > 1``).
+        channels_first: store each ``(H, W, C)`` frame (an RGB stack's) as ``(C, H, W)``, so
+            that batches are ``(B, stack, C, H, W)``: a conv net folds that to
+            ``(B, stack * C, H, W)`` without a copy, where the env's ``(H, W, C)`` layout
+            costs a transposing copy in every forward pass. ``add`` still takes the env's
+            ``(stack, H, W, C)`` stacks; the values are the same, only their order changes.
 
     Example:
         >>> buf = FrameReplayBuffer(capacity=100, frame_shape=(1, 1), stack=3, seed=0)
@@ -408,6 +413,7 @@ class FrameReplayBuffer(_Base):
         seed: int | None = None,
         n_step: int = 1,
         gamma: float = 0.99,
+        channels_first: bool = False,
     ) -> None:
         self.capacity = _check_capacity(capacity)
         self.frame_shape = _check_shape(frame_shape, "frame_shape")
@@ -415,10 +421,18 @@ class FrameReplayBuffer(_Base):
             raise ValueError(f"stack must be an integer >= 1, got {stack!r}")
         self.stack = int(stack)
         self.obs_shape = (self.stack, *self.frame_shape)
+        self.channels_first = bool(channels_first)
+        if self.channels_first and len(self.frame_shape) != 3:
+            raise ValueError(
+                f"channels_first needs (H, W, C) frames, got frame_shape {self.frame_shape}"
+            )
+        h_w_c = self.frame_shape
+        self.stored_shape = (h_w_c[2], h_w_c[0], h_w_c[1]) if self.channels_first else h_w_c
+        """One frame as stored, and as batches hold it after the stack axis."""
         self._init_common(device, seed, n_step, gamma)
         n = self.capacity
         self.n_frames = n + self.stack + 1 + n // 20
-        self.frames = np.zeros((self.n_frames, *self.frame_shape), dtype=np.uint8)
+        self.frames = np.zeros((self.n_frames, *self.stored_shape), dtype=np.uint8)
         # Absolute (never wrapping) frame numbers; frame a lives at frames[a % n_frames].
         self.next_frame = np.zeros(n, dtype=np.int64)  # newest frame of next_obs
         self.episode_start = np.zeros(n, dtype=np.int64)  # first frame of the episode
@@ -450,9 +464,13 @@ class FrameReplayBuffer(_Base):
     def __len__(self) -> int:
         return self.num_added - self.oldest
 
+    def _as_stored(self, frame: np.ndarray) -> np.ndarray:
+        """A frame in the env's layout as the ring stores it (a view)."""
+        return frame.transpose(2, 0, 1) if self.channels_first else frame
+
     def _write_frame(self, frame: np.ndarray) -> int:
         a = self.frames_written
-        self.frames[a % self.n_frames] = frame
+        self.frames[a % self.n_frames] = self._as_stored(frame)
         self.frames_written = a + 1
         return a
 
@@ -501,7 +519,7 @@ class FrameReplayBuffer(_Base):
             self._cur_episode_start = self._write_frame(obs[-1])
         else:
             prev = (self.frames_written - 1) % self.n_frames
-            if not np.array_equal(obs[-1], self.frames[prev]):
+            if not np.array_equal(self._as_stored(obs[-1]), self.frames[prev]):
                 raise ValueError(
                     "obs[-1] differs from the previous next_obs[-1]: consecutive adds of one "
                     "episode must be chained; pass terminated=True or truncated=True before "
@@ -555,7 +573,7 @@ class FrameReplayBuffer(_Base):
 
         Returns:
             The transitions as a :class:`Batch`; ``obs``/``next_obs`` are
-            ``(B, stack, *frame_shape)`` uint8.
+            ``(B, stack, *stored_shape)`` uint8 (``frame_shape`` unless ``channels_first``).
         """
         idx = np.asarray(indices, dtype=np.int64)
         if self.n_step > 1:

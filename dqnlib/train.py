@@ -57,8 +57,12 @@ def make_replay(env: gym.Env, config: DQNConfig, device: torch.device):
     seed = config.seed + 1
     steps = {"n_step": config.n_step, "gamma": config.gamma}
     if find_frame_stack(env) is not None and space.dtype == np.uint8:
+        # RGB stacks (stack, H, W, 3) are stored channel-first: ConvQNet folds the batches
+        # without a copy, the same values (bench/rgb_layout.py times the update both ways)
+        rgb = len(space.shape) == 4
         return FrameReplayBuffer(config.buffer_size, tuple(space.shape[1:]), space.shape[0],
-                                 device=device, seed=seed, **steps)  # fmt: skip
+                                 device=device, seed=seed, channels_first=rgb,
+                                 **steps)  # fmt: skip
     return ReplayBuffer(
         config.buffer_size, tuple(space.shape), space.dtype, device=device, seed=seed, **steps
     )

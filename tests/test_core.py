@@ -451,6 +451,26 @@ def test_convqnet_folds_rgb_stacks():
     folded = x.permute(0, 1, 4, 2, 3).reshape(3, 6, 12, 12).float() / 255.0
     torch.testing.assert_close(net(x), net.head(net.trunk(folded)))
     assert net(x).shape == (3, 4)
+    # the replay's channel-first batches (B, S, 3, H, W): the same Q-values bit for bit, the
+    # fold a view (no copy of the scaled pixels)
+    chw = x.permute(0, 1, 4, 2, 3).contiguous()
+    assert torch.equal(net(chw), net(x))
+    assert torch.equal(net(chw.float() / 255.0), net(x.float() / 255.0))
+    scaled = chw.float() / 255.0
+    assert scaled.flatten(1, 2).data_ptr() == scaled.data_ptr()
+
+
+def test_make_replay_stores_rgb_stacks_channel_first():
+    from dqnlib.carracing import make_carracing
+    from dqnlib.config import DQNConfig
+    from dqnlib.train import make_replay
+
+    cfg = DQNConfig(buffer_size=100, learning_starts=50)
+    rgb = make_replay(make_carracing(grayscale=False, frame_stack=2), cfg, torch.device("cpu"))
+    gray = make_replay(make_carracing(frame_stack=2), cfg, torch.device("cpu"))
+    assert rgb.channels_first and rgb.stored_shape == (3, 84, 84)
+    assert rgb.obs_shape == (2, 84, 84, 3)  # add takes the env's stacks
+    assert not gray.channels_first and gray.stored_shape == (84, 84)
 
 
 def test_build_qnet_picks_conv_or_mlp():

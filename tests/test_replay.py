@@ -514,3 +514,56 @@ def test_n_step_frame_buffer_matches_a_reference_built_from_the_frame_stack_env(
         assert float(b.discount[row]) == pytest.approx(gamma**m, rel=1e-6)
         assert float(b.terminated[row]) == float(last["terminated"])
         assert {last["episode"]} == set(b.next_obs[row, :, 0, 0].tolist())  # one episode
+
+
+def _rgb_episodes(buffers, lengths=(5, 1, 7, 3), stack=3, frame=(2, 3, 3), seed=0):
+    """Feed the same reset-padded stacks of random (H, W, C) frames to every buffer."""
+    rng = np.random.default_rng(seed)
+    for n in lengths:
+        frames = [rng.integers(0, 256, frame, dtype=np.uint8)]
+        for t in range(n):
+            frames.append(rng.integers(0, 256, frame, dtype=np.uint8))
+            obs, nxt = _stack_after(frames[:-1], stack), _stack_after(frames, stack)
+            for buf in buffers:
+                buf.add(obs, t % 2, float(t), nxt, t == n - 1, False)
+
+
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_channels_first_stores_the_same_values_channel_first(n_step):
+    """An RGB stack buffer with channels_first returns every batch of the plain buffer
+    transposed to (B, stack, C, H, W): the same pixels, the same transitions."""
+    kw = {"capacity": 12, "frame_shape": (2, 3, 3), "stack": 3, "n_step": n_step, "gamma": 0.5}
+    plain, cf = (
+        FrameReplayBuffer(**kw, seed=4),
+        FrameReplayBuffer(**kw, seed=4, channels_first=True),
+    )
+    assert cf.stored_shape == (3, 2, 3) and cf.frames.shape[1:] == (3, 2, 3)
+    _rgb_episodes([plain, cf])  # 16 transitions: the ring has wrapped
+    assert plain.full and np.array_equal(plain.valid_indices(), cf.valid_indices())
+    a, b = plain.batch_at(plain.valid_indices()), cf.batch_at(cf.valid_indices())
+    assert b.obs.shape == (len(plain), 3, 3, 2, 3)
+    assert torch.equal(b.obs, a.obs.permute(0, 1, 4, 2, 3))
+    assert torch.equal(b.next_obs, a.next_obs.permute(0, 1, 4, 2, 3))
+    for name in ("actions", "rewards", "terminated", "discount"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None and y is None) or torch.equal(x, y)
+    # sampling draws the same slots (same seed)
+    assert torch.equal(cf.sample(5).obs, plain.sample(5).obs.permute(0, 1, 4, 2, 3))
+    # a state round trip, and a plain buffer's state refused with the field named
+    again = FrameReplayBuffer(**kw, channels_first=True)
+    again.load_state_dict(cf.state_dict())
+    assert torch.equal(again.batch_at(again.valid_indices()).obs, b.obs)
+    with pytest.raises(ValueError, match="'frames' has shape"):
+        again.load_state_dict(plain.state_dict())
+
+
+def test_channels_first_checks_chaining_and_needs_colour_frames():
+    cf = FrameReplayBuffer(capacity=8, frame_shape=(2, 3, 3), stack=2, channels_first=True)
+    f = [np.full((2, 3, 3), v, np.uint8) for v in range(3)]
+    f[1][0, 1, 2] = 9  # not symmetric under a transposition
+    cf.add(np.stack([f[0], f[0]]), 0, 0.0, np.stack([f[0], f[1]]), False, False)
+    cf.add(np.stack([f[0], f[1]]), 0, 0.0, np.stack([f[1], f[2]]), False, False)  # chained
+    with pytest.raises(ValueError, match="consecutive adds"):
+        cf.add(np.stack([f[2], f[0]]), 0, 0.0, np.stack([f[0], f[1]]), False, False)
+    with pytest.raises(ValueError, match=r"channels_first needs \(H, W, C\) frames"):
+        FrameReplayBuffer(capacity=8, frame_shape=(84, 84), stack=4, channels_first=True)
