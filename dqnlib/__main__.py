@@ -336,9 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--only", action="append", help="run only these runs (names, comma-separated)")
     c.add_argument("--jobs", type=positive_int, default=1,
                    help="runs at a time, each in its own process (default 1; with 1 torch "
-                   "thread and no --overlap a training uses one core, and a second run beside "
-                   "it slows it: on 2 vCPUs that share a physical core the pair gains less "
-                   "than 2x in all)")  # fmt: skip
+                   "thread and no --overlap a training uses one core: on 2 real cores two "
+                   "runs at once go nearly 2x in all, on 2 vCPUs that share a physical core "
+                   "less; bench/recipe_throughput.py --pair measures it)")  # fmt: skip
     c.add_argument("--results", default="results", help="root of the results tree")
     c.add_argument("--threads", type=positive_int, default=1, help="torch threads per run")
     c.add_argument("--progress", action="store_true", help="tqdm bar per run")

@@ -35,3 +35,23 @@ def test_pair_gain_is_the_median_over_rounds_of_the_pairs_sum_over_the_lone_run(
     assert rt.pair_gain([*recs[:3], rec("v", 3, 1, 100.0), rec("v", 3, 2, 10.0)], "v") == 1.0
     assert rt.pair_gain(recs, "w") is None
     assert doctest.testmod(rt).failed == 0
+
+
+def test_the_readme_table_reports_medians_and_the_files_gain(monkeypatch, tmp_path):
+    sys.path.insert(0, str(ROOT))
+    import json
+
+    from bench import throughput_tables as tt
+
+    recs = [{"cpu": "Test CPU", "args": {"steps": 10, "rounds": 3}},
+            rec("v", 0, 1, 100.0), rec("v", 0, 2, 90.0), rec("v", 0, 2, 80.0),
+            rec("v", 1, 1, 120.0), rec("v", 1, 2, 60.0), rec("v", 1, 2, 70.0),
+            rec("v", 2, 1, 110.0), rec("v", 2, 2, 50.0), rec("v", 2, 2, 100.0),
+            {"summary": "median env frames/s", "pair_gain": {"v": 1.5}}]  # fmt: skip
+    (tmp_path / "recipe_pair.json").write_text(json.dumps(recs))
+    monkeypatch.setattr(tt, "RESULTS", tmp_path)
+    lines = tt.pair_table()
+    # alone: median of 100, 120, 110 = 110; each of two: median of the six = 75
+    assert "| v | 110 | 75 | 1.50 |" in lines
+    assert "Test CPU" in lines[0] and "3 round(s)" in lines[0]
+    assert tt.pair_table("missing.json") == ["*missing.json: not measured yet.*"]
