@@ -90,6 +90,7 @@ class DQNAgent:
         self.optimizer = kernels.adam(self.online.parameters(), config.lr, self.device)
         self.rng = np.random.default_rng(config.seed)  # exploration only
         self.updates = 0
+        self.td_errors: torch.Tensor | None = None  # of the last prioritized batch
 
     def _build(self) -> torch.nn.Module:
         c = self.config
@@ -140,7 +141,9 @@ class DQNAgent:
             return int(self.online(x)[0].argmax())
 
     def update(self, batch) -> float:
-        """One gradient step on a replay batch; returns the loss value."""
+        """One gradient step on a replay batch; returns the loss value. A prioritized batch
+        (``batch.weights`` set) weights each sample's loss and leaves its ``|y - Q(s, a)|`` in
+        ``self.td_errors`` for the new priorities."""
         c = self.config
         with self._autocast():
             drop = c.dropout > 0  # dropout in this pass only (no mode switch without it)
@@ -162,7 +165,13 @@ class DQNAgent:
             y = td_target(
                 batch.rewards, batch.terminated, next_q_target.float(), gamma, next_q_online
             )
-        loss = F.smooth_l1_loss(q, y) if c.loss == "huber" else F.mse_loss(q, y)
+        if batch.weights is None:
+            loss = F.smooth_l1_loss(q, y) if c.loss == "huber" else F.mse_loss(q, y)
+        else:  # prioritized replay: each sample's loss weighted, its |TD error| kept
+            each = (F.smooth_l1_loss(q, y, reduction="none") if c.loss == "huber"
+                    else F.mse_loss(q, y, reduction="none"))  # fmt: skip
+            loss = (batch.weights * each).mean()
+            self.td_errors = (y - q.detach()).abs()
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if c.grad_clip is not None:

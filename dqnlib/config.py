@@ -56,6 +56,19 @@ class DQNConfig:
     y = sum_{k<m} gamma^k r_{t+k} + gamma^m (1 - terminated) Q(s_{t+m}, .), with m = n_step,
     or fewer where the episode ends (terminated or truncated) or the replay's newest
     transition comes first; >= 1."""
+    per_alpha: float = 0.0
+    """Prioritized replay, an extra beyond the brief: the priority exponent alpha of
+    proportional prioritization (Schaul et al., 2016), in [0, 1]; 0 (the default) is uniform
+    replay as in the brief. A transition is drawn with probability proportional to
+    (|TD error| + 1e-6) ** alpha, a new one at the largest priority so far
+    (dqnlib.replay.PrioritizedReplay)."""
+    per_beta: float = 0.4
+    """Importance-sampling exponent beta of prioritized replay at the start, in [0, 1]; each
+    sample's loss is weighted by (N P(i)) ** -beta over the batch's largest weight. Used only
+    when per_alpha > 0."""
+    per_beta_steps: int = 0
+    """Agent steps over which beta rises linearly from per_beta to 1, >= 0 (0: per_beta
+    throughout)."""
     tau: float = 1.0
     """Sync weight, in (0, 1]: 1.0 hard copy; < 1 Polyak: theta' <- tau*theta + (1-tau)*theta'.
     The sync (hard or Polyak) runs once every ``target_update`` agent steps, not every step
@@ -112,7 +125,8 @@ class DQNConfig:
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise ValueError(f"{name}={v!r} is not allowed: must be a boolean (true or false)")
-        for name in ("gamma", "lr", "tau", "eps_start", "eps_end", "dropout"):
+        for name in ("gamma", "lr", "tau", "eps_start", "eps_end", "dropout", "per_alpha",
+                     "per_beta"):  # fmt: skip
             v = getattr(self, name)
             if not is_real(v):
                 raise ValueError(f"{name}={v!r} is not allowed: must be a finite number")
@@ -139,6 +153,7 @@ class DQNConfig:
             "n_step",
             "eps_decay_steps",
             "lr_decay_steps",
+            "per_beta_steps",
             "seed",
         ):
             v = getattr(self, name)
@@ -146,7 +161,7 @@ class DQNConfig:
                 raise ValueError(f"{name}={v!r} is not allowed: must be an integer")
             object.__setattr__(self, name, int(v))
 
-        for name in ("gamma", "eps_start", "eps_end"):
+        for name in ("gamma", "eps_start", "eps_end", "per_alpha", "per_beta"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise bad(name, "must be in [0, 1]")
         if not self.lr > 0:
@@ -164,7 +179,7 @@ class DQNConfig:
         for name in ("batch_size", "train_every", "gradient_steps", "target_update", "n_step"):
             if getattr(self, name) < 1:
                 raise bad(name, "must be an integer >= 1")
-        for name in ("learning_starts", "eps_decay_steps"):
+        for name in ("learning_starts", "eps_decay_steps", "per_beta_steps"):
             if getattr(self, name) < 0:
                 raise bad(name, "must be an integer >= 0")
         if not 0 <= self.seed < 2**32:

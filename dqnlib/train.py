@@ -19,7 +19,7 @@ from tqdm.auto import tqdm
 
 from .agent import DQNAgent
 from .config import DQNConfig
-from .replay import FrameReplayBuffer, ReplayBuffer
+from .replay import FrameReplayBuffer, PrioritizedReplay, ReplayBuffer
 from .runs import TRAIN_SEED_STRIDE, TrainingRun, episode_seed  # noqa: F401  (re-exported)
 from .worker import make_stepper
 
@@ -52,7 +52,15 @@ def find_frame_stack(env: gym.Env) -> gym.wrappers.FrameStackObservation | None:
 
 
 def make_replay(env: gym.Env, config: DQNConfig, device: torch.device):
-    """A frame-sharing buffer behind a uint8 FrameStackObservation, else a plain ring."""
+    """A frame-sharing buffer behind a uint8 FrameStackObservation, else a plain ring; either
+    wrapped in a PrioritizedReplay when ``config.per_alpha > 0``."""
+    buffer = _uniform_replay(env, config, device)
+    if config.per_alpha > 0:
+        return PrioritizedReplay(buffer, config.per_alpha, config.per_beta, config.per_beta_steps)
+    return buffer
+
+
+def _uniform_replay(env: gym.Env, config: DQNConfig, device: torch.device):
     space = env.observation_space
     seed = config.seed + 1
     steps = {"n_step": config.n_step, "gamma": config.gamma}
@@ -127,6 +135,7 @@ def train(
     obs_shape = tuple(env.observation_space.shape)
     agent = DQNAgent(obs_shape, int(env.action_space.n), c, device=device)
     replay = make_replay(env, c, agent.device)
+    per = isinstance(replay, PrioritizedReplay)
     random.seed(c.seed)
     run = TrainingRun(
         agent, replay, c, total_steps, run_dir, resume=resume, overwrite=overwrite,
@@ -146,10 +155,15 @@ def train(
             env.step_async(action)  # with overlap, the env steps in its worker process...
             if run.should_update(len(replay)):
                 agent.set_step(run.step)  # the lr schedule, if any
+                if per:
+                    replay.set_step(run.step)  # its importance-sampling beta
                 for _ in range(c.gradient_steps):  # ...while we learn (else it steps next)
-                    if not run.log_loss(agent.update(replay.sample(c.batch_size))):
+                    batch = replay.sample(c.batch_size)
+                    if not run.log_loss(agent.update(batch)):
                         return TrainResult(run.episodes, run.stop_reason, run.step, run.frames,
                                            run.run_dir, agent)  # fmt: skip
+                    if per:
+                        replay.update_priorities(batch.indices, agent.td_errors.cpu().numpy())
             next_obs, reward, terminated, truncated, info = env.step_wait()
             replay.add(obs, action, reward, next_obs, terminated, truncated)
             obs = next_obs  # easy to miss: the next decision starts from s'

@@ -994,7 +994,8 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
          users(lambda r: (dqn(r, "gradient_steps", 1) or 1) > 1)],
         ["n-step returns (an extra)", "`n_step`",
          lever("n_step", lambda r: (dqn(r, "n_step", 1) or 1) > 1)],
-        ["prioritized replay (an extra)", "not built", "not measured"],
+        ["prioritized replay (an extra)", "`per_alpha`, `per_beta`",
+         lever("per", lambda r: (dqn(r, "per_alpha", 0) or 0) > 0)],
     ]  # fmt: skip
     rows = [[a, b.replace("`", ""), t.replace("`", "")] for a, b, t in rows]  # plain cells
     text.append("@tab:levers lists the issue's levers and what of each is measured.")
