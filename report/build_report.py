@@ -976,7 +976,8 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
         ["skip the zoom-in", "not built",
          f"the zoom ({FPS} frames) is visual only, the car drives from frame 0; skipping "
          "those decisions costs driving time, and the test episodes run out of time (above)"],
-        ["crop the indicator bar", "`crop_bar`", users(lambda r: r.env.get("crop_bar"))],
+        ["crop the indicator bar", "`crop_bar`",
+         lever("crop_bar", lambda r: bool(r.env.get("crop_bar")))],
         ["RGB frames, not gray (ours; random colours)", "`grayscale`", rgb_lever_txt(car)],
         ["frame stack, action repeat", "`frame_stack`, `action_repeat`",
          factor("frame_stack", "action_repeat")],
