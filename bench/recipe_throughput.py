@@ -17,6 +17,8 @@ with overlap on) and ``other`` (replay, wrappers, logging, Python).
         --variants small_inproc,small_inproc_nokeep --out bench/results/recipe_mallopt.json
     python bench/recipe_throughput.py --steps 4000 --rounds 2 --pair \
         --variants small_inproc,rgb_inproc --out bench/results/recipe_pair.json
+    python bench/recipe_throughput.py --steps 4000 --rounds 3 \
+        --variants small_inproc,small_inproc_per --out bench/results/recipe_per.json
 
 ``--pair`` runs each variant alone and then two copies of it at once (each its own process,
 as ``campaign --jobs 2`` runs two trainings), round by round: whether a second training beside
@@ -67,7 +69,10 @@ VARIANTS = {  # name: (config overrides, overlap, torch threads)
     "small_inproc_noflush": ({"conv": SMALL, "hidden": [256]}, False, 1),
     "small_inproc_nokeep": ({"conv": SMALL, "hidden": [256]}, False, 1),
     "rgb_inproc": ({"conv": SMALL, "hidden": [256]}, False, 1),
-}
+    "small_inproc_per": (  # prioritized replay, the lever run's settings (part1_900_levers)
+        {"conv": SMALL, "hidden": [256], "per_alpha": 0.6, "per_beta": 0.4,
+         "per_beta_steps": 750_000}, False, 1),
+}  # fmt: skip
 STOCK = {"small_inproc_stock", "nature_inproc_stock"}
 """Variants on torch's stock kernels (--stock-kernels); the others use dqnlib.kernels (the
 default since it was added; results files from before it measured stock kernels)."""
