@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from tiny_envs import pixels_env
 
 from dqnlib.agent import DQNAgent
 from dqnlib.config import DQNConfig, preset
@@ -251,44 +252,23 @@ def test_a_prioritized_run_interrupted_resumes_exactly(tmp_path):
         assert torch.equal(a, b)
 
 
-class TinyPixels(gym.Env):
-    """6x6 uint8 frames whose value is the time step; episodes of 7 steps."""
-
-    observation_space = gym.spaces.Box(0, 255, (6, 6), np.uint8)
-    action_space = gym.spaces.Discrete(2)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.t = 0
-        return self._frame(), {}
-
-    def _frame(self):
-        return np.full((6, 6), 10 * self.t + int(self.np_random.integers(5)), np.uint8)
-
-    def step(self, action):
-        self.t += 1
-        return self._frame(), float(action), self.t >= 7, False, {}
-
-
 def test_a_prioritized_frame_replay_is_saved_and_restored_with_the_checkpoint(tmp_path):
     # frame stacks: PrioritizedReplay around a FrameReplayBuffer, through the replay files
     # (chunks); 28 steps = 4 whole episodes of 7, so the replay is saved; a buffer of 20 keeps
     # the last 20 transitions, and the priorities of the overwritten slots were replaced
-    from gymnasium.wrappers import FrameStackObservation
-
     from dqnlib.runs import safe_load
 
     cfg = small(conv=((4, 3, 1),), hidden=(8,), learning_starts=16, batch_size=8,
                 buffer_size=20, seed=1)  # fmt: skip
     kw = dict(env_config={"name": "CartPole-v1"}, progress=False, save_replay=True)
-    first = train(FrameStackObservation(TinyPixels(), 2), cfg, 28, tmp_path, log=lambda *_: None,
+    first = train(pixels_env(), cfg, 28, tmp_path, log=lambda *_: None,
                   **kw)  # fmt: skip
     saved = first.agent is not None and safe_load(tmp_path / "checkpoint.pt")["replay_saved"]
     assert saved is True
     logs: list[str] = []
-    res = train(FrameStackObservation(TinyPixels(), 2), cfg, 42, tmp_path, resume=True,
+    res = train(pixels_env(), cfg, 42, tmp_path, resume=True,
                 log=logs.append, **kw)  # fmt: skip
     assert res.steps == 42 and any("replay restored (20)" in m for m in logs)
     ref = tmp_path / "ref"
-    train(FrameStackObservation(TinyPixels(), 2), cfg, 42, ref, log=lambda *_: None, **kw)
+    train(pixels_env(), cfg, 42, ref, log=lambda *_: None, **kw)
     assert rows(tmp_path) == rows(ref)  # as if never stopped: the same losses

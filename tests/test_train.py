@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from gymnasium.wrappers import FrameStackObservation
+from tiny_envs import pixels_env
 
 from dqnlib import __main__ as cli
 from dqnlib import runs
@@ -323,29 +323,6 @@ def test_crash_keeps_checkpoint_and_resume_drops_unsaved_episodes(tmp_path):
 
 
 # --- replay saved with the checkpoint (frame stacks) -------------------------------------------
-
-
-class TinyPixels(gym.Env):
-    """6x6 uint8 frames whose value is the time step; episodes of 7 steps."""
-
-    observation_space = gym.spaces.Box(0, 255, (6, 6), np.uint8)
-    action_space = gym.spaces.Discrete(2)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.t = 0
-        return self._frame(), {}
-
-    def _frame(self):
-        return np.full((6, 6), 10 * self.t + int(self.np_random.integers(5)), np.uint8)
-
-    def step(self, action):
-        self.t += 1
-        return self._frame(), float(action), self.t >= 7, False, {}
-
-
-def pixels_env():
-    return FrameStackObservation(TinyPixels(), 2)
 
 
 PIXEL_CFG = dict(conv=((4, 3, 1),), hidden=(8,), learning_starts=16, batch_size=8, seed=1)
