@@ -56,7 +56,8 @@ A study varies one factor at a time around a baseline, the spec's main runs::
     factor = "frame_stack"
     env_settings = { frame_stack = [1, 2] }
     # steps = [..] may vary too (per value), e.g. to hold env frames fixed
-    # seeds = [0, 1]                # optional: this factor's runs on some of the main seeds only
+    # seeds = [0, 1]                # optional: this factor's seeds (default: the main runs');
+    #                               # seeds beyond the main runs' take their settings
 
 A run that cannot go on (its checkpoint is lost, say) is closed before its budget: named in
 ``[closed]`` with the reason, it is evaluated as it stopped and then counts as done; its
@@ -77,7 +78,7 @@ import json
 import shutil
 import subprocess
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
@@ -428,21 +429,29 @@ def _parse_vary(
         if not (
             isinstance(f_seeds, list)
             and f_seeds
-            and set(f_seeds) <= set(main_seeds)
-            and all(isinstance(x, int) and not isinstance(x, bool) for x in f_seeds)
+            and len(set(f_seeds)) == len(f_seeds)
+            and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in f_seeds)
         ):
             raise ValueError(
-                f"{vwhere}: seeds={f_seeds!r} must be a non-empty list of the main runs' seeds "
-                f"{main_seeds} (each value is compared on its seeds)"
+                f"{vwhere}: seeds={f_seeds!r} must be a non-empty list of distinct integers "
+                f">= 0 (the main runs' seeds are {main_seeds})"
             )
         per_setting += [(factor, j, set(f_seeds)) for j in range(n)]
     runs: list[RunSpec] = []
     seeds = sorted({r.seed for r in main}, key=[r.seed for r in main].index)
+    # a factor's seeds beyond the main runs' (more seeds of a value that paid) come after
+    # them, each from the main runs' settings with that seed; no baseline run has it
+    seeds += sorted({s for _, _, fs in per_setting for s in fs} - set(seeds))
+    first = [r for r in main if r.seed == seeds[0]] if seeds else []
     for seed in seeds:
+        bases = [r for r in main if r.seed == seed] or [
+            replace(r, name=f"{r.method}-{r.mode}-s{seed}", seed=seed, dqn={**r.dqn, "seed": seed})
+            for r in first
+        ]
         for factor, j, f_seeds in per_setting:
             if seed not in f_seeds:
                 continue
-            for b in (r for r in main if r.seed == seed):
+            for b in bases:
                 runs.append(_varied(b, factor, j, where))
     return factors, runs
 

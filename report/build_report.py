@@ -753,6 +753,7 @@ def part1_data() -> dict:
     return d
 
 
+EXPERIMENTS = ROOT / "experiments"
 R900_SPEC = ROOT / "experiments" / "part1_900.toml"
 R900_LEVERS_SPEC = ROOT / "experiments" / "part1_900_levers.toml"
 
@@ -1024,6 +1025,13 @@ of a recipe's runs is complete and tested, the goal sentence reads part1_900's r
 and names the adopted recipe's stopped tested runs after them (adopted_stopped_txt)."""
 
 
+GOAL900_MORE_SEEDS = {
+    "static": "raised from 3 when seeds 0-2 left it open, before seeds 3 and 4 trained",
+}  # fmt: skip
+"""Per colour kind, why the adopted recipe plans more seeds than the issue's 3 (``{n}``: the
+count its spec plans), said after the goal's verdict while the spec plans more than 3."""
+
+
 def adopted_stopped_txt(runs: list[Run], kind: str, key: str, lever: str) -> str:
     """The adopted recipe's runs that stopped before their budget but were tested: each one's
     score on the 100 test tracks of ``kind``, labelled a stopped run's ('' when none)."""
@@ -1048,16 +1056,24 @@ def recipe_runs(campaign: str, prefix: str) -> list[Run]:
 
 
 def goal900_verdict(
-    kind: str, subject: str, g: list[list[float]], est, n_done: int, brief: bool = False
+    kind: str,
+    subject: str,
+    g: list[list[float]],
+    est,
+    n_done: int,
+    brief: bool = False,
+    n_planned: int = 3,
 ) -> str:
     """One goal's clause: ``subject``'s pooled score over seeds x tracks (``g``, with its
     bootstrap estimate ``est``), the per-seed means, and the verdict: met only with the whole
-    interval at or above the goal and 3 seeds done (the issue's count), 'above it so far' with
-    fewer seeds. ``brief`` (the conclusion): without the per-seed means."""
+    interval at or above the goal and every planned seed done (``n_planned``, the count fixed
+    in advance: at least the issue's 3), 'above it so far' with fewer seeds. ``brief`` (the
+    conclusion): without the per-seed means."""
     goal = GOAL900[kind]
     m, lo, hi = est
+    n_planned = max(3, n_planned)
     verdict = (
-        ("met" if n_done >= 3 else "above it so far") if lo >= goal
+        ("met" if n_done >= n_planned else "above it so far") if lo >= goal
         else "not settled (the interval straddles it)" if hi >= goal else "missed"
     )  # fmt: skip
     seeds = "" if brief else "; per seed " + ", ".join(fmt(float(np.mean(x))) for x in g)
@@ -1066,9 +1082,23 @@ def goal900_verdict(
         f"Issue 13's {colours} goal ({fmt(goal)} on 100 unseen {colours} tracks): {subject} "
         f"scores {ci_txt(est)} ({n_txt(g)}{seeds}): {verdict}"
         + (""
-           if n_done >= 3
-           else f"; only {n_done} of its 3 seeds {'is' if n_done == 1 else 'are'} done")
+           if n_done >= n_planned
+           else f"; only {n_done} of its {n_planned} "
+                f"{'planned ' if n_planned > 3 else ''}seeds "
+                f"{'is' if n_done == 1 else 'are'} done")
     )  # fmt: skip
+
+
+def spec_seeds(spec: Path, prefix: str) -> int:
+    """How many seeds the campaign spec ``spec`` plans for the runs named ``<prefix><seed>``
+    (0 when the spec cannot be read): the count a goal's verdict waits for."""
+    from dqnlib.campaign import parse_spec
+
+    try:
+        c = parse_spec(spec, results=RESULTS)
+    except (OSError, ValueError):
+        return 0
+    return sum(r.name.startswith(prefix) and r.name[len(prefix) :].isdigit() for r in c.runs)
 
 
 def goal900_sentences(
@@ -1113,9 +1143,12 @@ def goal900_sentences(
                 subject = (f"the recipe with the {lever} lever (`{campaign}`, adopted on "
                            f"{basis})" if scale
                            else f"the {lever} recipe (`{campaign}`)")  # fmt: skip
+                n_planned = spec_seeds(EXPERIMENTS / f"{campaign}.toml", prefix)
                 text = (
                     goal900_verdict(kind, subject, ga, estimate(ga, f"{key}|best|large|{kind}"),
-                                    len(a_done), brief=not scale)
+                                    len(a_done), brief=not scale, n_planned=n_planned)
+                    + (f" ({GOAL900_MORE_SEEDS[kind].format(n=n_planned)})"
+                       if scale and n_planned > 3 and kind in GOAL900_MORE_SEEDS else "")
                     + (goal900_caveats(key, a_members, a_done, kind, campaign) if scale else "")
                     + (f"; `part1_900` scores {ci_txt(base)} ({n_txt(g)})" if scale else "")
                 )  # fmt: skip
@@ -1217,19 +1250,34 @@ def lap_analysis_brief(file: str) -> str:
             + (f", {other} came round with every tile yet ran on" if other else "") + ".")  # fmt: skip
 
 
-def lap_analysis_txt() -> str:
+def lap_analysis_txt(brief: bool = False) -> str:
     """What experiments/lap_analysis.py found in the replayed static test episodes: how many
     finished, left tiles behind on their first pass, or never came round, and how many resets
-    left tile 0 visited (which keeps CarRacing-v3's 95 % lap check from ever firing)."""
+    left tile 0 visited (which keeps CarRacing-v3's 95 % lap check from ever firing). ``brief``
+    (where the adopted recipe's replay follows): the counts alone, without the agreement with
+    the test's returns and the first-pass details."""
     data = load(RESULTS / "carracing" / LAP_ANALYSIS)
     if not isinstance(data, dict) or not data.get("runs"):
         return ""
     rs = data["runs"]
     eps, kinds = lap_kinds(data)
     left = kinds["left tiles"]
+    at_reset = sum(0 in e["visited_at_reset"] for e in eps)
+    off = len(kinds["off playfield"])
+    if brief:
+        camps = ", ".join(code(c) for c in sorted({r["run"].split("/")[0] for r in rs}))
+        return (f" {code('experiments/lap_analysis.py')} replays the {len(eps)} static test "
+                f"episodes of {camps}: {len(kinds['finished'])} finished with every tile, "
+                f"{len(left)} left tiles behind, {len(kinds['slow'])} never came round in time"
+                + (f", {off} left the playfield" if off else "")
+                + (f", {len(kinds['other'])} came round with every tile yet ran on"
+                   if kinds["other"] else "")
+                + f"; {at_reset} of the {len(eps)} resets leave tile 0 visited, so "
+                "CarRacing-v3's 95 % lap check never fires (Gymnasium issue #1269) and a lap "
+                "that misses a tile drives on to the limit, which the `tile_skip` lever "
+                "(@tab:levers) answers in training.")  # fmt: skip
     cover = np.median([e["first_pass_tiles"] for e in left]) if left else None
     run = np.median([e["longest_missed_run"] for e in left]) if left else None
-    at_reset = sum(0 in e["visited_at_reset"] for e in eps)
     names = ", ".join(code(r["run"]) for r in rs)
     same = sum(r.get("returns_equal_to_eval_200", 0) for r in rs)
     replay = np.mean([e["return"] for e in eps])
@@ -1251,7 +1299,6 @@ def lap_analysis_txt() -> str:
             f" (median {pct(cover)} of the tiles at the first pass, the longest run of "
             f"missed tiles {fmt(run)} tiles in the median)"
         )
-    off = len(kinds["off playfield"])
     out += (f", {len(kinds['slow'])} never came round in time"
             + (f", {off} left the playfield" if off else "")
             + (f" and {len(kinds['other'])} came round with every tile yet ran on"
@@ -1277,7 +1324,7 @@ def goal900_scale(done: list[Run], evs: list[dict], kind: str, lap: str | None =
                  "limit (a finished lap, or the car off the playfield); the others run out of "
                  "time.")  # fmt: skip
         if kind == "static":
-            text += lap_analysis_txt() + (lap_analysis_brief(lap) if lap else "")
+            text += lap_analysis_txt(brief=bool(lap)) + (lap_analysis_brief(lap) if lap else "")
     pilot = load(RESULTS / "carracing" / "action_set_pilot_900.json")
     aset = done[0].env.get("action_set")
     if kind == "static" and isinstance(pilot, dict) and aset:

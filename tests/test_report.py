@@ -481,6 +481,33 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     assert "seeds is done" not in text and "seeds are done" not in text
     assert "left out" not in text
 
+    # the campaign's spec plans 5 seeds of the recipe (the count fixed in advance): 3 done with
+    # the whole interval above 900 is not yet met, it waits for all 5
+    spec = tmp_path / "experiments" / "levers.toml"
+    spec.parent.mkdir()
+    spec.write_text(
+        'name = "levers"\nenv = "carracing"\nsteps = 10\nmethods = ["double"]\n'
+        'seeds = [0, 1, 2, 3, 4]\nmain_modes = ["continuous"]\n'
+        '[modes.continuous]\ncontinuous = true\naction_set = "race8"\n'
+        '[[vary]]\nfactor = "skip"\nlabels = ["1"]\n'
+        "env_settings = { tile_skip_stop = [true] }\nseeds = [0, 1, 2, 3, 4]\n"
+    )
+    monkeypatch.setattr(build_report, "EXPERIMENTS", tmp_path / "experiments")
+    assert build_report.spec_seeds(spec, "skip=1-double-continuous-s") == 5
+    assert build_report.spec_seeds(spec, "double-continuous-s") == 5
+    assert build_report.spec_seeds(tmp_path / "none.toml", "skip=1-double-continuous-s") == 0
+    text = static_sentence()
+    assert "(n = 3 seeds × 100 tracks; per seed 950, 990, 930): above it so far" in text
+    assert "; only 3 of its 5 planned seeds are done" in text and ": met" not in text
+    assert (
+        "planned seeds are done (raised from 3 when seeds 0-2 left it open, before seeds 3" in text
+    )
+    run("levers", "skip=1-double-continuous-s3", [940.0] * 100)
+    run("levers", "skip=1-double-continuous-s4", [960.0] * 100)
+    text = static_sentence()
+    assert "(n = 5 seeds × 100 tracks; per seed 950, 990, 930, 940, 960): met" in text
+    assert "planned seeds" not in text
+
 
 def test_rgb_runs_are_their_own_cell_and_say_so(monkeypatch, tmp_path):
     """Two runs of one campaign, method and mode, both with random colours, one from gray
@@ -1032,3 +1059,33 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
         "; on the 20 tracks whose road lies within 12 gray levels of the field "
         "(`experiments/colour_contrast.py`) 690 vs 260, on the other 80 828 vs 810;"
     ) in text
+
+
+def test_the_lap_analysis_sentence_counts_the_replayed_episodes(monkeypatch, tmp_path):
+    """The recipe's lap analysis: 4 replayed episodes (2 finished, 1 left tiles, 1 slow), 3 of
+    whose resets leave tile 0 visited; the brief form (the adopted recipe's replay follows it)
+    gives the counts alone, the full form the first-pass details too."""
+    import json
+
+    def ep(kind, at_reset=(0,)):
+        return {"kind": kind, "return": 900.0, "visited_at_reset": list(at_reset),
+                "first_pass_tiles": 0.9, "longest_missed_run": 3}  # fmt: skip
+
+    eps = [ep("finished"), ep("finished", ()), ep("left tiles"), ep("slow")]
+    data = {"runs": [{"run": "camp/a-s0", "episodes": eps[:2], "eval_200_mean": 900.0,
+                      "returns_equal_to_eval_200": 2},
+                     {"run": "camp/a-s1", "episodes": eps[2:], "eval_200_mean": 900.0,
+                      "returns_equal_to_eval_200": 2}]}  # fmt: skip
+    (tmp_path / "carracing").mkdir()
+    (tmp_path / "carracing" / "lap.json").write_text(json.dumps(data))
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    monkeypatch.setattr(build_report, "LAP_ANALYSIS", "lap.json")
+    brief = build_report.lap_analysis_txt(brief=True)
+    assert ("replays the 4 static test episodes of `camp`: 2 finished with every tile, 1 left "
+            "tiles behind, 1 never came round in time; 3 of the 4 resets leave tile 0 visited"
+            ) in brief  # fmt: skip
+    assert "first pass" not in brief and "equal to" not in brief
+    full = build_report.lap_analysis_txt()
+    assert "(every return equal to its test's)" in full
+    assert "1 came round having left tiles behind (median 90 % of the tiles at the first" in full
+    assert "3 of the 4 resets leave tile 0 visited" in full

@@ -334,6 +334,16 @@ def test_a_factor_may_run_on_some_of_the_seeds_only(tmp_path):
         "gamma=0.9-dqn-plain-s1", "gamma=0.95-dqn-plain-s1",
         "net=wide-dqn-plain-s1", "net=deep-dqn-plain-s1",
     ]  # fmt: skip
-    bad = text.replace("seeds = [1]", "seeds = [5]")
-    with pytest.raises(ValueError, match=r"seeds=\[5\] must be a non-empty list of the main"):
-        parse_spec(write(tmp_path, bad), results=tmp_path)
+    # a seed beyond the main runs' (more seeds of a value that paid): the main runs' settings
+    # with that seed, after every main seed's runs; no baseline run of it is planned
+    more = parse_spec(write(tmp_path, text.replace("seeds = [1]", "seeds = [1, 5]")),
+                      results=tmp_path)  # fmt: skip
+    assert [r.name for r in more.runs][-2:] == ["gamma=0.9-dqn-plain-s5", "gamma=0.95-dqn-plain-s5"]
+    s5, s1 = more.runs[-1], next(r for r in more.runs if r.name == "gamma=0.95-dqn-plain-s1")
+    assert s5.seed == 5 and s5.dqn == {**s1.dqn, "seed": 5} and s5.env == s1.env
+    assert (s5.factor, s5.label, s5.steps) == (s1.factor, s1.label, s1.steps)
+    assert "dqn-plain-s5" not in {r.name for r in more.runs}
+    for bad in ("[-1]", "[1, 1]", "[true]", "[]"):
+        with pytest.raises(ValueError, match=r"must be a non-empty list of distinct integers"):
+            parse_spec(write(tmp_path, text.replace("seeds = [1]", f"seeds = {bad}")),
+                       results=tmp_path)  # fmt: skip
