@@ -23,6 +23,8 @@ tiles each reset leaves visited (the bug above: tile 0 among them).
     python experiments/lap_analysis.py --runs part1_900/double-continuous-s0 --tracks 10
     python experiments/lap_analysis.py --add --out results/carracing/lap_analysis_tile_skip.json \
         --runs part1_900_levers/tile_skip=true-double-continuous-s1     # one more run into a file
+    python experiments/lap_analysis.py --kind randomized --runs part1_900_rgb/double-continuous-s0 \
+        --out results/carracing/lap_analysis_rgb.json       # a run's random-colour test tracks
 
 About 3 minutes per run on an idle core (100 episodes of up to 250 decisions).
 """
@@ -172,12 +174,15 @@ def counts(eps: list[dict]) -> dict:
     }
 
 
-def analyse(run: str, tracks: int) -> dict:
+def analyse(run: str, tracks: int, kind: str = "static") -> dict:
+    """One run's test episodes of ``kind`` (eval_200.json's "static" or "randomized" tracks,
+    the first ``tracks``) replayed and summarised."""
     d = RESULTS / run
     meta = load_json(d / "config.json")
-    ev = load_json(d / "eval_200.json")["static"]
+    ev = load_json(d / "eval_200.json")[kind]
     seeds = ev["seeds"][:tracks]
-    cfg = eval_env_config({k: v for k, v in meta["env"].items() if k != "name"}, False)
+    cfg = eval_env_config({k: v for k, v in meta["env"].items() if k != "name"},
+                          kind == "randomized")  # fmt: skip
     rec = Recorder(cfg)
     res = evaluate(load_policy(d, "best"), rec.env_fn, seeds, record=rec)
     same = [a == b for a, b in zip(res["returns"], ev["returns"], strict=False)]
@@ -190,6 +195,7 @@ def analyse(run: str, tracks: int) -> dict:
     return {
         "run": run,
         "policy": "best",
+        "colours": kind,
         "tracks": len(seeds),
         "seeds": seeds,
         # the replay plays the same policy on the same tracks; a machine or thread count
@@ -234,7 +240,10 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", nargs="+", default=list(RUNS), help="<campaign>/<run> under "
                    "results/carracing/, each with an eval_200.json")  # fmt: skip
-    p.add_argument("--tracks", type=int, default=100, help="the first N of its static tracks")
+    p.add_argument("--tracks", type=int, default=100, help="the first N of its test tracks")
+    p.add_argument("--kind", choices=("static", "randomized"), default="static",
+                   help="which of eval_200.json's test tracks: static colours (default) or "
+                   "random colours")  # fmt: skip
     p.add_argument("--out", type=Path, default=OUT)
     p.add_argument("--add", action="store_true", help="keep --out's other runs and replay "
                    "only --runs into it (one already there is replaced in its place)")  # fmt: skip
@@ -261,7 +270,7 @@ def main(argv=None) -> int:
             p.error(f"--add: {a.out} does not exist (run without --add first)")
         out = load_json(a.out)
     for run in a.runs:
-        r = analyse(run, a.tracks)
+        r = analyse(run, a.tracks, a.kind)
         out["runs"] = add_run(out["runs"], r)
         k = r["kinds"]
         print(f"{run}: " + ", ".join(f"{name} {v['episodes']}" for name, v in k.items())

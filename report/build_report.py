@@ -758,20 +758,24 @@ R900_SPEC = ROOT / "experiments" / "part1_900.toml"
 R900_LEVERS_SPEC = ROOT / "experiments" / "part1_900_levers.toml"
 
 
-def lever_runs_txt(base: list[Run]) -> dict[str, str]:
-    """What the levers campaign (R900_LEVERS_SPEC) has measured, factor -> one text: its
-    runs not started in one entry; its complete tested runs pooled in one comparison of their
-    100 static test tracks against the recipe's completed seeds (``base``) by compare(), with
-    their inexact resumes named; every other run on its own (a stopped run tested as it
-    stopped compared alone, labelled so); {} when the spec cannot be read."""
+def lever_runs_txt(
+    base: list[Run], spec: Path | None = None, kind: str = "static", recipe: str = "the recipe"
+) -> dict[str, str]:
+    """What a levers campaign (``spec``, by default R900_LEVERS_SPEC) has measured, factor ->
+    one text: its runs not started in one entry; its complete tested runs pooled in one
+    comparison of their 100 test tracks of ``kind`` against the recipe's completed seeds
+    (``base``, named ``recipe``) by compare(), with their inexact resumes named; every other
+    run on its own (a stopped run tested as it stopped compared alone, labelled so); {} when
+    the spec cannot be read."""
     from dqnlib.campaign import parse_spec
 
     try:
-        c = parse_spec(R900_LEVERS_SPEC, results=RESULTS)
+        c = parse_spec(R900_LEVERS_SPEC if spec is None else spec, results=RESULTS)
     except (OSError, ValueError):
         return {}
     have = {r.path.name: r for r in discover("carracing") if r.campaign == c.name}
-    gb = [e["static"]["returns"] for r in base for e in [r.evals.get("eval_200.json")] if e]
+    gb = [e[kind]["returns"] for r in base for e in [r.evals.get("eval_200.json")] if e]
+    where = f"on the 100 {'random-colour' if kind == 'randomized' else 'static'} test tracks"
     parts: dict[str, list[str]] = {}  # factor -> its texts, and where a group's text goes
     planned: dict[str, list[str]] = {}  # factor -> its runs not started: one entry
     pooled: dict[str, list[tuple[str, list, str]]] = {}  # its complete tested runs: one test
@@ -784,15 +788,14 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
             if f not in group:
                 parts.setdefault(f, []).append(slot)
             item = spec_run.name if r is None else (
-                spec_run.name, ev["static"]["returns"], inexact_resumes_txt(r))  # fmt: skip
+                spec_run.name, ev[kind]["returns"], inexact_resumes_txt(r))  # fmt: skip
             group.setdefault(f, []).append(item)
             continue
         if not r.completed and not (ev and gb):
             txt = f"{name} {budget_txt(r)}, " + ("tested as it stopped" if ev else "not tested")
         elif not r.completed:  # tested as it stopped: its numbers, labelled so
             txt = compare(f"{name} ({budget_txt(r)}, tested as it stopped)",
-                          [ev["static"]["returns"]], "the recipe", gb,
-                          "on the 100 static test tracks").rstrip(".")  # fmt: skip
+                          [ev[kind]["returns"]], recipe, gb, where).rstrip(".")  # fmt: skip
         elif ev is None:
             txt = f"{name} trained, not tested yet"
         else:
@@ -812,7 +815,7 @@ def lever_runs_txt(base: list[Run]) -> dict[str, str]:
             return t
         runs = pooled[f]
         txt = compare(names_txt([n for n, _, _ in runs]), [g for _, g, _ in runs],
-                      "the recipe", gb, "on the 100 static test tracks").rstrip(".")  # fmt: skip
+                      recipe, gb, where).rstrip(".")  # fmt: skip
         inexact = [(n[n.rindex("-") + 1 :], x) for n, _, x in runs if x]
         if inexact:  # by seed where several are pooled
             txt += " (" + "; ".join(x if len(runs) == 1 else f"{s} {x}" for s, x in inexact) + ")"
@@ -856,7 +859,8 @@ def rgb_lever_txt(car: list[Run]) -> str:
         c = parse_spec(R900_RGB_SPEC, results=RESULTS)
     except (OSError, ValueError):
         return "not measured: its spec cannot be read"
-    have = {r.path.name: r for r in car if r.campaign == c.name}
+    mains = {r.name for r in c.runs if r.group == "main"}  # its levers have their own rows
+    have = {r.path.name: r for r in car if r.campaign == c.name and r.path.name in mains}
     base = [r for r in car if r.campaign == "part1_900" and r.completed and r.env.get("randomize")]
     gb = [e["randomized"]["returns"] for r in base for e in [r.evals.get("eval_200.json")] if e]
     tested = [r for r in have.values() if "randomized" in (r.evals.get("eval_200.json") or {})]
@@ -886,7 +890,7 @@ def rgb_lever_txt(car: list[Run]) -> str:
                 f"{cc['tracks'] - cc['low_contrast_tracks']} {_mean_of(mine, 'mean_rest')} vs "
                 f"{_mean_of(gray, 'mean_rest')}"
             )
-    planned = [r.name for r in c.runs if r.name not in have]
+    planned = [r.name for r in c.runs if r.name in mains and r.name not in have]
     if planned:
         parts.append(", ".join(code(n) for n in planned) + " planned, not started")
     return f"{code(c.name)}: " + "; ".join(parts) if parts else "not measured"
@@ -951,6 +955,9 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
             and r.path.name.startswith(f"{main.method}-{main.mode}-")]  # fmt: skip
 
     levers = lever_runs_txt(base)
+    # the levers tried on the random-colour RGB recipe: against its completed seeds
+    rgb_base = [r for r in recipe_runs("part1_900_rgb", "double-continuous-s") if r.completed]
+    rgb_levers = lever_runs_txt(rgb_base, R900_RGB_SPEC, "randomized", "the RGB recipe")
 
     def lever(factor_name: str, pred) -> str:
         own = levers.get(factor_name, "")
@@ -973,7 +980,9 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
          f"in every run (training only, patience {env.get('early_stop_patience')}); "
          "never switched off, so not measured"],
         ["stop on a tile left behind (ours)", "`tile_skip_stop`",
-         lever("tile_skip", lambda r: bool(r.env.get("tile_skip_stop")))],
+         lever("tile_skip", lambda r: bool(r.env.get("tile_skip_stop")))
+         + (f"; on the RGB recipe, {rgb_levers['tile_skip']}" if "tile_skip" in rgb_levers
+            else "")],
         ["skip the zoom-in", "not built",
          f"the zoom ({FPS} frames) is visual only, the car drives from frame 0; skipping "
          "those decisions costs driving time, and the test episodes run out of time (above)"],
@@ -1011,7 +1020,7 @@ GOAL900 = {"static": 900.0, "randomized": 800.0}
 GOAL900_ADOPTED = {
     "static": ("part1_900_levers", "tile_skip=true-double-continuous-s", "`tile_skip`",
                "lap_analysis_tile_skip.json", "its seed 0's validation and test scores"),
-    "randomized": ("part1_900_rgb", "double-continuous-s", "RGB-frame", None,
+    "randomized": ("part1_900_rgb", "double-continuous-s", "RGB-frame", "lap_analysis_rgb.json",
                    "its stopped seed 0's test score"),
 }  # fmt: skip
 """Per colour kind, the recipe adopted for issue 13's goal in place of part1_900's: (its
@@ -1155,6 +1164,7 @@ def goal900_sentences(
                 done, evs, lap = a_done, a_evs, lap_file
             else:
                 text += adopted_stopped_txt(a_members, kind, f"{campaign}/{prefix}", lever)
+                lap = lap_file  # its replay names the runs it holds, stopped ones labelled
         out.append(text + "." + (goal900_scale(done, evs, kind, lap) if scale else " (@sec-900)"))
     return out
 
@@ -1234,16 +1244,28 @@ def recipe_seeds_txt(runs: list[str]) -> str:
     return f"the adopted recipe's seed{'s' if len(seeds) > 1 else ''} {listed}"
 
 
-def lap_analysis_brief(file: str) -> str:
+def lap_analysis_brief(file: str, kind: str = "static") -> str:
     """The kinds of end in the adopted recipe's lap analysis (results/carracing/<file>), in
-    one sentence after lap_analysis_txt's; '' when the file is missing."""
+    one sentence after lap_analysis_txt's (static colours) or on its own (random colours, a
+    run stopped before its budget labelled so); '' when the file is missing."""
     data = load(RESULTS / "carracing" / file)
     if not isinstance(data, dict) or not data.get("runs"):
         return ""
     eps, kinds = lap_kinds(data)
     names = recipe_seeds_txt([r["run"] for r in data["runs"]])
     off, other = len(kinds["off playfield"]), len(kinds["other"])
-    return (f" Replayed the same way, the {len(eps)} test episodes of {names}: "
+    if kind == "static":
+        lead = f" Replayed the same way, the {len(eps)} test episodes of {names}: "
+    else:
+        runs = {f"{r.campaign}/{r.path.name}": r for r in discover("carracing")}
+        stopped = [runs[x["run"]] for x in data["runs"]
+                   if x["run"] in runs and not runs[x["run"]].completed]  # fmt: skip
+        label = ", ".join((f"seed {r.seed} " if len(data["runs"]) > 1 else "")
+                          + f"stopped at {budget_share(r):.0%}" for r in stopped)  # fmt: skip
+        label = f" ({label})" if label else ""
+        lead = (f" {code('experiments/lap_analysis.py')} replays the {len(eps)} random-colour "
+                f"test episodes of {names}{label}: ")  # fmt: skip
+    return (lead +
             f"{len(kinds['finished'])} finished with every tile, {len(kinds['left tiles'])} "
             f"left tiles behind, {len(kinds['slow'])} never came round in time"
             + (f", {off} left the playfield" if off else "")
@@ -1325,6 +1347,8 @@ def goal900_scale(done: list[Run], evs: list[dict], kind: str, lap: str | None =
                  "time.")  # fmt: skip
         if kind == "static":
             text += lap_analysis_txt(brief=bool(lap)) + (lap_analysis_brief(lap) if lap else "")
+        elif lap:
+            text += lap_analysis_brief(lap, kind)
     pilot = load(RESULTS / "carracing" / "action_set_pilot_900.json")
     aset = done[0].env.get("action_set")
     if kind == "static" and isinstance(pilot, dict) and aset:
@@ -1751,8 +1775,8 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
         ra, rb = cells[rnd], cells[std]
         what = f"{METHOD_NAMES[ra[0].method]}, {control_of(ra[0])}"
         camps = f"{ra[0].campaign or '–'} / {rb[0].campaign or '–'}"
-        text.append(f"*{esc(rnd)}* with *{esc(std)}*"
-                    + (" (not on equal terms: " + "; ".join(why) + ")" if why else ""))  # fmt: skip
+        if why:  # the pairs themselves are the table's rows
+            text.append(f"{esc(what)} [{esc(camps)}] (" + "; ".join(why) + ")")
         parts, large = [], False
         for proto, proto_txt in (("large", "larger test set"), ("brief", "10 scenarios")):
             if proto == "brief" and large:  # its 10 scenarios are in the evaluation table
@@ -1782,13 +1806,15 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
                         "standard-colour training", "difference [95 % CI]", "verdict"],
              "rows": rows} if rows else None  # fmt: skip
     # one paragraph: each random-colour cell and its standard-colour twin
+    cells_txt = (f"each of the {len(pairs)} random-colour training cells with its"
+                 if len(pairs) > 1 else "the random-colour training cell with its")  # fmt: skip
     head = (
-        "@tab:random compares each random-colour training cell with its standard-colour twin: "
+        f"@tab:random compares {cells_txt} standard-colour twin"
         if table is not None  # else no pair has evaluations on both sides
-        else "No test evaluation yet to compare each random-colour training cell with its "
-        "standard-colour twin: "
+        else f"No test evaluation yet to compare {cells_txt} standard-colour twin"
     )
-    return {"text": [head + "; ".join(text) + "."], "table": table, "summary": summary}
+    tail = "; not on equal terms: " + "; ".join(text) if text else ", all on equal terms"
+    return {"text": [head + tail + "."], "table": table, "summary": summary}
 
 
 # ----------------------------------------------------------------------------- hyperparameters

@@ -85,7 +85,8 @@ def test_add_replays_only_the_named_runs_into_the_file(la, tmp_path, monkeypatch
         (tmp_path / run / "eval_200.json").write_text("{}")
     replayed = []
 
-    def analyse(run, tracks):
+    def analyse(run, tracks, kind):
+        assert kind == "static"  # the default
         replayed.append(run)
         return {"run": run, "tracks": tracks, "new": True, "returns_equal_to_eval_200": tracks,
                 "kinds": {"finished": {"episodes": tracks}}}  # fmt: skip
@@ -105,3 +106,43 @@ def test_add_replays_only_the_named_runs_into_the_file(la, tmp_path, monkeypatch
     # without --add the file holds just the runs named
     assert la.main(["--out", str(out), "--runs", "c/b", "--tracks", "2"]) == 0
     assert [r["run"] for r in json.loads(out.read_text())["runs"]] == ["c/b"]
+
+
+def test_analyse_replays_the_kind_of_tracks_it_is_asked_for(la, tmp_path, monkeypatch):
+    """--kind randomized: the random-colour test tracks' seeds and returns of eval_200.json,
+    replayed in the evaluation twin with random colours (static: without)."""
+    import json
+
+    d = tmp_path / "c" / "r"
+    d.mkdir(parents=True)
+    env = {"name": "carracing", "action_repeat": 4, "randomize": False}
+    (d / "config.json").write_text(json.dumps({"env": env}))
+    ev = {"static": {"seeds": [1, 2], "returns": [10.0, 20.0]},
+          "randomized": {"seeds": [7, 8, 9], "returns": [930.0, -40.0, 5.0]}}  # fmt: skip
+    (d / "eval_200.json").write_text(json.dumps(ev))
+    seen = {}
+
+    class Rec:
+        def __init__(self, cfg):
+            seen["cfg"], self.env_fn = cfg, None
+            self.episodes = [episode([*range(2, N), 0]), episode(range(2, 9))]
+
+    def evaluate(policy, env_fn, seeds, record):
+        seen["seeds"] = seeds
+        return {"returns": [930.0, -40.0], "lengths": [180, 30]}
+
+    class Probe:
+        lap_complete_percent = 0.95
+
+    monkeypatch.setattr(la, "RESULTS", tmp_path)
+    monkeypatch.setattr(la, "Recorder", Rec)
+    monkeypatch.setattr(la, "evaluate", evaluate)
+    monkeypatch.setattr(la, "load_policy", lambda d, which: None)
+    monkeypatch.setattr(la, "make_carracing", lambda **cfg: type("E", (), {"unwrapped": Probe}))
+    r = la.analyse("c/r", 2, "randomized")
+    assert seen["seeds"] == [7, 8] and seen["cfg"]["randomize"] is True
+    assert r["colours"] == "randomized" and r["eval_200_mean"] == pytest.approx(445.0)
+    assert r["returns_equal_to_eval_200"] == 2
+    assert [e["kind"] for e in r["episodes"]] == ["finished", "off playfield"]
+    la.analyse("c/r", 2)
+    assert seen["seeds"] == [1, 2] and seen["cfg"]["randomize"] is False

@@ -1060,6 +1060,26 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
         "(`experiments/colour_contrast.py`) 690 vs 260, on the other 80 828 vs 810;"
     ) in text
 
+    # a lever on the RGB recipe (the spec's tile_skip, seed 0 tested) is not the RGB row's:
+    # it is compared with the RGB recipe's completed seed on the random-colour tracks
+    run("part1_900_rgb", "double-continuous-s1", [850.0] * 100, True, gray=False)
+    run("part1_900_rgb", "tile_skip=true-double-continuous-s0", [900.0] * 100, True, gray=False)
+    car = build_report.discover("carracing")
+    assert "tile_skip" not in build_report.rgb_lever_txt(car)
+    base = [r for r in car if r.campaign == "part1_900_rgb" and r.completed]
+    base = [r for r in base if r.path.name == "double-continuous-s1"]
+    levers = build_report.lever_runs_txt(
+        base, build_report.R900_RGB_SPEC, "randomized", "the RGB recipe"
+    )
+    assert set(levers) == {"tile_skip"}
+    assert levers["tile_skip"].startswith(
+        "`part1_900_rgb`: `tile_skip=true-double-continuous-s0` scores higher than the RGB "
+        "recipe on the 100 random-colour test tracks: 900 vs 850 (difference 50"
+    )
+    assert levers["tile_skip"].endswith(
+        "; `tile_skip=true-double-continuous-s1`, `-s2` planned, not started"
+    )
+
 
 def test_the_lap_analysis_sentence_counts_the_replayed_episodes(monkeypatch, tmp_path):
     """The recipe's lap analysis: 4 replayed episodes (2 finished, 1 left tiles, 1 slow), 3 of
@@ -1089,3 +1109,69 @@ def test_the_lap_analysis_sentence_counts_the_replayed_episodes(monkeypatch, tmp
     assert "(every return equal to its test's)" in full
     assert "1 came round having left tiles behind (median 90 % of the tiles at the first" in full
     assert "3 of the 4 resets leave tile 0 visited" in full
+
+
+def test_the_random_colour_goal_names_the_adopted_recipes_lap_replay(monkeypatch, tmp_path):
+    """The random-colour goal sentence: part1_900's complete randomized seed scores, the
+    adopted RGB recipe's seed 0 stopped at 25 % and tested; its lap replay (2 random-colour
+    episodes: 1 finished, 1 left tiles) is named with the stop labelled."""
+    import json
+
+    def run(campaign, name, rets, completed, gray=None):
+        env = {"name": "carracing", "continuous": True, "action_set": "race8", "randomize": True}
+        if gray is not None:
+            env["grayscale"] = gray
+        meta = {"env": env, "dqn": {"double": True}, "seed": int(name[-1]),
+                "total_steps": 10 if completed else 40, "completed": completed}  # fmt: skip
+        ev = {"static": {"returns": [0.0] * 100},
+              "randomized": {"returns": rets, "lengths": [250] * 100}}  # fmt: skip
+        car_run(tmp_path / "carracing" / campaign / name, meta, {"eval_200.json": ev})
+
+    run("part1_900", "randomized-double-continuous-s1", [700.0] * 100, True)
+    run("part1_900_rgb", "double-continuous-s0", [800.0] * 100, False, gray=False)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+
+    def sentence() -> str:
+        cells = build_report.group_cells(build_report.discover("carracing"))
+        return build_report.goal900_sentences(cells)[0]
+
+    assert "seed 0 (stopped at 25%) 800 [800, 800] (n = 100 tracks)" in sentence()
+    assert "lap_analysis.py" not in sentence()  # no replay file yet
+    eps = [{"kind": "finished", "return": 930.0}, {"kind": "left tiles", "return": 850.0}]
+    lap = {"runs": [{"run": "part1_900_rgb/double-continuous-s0", "episodes": eps}]}
+    (tmp_path / "carracing" / "lap_analysis_rgb.json").write_text(json.dumps(lap))
+    assert sentence().endswith(
+        "`experiments/lap_analysis.py` replays the 2 random-colour test episodes of the adopted "
+        "recipe's seed 0 (stopped at 25%): 1 finished with every tile, 1 left tiles behind, "
+        "0 never came round in time."
+    )
+
+
+def test_the_random_colour_paragraph_names_only_the_pairs_not_on_equal_terms(monkeypatch, tmp_path):
+    import json
+
+    def run(name, randomize, completed=True):
+        meta = {"env": {"name": "carracing", "continuous": False, "randomize": randomize},
+                "dqn": {"double": False, "dueling": False}, "seed": 0, "total_steps": 10,
+                "steps_done": 10 if completed else 5, "completed": completed}  # fmt: skip
+        ev = {"static": {"returns": [500.0] * 4}, "randomized": {"returns": [300.0] * 4}}
+        car_run(tmp_path / "carracing" / "c" / name, meta, {"eval_200.json": ev})
+
+    run("dqn-discrete-s0", False)
+    run("randomized-dqn-discrete-s0", True)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+
+    def paragraph() -> str:
+        cells = build_report.group_cells(build_report.discover("carracing"))
+        return build_report.randomized_data(cells)["text"][0]
+
+    assert paragraph() == (
+        "@tab:random compares the random-colour training cell with its standard-colour twin, "
+        "all on equal terms."
+    )
+    d = tmp_path / "carracing" / "c" / "randomized-dqn-discrete-s0" / "config.json"
+    d.write_text(json.dumps(json.loads(d.read_text()) | {"completed": False, "steps_done": 5}))
+    assert paragraph().endswith(
+        "twin; not on equal terms: DQN, discrete [c / c] (stopped before the budget: "
+        "`c/randomized-dqn-discrete-s0`)."
+    )
