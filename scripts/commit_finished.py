@@ -7,7 +7,10 @@ a later resume; a small model.pt, e.g. a robot's MLP, keeps both of its policies
 then ``git commit`` exactly that run's small files (config.json, episodes.csv, validation.csv,
 model.pt, eval*.json) and the campaign's frozen spec (which the report reads for the planned
 seeds) with the README results table and report rebuilt from the committed runs
-(``report/build_report.py --committed``) in one commit, nothing else of the work tree.
+(``report/build_report.py --committed``) in one commit, nothing else of the work tree; but
+README.md goes in as the work tree holds it (the table rebuilt in place), so an uncommitted
+prose edit of README.md goes in with the table: commit such an edit first, or stop the loop.
+The same holds for the frozen spec beside the runs (``prepare`` writes it at a run's start).
 
     python scripts/commit_finished.py experiments/part1_matrix.toml            # once
     python scripts/commit_finished.py experiments/part1_matrix.toml --every 120  # loop
