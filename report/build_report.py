@@ -1244,6 +1244,24 @@ def recipe_seeds_txt(runs: list[str]) -> str:
     return f"the adopted recipe's seed{'s' if len(seeds) > 1 else ''} {listed}"
 
 
+def lap_kinds_txt(kinds: dict[str, list[dict]]) -> str:
+    """The kinds of end of replayed episodes (lap_kinds), as one clause."""
+    off, other = len(kinds["off playfield"]), len(kinds["other"])
+    return (f"{len(kinds['finished'])} finished with every tile, {len(kinds['left tiles'])} "
+            f"left tiles behind, {len(kinds['slow'])} never came round in time"
+            + (f", {off} left the playfield" if off else "")
+            + (f", {other} came round with every tile yet ran on" if other else ""))  # fmt: skip
+
+
+def tile0_txt(at_reset: int, n: int) -> str:
+    """Why a lap that misses a tile runs on: the resets that leave tile 0 visited."""
+    return (
+        f"{at_reset} of the {n} resets leave tile 0 visited, so CarRacing-v3's 95 % lap "
+        "check never fires (Gymnasium issue #1269) and a lap that misses a tile drives on "
+        "to the limit, which the `tile_skip` lever (@tab:levers) answers in training."
+    )
+
+
 def lap_analysis_brief(file: str, kind: str = "static") -> str:
     """The kinds of end in the adopted recipe's lap analysis (results/carracing/<file>), in
     one sentence after lap_analysis_txt's (static colours) or on its own (random colours, a
@@ -1253,7 +1271,6 @@ def lap_analysis_brief(file: str, kind: str = "static") -> str:
         return ""
     eps, kinds = lap_kinds(data)
     names = recipe_seeds_txt([r["run"] for r in data["runs"]])
-    off, other = len(kinds["off playfield"]), len(kinds["other"])
     if kind == "static":
         lead = f" Replayed the same way, the {len(eps)} test episodes of {names}: "
     else:
@@ -1265,11 +1282,7 @@ def lap_analysis_brief(file: str, kind: str = "static") -> str:
         label = f" ({label})" if label else ""
         lead = (f" {code('experiments/lap_analysis.py')} replays the {len(eps)} random-colour "
                 f"test episodes of {names}{label}: ")  # fmt: skip
-    return (lead +
-            f"{len(kinds['finished'])} finished with every tile, {len(kinds['left tiles'])} "
-            f"left tiles behind, {len(kinds['slow'])} never came round in time"
-            + (f", {off} left the playfield" if off else "")
-            + (f", {other} came round with every tile yet ran on" if other else "") + ".")  # fmt: skip
+    return lead + lap_kinds_txt(kinds) + "."
 
 
 def lap_analysis_txt(brief: bool = False) -> str:
@@ -1288,16 +1301,10 @@ def lap_analysis_txt(brief: bool = False) -> str:
     off = len(kinds["off playfield"])
     if brief:
         camps = ", ".join(code(c) for c in sorted({r["run"].split("/")[0] for r in rs}))
-        return (f" {code('experiments/lap_analysis.py')} replays the {len(eps)} static test "
-                f"episodes of {camps}: {len(kinds['finished'])} finished with every tile, "
-                f"{len(left)} left tiles behind, {len(kinds['slow'])} never came round in time"
-                + (f", {off} left the playfield" if off else "")
-                + (f", {len(kinds['other'])} came round with every tile yet ran on"
-                   if kinds["other"] else "")
-                + f"; {at_reset} of the {len(eps)} resets leave tile 0 visited, so "
-                "CarRacing-v3's 95 % lap check never fires (Gymnasium issue #1269) and a lap "
-                "that misses a tile drives on to the limit, which the `tile_skip` lever "
-                "(@tab:levers) answers in training.")  # fmt: skip
+        return (
+            f" {code('experiments/lap_analysis.py')} replays the {len(eps)} static test "
+            f"episodes of {camps}: {lap_kinds_txt(kinds)}; {tile0_txt(at_reset, len(eps))}"
+        )
     cover = np.median([e["first_pass_tiles"] for e in left]) if left else None
     run = np.median([e["longest_missed_run"] for e in left]) if left else None
     names = ", ".join(code(r["run"]) for r in rs)
@@ -1325,10 +1332,7 @@ def lap_analysis_txt(brief: bool = False) -> str:
             + (f", {off} left the playfield" if off else "")
             + (f" and {len(kinds['other'])} came round with every tile yet ran on"
                if kinds["other"] else "")
-            + f". {at_reset} of the {len(eps)} resets leave tile 0 visited, so CarRacing-v3's "
-            "95 % lap check never fires (it runs only when a tile is first visited; Gymnasium "
-            "issue #1269): a lap that misses a tile drives on to the limit, which the "
-            "`tile_skip` lever (@tab:levers) answers in training.")  # fmt: skip
+            + f". {tile0_txt(at_reset, len(eps))}")  # fmt: skip
     return out
 
 
