@@ -7,10 +7,12 @@ a later resume; a small model.pt, e.g. a robot's MLP, keeps both of its policies
 then ``git commit`` exactly that run's small files (config.json, episodes.csv, validation.csv,
 model.pt, eval*.json) and the campaign's frozen spec (which the report reads for the planned
 seeds) with the README results table and report rebuilt from the committed runs
-(``report/build_report.py --committed``) in one commit, nothing else of the work tree; but
-README.md goes in as the work tree holds it (the table rebuilt in place), so an uncommitted
-prose edit of README.md goes in with the table: commit such an edit first, or stop the loop.
-The same holds for the frozen spec beside the runs (``prepare`` writes it at a run's start).
+(``report/build_report.py --committed``) in one commit, nothing else of the work tree or of
+git's index (commit_paths builds the commit in a temporary index). README.md goes in as HEAD
+holds it with only its generated blocks (the results table, the run times) taken from the
+rebuilt file, so an uncommitted prose edit of README.md stays uncommitted in the work tree.
+The frozen spec beside the runs goes in as the work tree holds it (``prepare`` writes it at a
+run's start; edit the spec in experiments/, not that copy).
 
     python scripts/commit_finished.py experiments/part1_matrix.toml            # once
     python scripts/commit_finished.py experiments/part1_matrix.toml --every 120  # loop
@@ -60,6 +62,8 @@ import fcntl
 import fnmatch
 import hashlib
 import json
+import os
+import re
 import shutil
 import subprocess
 import sys
@@ -205,6 +209,55 @@ def git_bytes(*args: str, data: bytes) -> str:
     return r.stdout.decode().strip()
 
 
+GENERATED = re.compile(r"<!-- ([\w-]+):begin[^>]*-->.*?<!-- \1:end -->", re.S)
+"""A generated block of README.md (report/build_report.py writes between its markers)."""
+
+
+def readme_for_commit(head: str, built: str) -> str:
+    """HEAD's README.md (``head``) with each generated block replaced by the rebuilt file's
+    (``built``, the work tree's after ``build_report.py``): what a results commit holds, so
+    that prose edited in the work tree but not committed stays out of it."""
+    blocks = {m.group(1): m.group(0) for m in GENERATED.finditer(built)}
+    return GENERATED.sub(lambda m: blocks.get(m.group(1), m.group(0)), head)
+
+
+def commit_paths(msg: str, paths: list[str], blobs: dict[str, bytes] | None = None) -> bool:
+    """Commit, on top of HEAD, ``paths`` as the work tree holds them (a deleted one: removed)
+    and ``blobs`` (path -> bytes), and nothing else: the tree is built in a temporary index,
+    so git's index and the rest of the work tree do not go in. README.md among ``paths``
+    goes in as readme_for_commit makes it. Afterwards git's index holds the new HEAD at these
+    paths. False where nothing changed or HEAD moved meanwhile (the caller tries again)."""
+    blobs, paths = dict(blobs or {}), list(paths)
+    if "README.md" in paths:
+        paths.remove("README.md")
+        head, built = git("show", "HEAD:README.md"), (ROOT / "README.md").read_text()
+        text = readme_for_commit(head.stdout, built) if head.returncode == 0 else built
+        blobs["README.md"] = text.encode()
+    old = git("rev-parse", "-q", "--verify", "HEAD").stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "GIT_INDEX_FILE": str(Path(tmp) / "index")}
+
+        def tmp_git(*args: str) -> str:
+            r = subprocess.run(["git", *args], cwd=ROOT, env=env, capture_output=True,
+                               text=True, check=True)  # fmt: skip
+            return r.stdout.strip()
+
+        tmp_git("read-tree", old)
+        if paths:
+            tmp_git("add", "-A", "--", *paths)
+        for path, data in blobs.items():
+            sha = git_bytes("hash-object", "-w", "--stdin", data=data)
+            tmp_git("update-index", "--add", "--cacheinfo", f"100644,{sha},{path}")
+        tree = tmp_git("write-tree")
+    if tree == git("rev-parse", f"{old}^{{tree}}").stdout.strip():
+        return False
+    new = git("commit-tree", tree, "-p", old, "-m", msg).stdout.strip()
+    if not new or git("update-ref", "-m", "commit: " + msg[:200], "HEAD", new, old).returncode:
+        return False
+    git("reset", "-q", "--", *paths, *blobs)  # the index: the new HEAD at these paths
+    return True
+
+
 def snapshot(spec: str, keep: list[str]) -> list[str]:
     """Commit every running run of ``spec`` at its latest checkpoint (snapshot_files), its
     blobs staged into git's index only, with the README table and report rebuilt from the
@@ -214,7 +267,7 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
     if git("diff", "--cached", "--name-only").stdout.strip():
         print("snapshot skipped: the index holds staged changes", file=sys.stderr)
         return []
-    rel, labels = [], []
+    rel, labels, blobs = [], [], {}
     for run in campaign.runs:
         if not campaign.trains(run) or run_state(campaign, run)[0] != "running":
             continue
@@ -230,6 +283,7 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
                 continue
             git("update-index", "--add", "--cacheinfo", f"100644,{sha},{path}")
             staged.append(path)
+            blobs[path] = data
         if staged:
             steps = json.loads(files["config.json"])["steps_done"]
             labels.append(f"{run.name} at {steps:,} of {run.steps:,} steps")
@@ -249,9 +303,8 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
     msg = (f"results: {campaign.name} snapshot of running runs at their latest checkpoints, "
            f"labelled stopped there: {'; '.join(labels)}; the runs train on (logs cut to the "
            "checkpoint step, model.pt keeping its final weights)")  # fmt: skip
-    git("add", "--", *report)
-    if git("commit", "-q", "-m", msg).returncode != 0:
-        git("reset", "-q", "--", *rel, *report)
+    if not commit_paths(msg, specs + report, blobs):
+        git("reset", "-q", "--", *rel)
         print(f"could not commit the snapshot of {labels}", file=sys.stderr)
         return []
     return labels
@@ -338,9 +391,8 @@ def once(
             + ("completed)" if not closed else f"closed before the budget: {', '.join(closed)})")
             + ", README table and report"
         )
-    for _ in range(10):  # another developer's commit may hold the index lock
-        git("add", "-A", "--", *rel, *report)
-        if git("commit", "-m", msg, "--", *rel, *report).returncode == 0:
+    for _ in range(10):  # another developer's commit may have moved HEAD meanwhile
+        if commit_paths(msg, rel + report):
             return done
         time.sleep(3)
     print(f"could not commit {done}", file=sys.stderr)

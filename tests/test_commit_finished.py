@@ -267,3 +267,85 @@ def test_snapshot_every_is_checked(commit_finished, capsys):
             commit_finished.main(["experiments/part1_matrix.toml", *args])
     err = capsys.readouterr().err
     assert "--snapshot-every is for running ones" in err and "not -1" in err
+
+
+README_HEAD = """# Title
+old prose
+<!-- results-table:begin (generated; do not edit) -->
+| run | 1 |
+<!-- results-table:end -->
+middle
+<!-- run-times:begin (generated) -->
+- 10 s
+<!-- run-times:end -->
+"""
+
+
+def test_readme_for_commit_takes_heads_prose_and_the_rebuilt_blocks(commit_finished):
+    built = (
+        README_HEAD.replace("old prose", "new prose, not committed")
+        .replace("| run | 1 |", "| run | 1 |\n| run | 2 |")
+        .replace("- 10 s", "- 12 s")
+    )
+    want = README_HEAD.replace("| run | 1 |", "| run | 1 |\n| run | 2 |").replace(
+        "- 10 s", "- 12 s")  # fmt: skip
+    assert commit_finished.readme_for_commit(README_HEAD, built) == want
+    # a block the rebuilt file lacks stays as HEAD has it; text without blocks is unchanged
+    no_times = built.split("middle")[0]
+    assert commit_finished.readme_for_commit(README_HEAD, no_times) == want.replace(
+        "- 12 s", "- 10 s")  # fmt: skip
+    assert commit_finished.readme_for_commit("plain\n", built) == "plain\n"
+
+
+def test_commit_paths_commits_only_its_paths_and_heads_readme_prose(
+    tmp_path, commit_finished, monkeypatch
+):
+    """In a scratch repository: an uncommitted README prose edit, a staged unrelated file and
+    another modified file stay out of the commit; the named paths (one deleted) and a blob go
+    in; the index then holds the new HEAD at those paths and keeps the unrelated staging."""
+    import subprocess
+
+    repo = tmp_path / "repo"
+    repo.mkdir()
+
+    def g(*args):
+        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True,
+                              check=True).stdout  # fmt: skip
+
+    g("init", "-q")
+    g("config", "user.email", "t@t")
+    g("config", "user.name", "t")
+    (repo / "README.md").write_text(README_HEAD)
+    for name in ("run.csv", "gone.pt", "other.txt", "staged.txt"):
+        (repo / name).write_text(f"{name} v1\n")
+    g("add", "-A")
+    g("commit", "-qm", "start")
+    base = g("rev-parse", "HEAD").strip()
+    (repo / "README.md").write_text(
+        README_HEAD.replace("old prose", "draft prose").replace("| run | 1 |", "| run | 9 |")
+    )
+    (repo / "run.csv").write_text("run.csv v2\n")
+    (repo / "gone.pt").unlink()
+    (repo / "other.txt").write_text("other v2\n")
+    (repo / "staged.txt").write_text("staged v2\n")
+    g("add", "staged.txt")
+    (repo / "blob").mkdir()
+    (repo / "blob" / "model.pt").write_text("the trainer's newer file\n")  # as a snapshot's
+    monkeypatch.setattr(commit_finished, "ROOT", repo)
+    assert commit_finished.commit_paths(
+        "results: test", ["run.csv", "gone.pt", "README.md"], {"blob/model.pt": b"w"}
+    )
+    assert g("rev-parse", "HEAD~1").strip() == base
+    assert g("log", "-1", "--format=%s").strip() == "results: test"
+    assert sorted(g("diff", "--name-status", "HEAD~1", "HEAD").splitlines()) == [
+        "A\tblob/model.pt", "D\tgone.pt", "M\tREADME.md", "M\trun.csv"]  # fmt: skip
+    assert g("show", "HEAD:README.md") == README_HEAD.replace("| run | 1 |", "| run | 9 |")
+    assert g("show", "HEAD:run.csv") == "run.csv v2\n"
+    assert "draft prose" in (repo / "README.md").read_text()  # the work tree keeps the edit
+    assert g("diff", "--cached", "--name-only").split() == ["staged.txt"]
+    assert sorted(g("status", "--porcelain").splitlines()) == [
+        " M README.md", " M blob/model.pt", " M other.txt", "M  staged.txt"]  # fmt: skip
+    # nothing new to commit: False, and HEAD stays
+    head = g("rev-parse", "HEAD")
+    assert not commit_finished.commit_paths("again", ["run.csv"], {"blob/model.pt": b"w"})
+    assert g("rev-parse", "HEAD") == head
