@@ -1036,9 +1036,12 @@ and names the adopted recipe's stopped tested runs after them (adopted_stopped_t
 
 GOAL900_MORE_SEEDS = {
     "static": "raised from 3 when seeds 0-2 left it open, before seeds 3 and 4 trained",
+    "randomized": "seed 3 planned in place of seed 0, closed at 93 % when its checkpoint was "
+                  "lost, before seeds 1 and 2 were tested",
 }  # fmt: skip
 """Per colour kind, why the adopted recipe plans more seeds than the issue's 3 (``{n}``: the
-count its spec plans), said after the goal's verdict while the spec plans more than 3."""
+count its spec plans, closed seeds left out), said after the goal's verdict while the spec
+plans more than 3, closed ones included."""
 
 
 def adopted_stopped_txt(runs: list[Run], kind: str, key: str, lever: str) -> str:
@@ -1098,16 +1101,23 @@ def goal900_verdict(
     )  # fmt: skip
 
 
-def spec_seeds(spec: Path, prefix: str) -> int:
+def spec_seeds(spec: Path, prefix: str, closed: bool = False) -> int:
     """How many seeds the campaign spec ``spec`` plans for the runs named ``<prefix><seed>``
-    (0 when the spec cannot be read): the count a goal's verdict waits for."""
+    (0 when the spec cannot be read): the count a goal's verdict waits for. A run the spec
+    closes (``[closed]``: stopped for good before its budget) can never complete, so it
+    counts only with ``closed``; a seed planned in its place counts."""
     from dqnlib.campaign import parse_spec
 
     try:
         c = parse_spec(spec, results=RESULTS)
     except (OSError, ValueError):
         return 0
-    return sum(r.name.startswith(prefix) and r.name[len(prefix) :].isdigit() for r in c.runs)
+    return sum(
+        r.name.startswith(prefix)
+        and r.name[len(prefix) :].isdigit()
+        and (closed or r.name not in c.closed)
+        for r in c.runs
+    )
 
 
 def goal900_sentences(
@@ -1153,11 +1163,12 @@ def goal900_sentences(
                            f"{basis})" if scale
                            else f"the {lever} recipe (`{campaign}`)")  # fmt: skip
                 n_planned = spec_seeds(EXPERIMENTS / f"{campaign}.toml", prefix)
+                n_all = spec_seeds(EXPERIMENTS / f"{campaign}.toml", prefix, closed=True)
                 text = (
                     goal900_verdict(kind, subject, ga, estimate(ga, f"{key}|best|large|{kind}"),
                                     len(a_done), brief=not scale, n_planned=n_planned)
                     + (f" ({GOAL900_MORE_SEEDS[kind].format(n=n_planned)})"
-                       if scale and n_planned > 3 and kind in GOAL900_MORE_SEEDS else "")
+                       if scale and n_all > 3 and kind in GOAL900_MORE_SEEDS else "")
                     + (goal900_caveats(key, a_members, a_done, kind, campaign) if scale else "")
                     + (f"; `part1_900` scores {ci_txt(base)} ({n_txt(g)})" if scale else "")
                 )  # fmt: skip

@@ -496,6 +496,15 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     assert build_report.spec_seeds(spec, "skip=1-double-continuous-s") == 5
     assert build_report.spec_seeds(spec, "double-continuous-s") == 5
     assert build_report.spec_seeds(tmp_path / "none.toml", "skip=1-double-continuous-s") == 0
+    # a closed seed (stopped for good) can never complete: it does not count, its stand-in does
+    closed = tmp_path / "closed.toml"
+    closed.write_text(
+        spec.read_text().replace('name = "levers"', 'name = "closedcamp"')
+        + '[closed]\n"double-continuous-s0" = "checkpoint lost"\n'
+    )
+    assert build_report.spec_seeds(closed, "double-continuous-s") == 4
+    assert build_report.spec_seeds(closed, "double-continuous-s", closed=True) == 5
+    assert build_report.spec_seeds(closed, "skip=1-double-continuous-s") == 5
     text = static_sentence()
     assert "(n = 3 seeds × 100 tracks; per seed 950, 990, 930): above it so far" in text
     assert "; only 3 of its 5 planned seeds are done" in text and ": met" not in text
@@ -1046,7 +1055,11 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
             "tested as it stopped) scores higher than the gray recipe on the 100 random-colour "
             "test tracks: 800 vs 700 (difference 100")  # fmt: skip
     assert text.startswith(head)
-    assert text.endswith("; `double-continuous-s1`, `double-continuous-s2` planned, not started")
+    from dqnlib.campaign import parse_spec
+
+    runs = parse_spec(build_report.R900_RGB_SPEC, results=tmp_path).runs  # the spec's plan
+    rest = [f"`{r.name}`" for r in runs if r.name.startswith("double-") and r.seed != 0]
+    assert len(rest) >= 2 and text.endswith(f"; {', '.join(rest)} planned, not started")
     assert "gray levels" not in text  # no contrast file yet
     cc = {"tracks": 100, "low_contrast_tracks": 20, "low_contrast_below": 12.0,
           "runs": {"part1_900_rgb/double-continuous-s0": {"mean_low_contrast": 690.0,
