@@ -2251,6 +2251,13 @@ def car_planned(members: list[Run]) -> int:
     return max(len(members), planned)
 
 
+def car_closed(members: list[Run]) -> list[int]:
+    """The seeds among a Part I cell's runs that their campaign's frozen spec closes (``[closed]``:
+    stopped for good before the budget, evaluated as they stopped)."""
+    c = frozen_campaign(members[0]) if members[0].campaign else None
+    return [] if c is None else sorted(m.seed for m in members if m.path.name in c.closed)
+
+
 def rn_planned(members: list[Run]) -> int:
     """How many seeds the configuration's campaign plans (its frozen spec beside the runs),
     or the runs on disk where there is no spec."""
@@ -3028,7 +3035,10 @@ def readme_table() -> str:
             name, steps = f"`{r.name}`", budget_txt(r)
         else:
             done = sum(m.completed for m in members)
-            name = f"`{key}-s*` ({done} of {planned} seeds done)"
+            closed = car_closed(members)
+            shut = (f", seed{'s' if len(closed) > 1 else ''} {', '.join(map(str, closed))} "
+                    "closed before the budget") if closed else ""  # fmt: skip
+            name = f"`{key}-s*` ({done} of {planned} seeds done{shut})"
             steps = seeds_budget_txt(members)
         lines.append(
             f"| I | {name} | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "

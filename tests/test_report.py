@@ -268,6 +268,27 @@ def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(monkeypa
     assert "700 [700, 700] standard" in rows[2]
 
 
+def test_a_readme_row_names_the_seeds_its_spec_closed(monkeypatch, tmp_path):
+    # a campaign of 3 planned seeds: seed 0 closed at 5 of 10 steps, seed 1 complete, seed 2
+    # not started; the row counts 1 of 3 done and names seed 0 as closed
+    camp = tmp_path / "carracing" / "camp"
+    for seed, done in ((0, False), (1, True)):
+        meta = {"env": {"name": "carracing", "continuous": False}, "seed": seed,
+                "dqn": {"double": True, "dueling": False}, "total_steps": 10,
+                "steps_done": 10 if done else 5, "completed": done}  # fmt: skip
+        car_run(camp / f"double-discrete-s{seed}", meta)
+    spec = ('name = "camp"\nenv = "carracing"\nsteps = 10\nmethods = ["double"]\n'
+            'seeds = [0, 1, 2]\n[modes.discrete]\ncontinuous = false\n'
+            '[closed]\n"double-discrete-s0" = "lost"\n')  # fmt: skip
+    (camp / "spec.toml").write_text(spec)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    (row,) = [ln for ln in build_report.readme_table().splitlines() if ln.startswith("| I ")]
+    assert "`camp/double-discrete-s*` (1 of 3 seeds done, seed 0 closed before the budget)" in row
+    (camp / "spec.toml").write_text(spec.split("[closed]")[0])
+    (row,) = [ln for ln in build_report.readme_table().splitlines() if ln.startswith("| I ")]
+    assert "(1 of 3 seeds done)" in row
+
+
 def test_q_bias_pairs_count_only_runs_that_finished_their_budget(monkeypatch, tmp_path):
 
     # One campaign, discrete mode: DQN's Q(s0) sits 50 above the discounted return at its last
