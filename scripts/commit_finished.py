@@ -242,13 +242,17 @@ def commit_paths(msg: str, paths: list[str], blobs: dict[str, bytes] | None = No
                                text=True, check=True)  # fmt: skip
             return r.stdout.strip()
 
-        tmp_git("read-tree", old)
-        if paths:
-            tmp_git("add", "-A", "--", *paths)
-        for path, data in blobs.items():
-            sha = git_bytes("hash-object", "-w", "--stdin", data=data)
-            tmp_git("update-index", "--add", "--cacheinfo", f"100644,{sha},{path}")
-        tree = tmp_git("write-tree")
+        try:
+            tmp_git("read-tree", old)
+            if paths:
+                tmp_git("add", "-A", "--", *paths)
+            for path, data in blobs.items():
+                sha = git_bytes("hash-object", "-w", "--stdin", data=data)
+                tmp_git("update-index", "--add", "--cacheinfo", f"100644,{sha},{path}")
+            tree = tmp_git("write-tree")
+        except subprocess.CalledProcessError as e:  # e.g. a path gone from disk and from HEAD
+            print(f"git {e.cmd[1]} failed: {(e.stderr or '').strip()[-300:]}", file=sys.stderr)
+            return False
     if tree == git("rev-parse", f"{old}^{{tree}}").stdout.strip():
         return False
     new = git("commit-tree", tree, "-p", old, "-m", msg).stdout.strip()
@@ -444,7 +448,8 @@ def main(argv=None) -> int:
                 with commit_lock():
                     names = once(spec, keep, a.partial, tuple(a.drop_weights))
                     names += snapshot(spec, keep) if snap else []
-            except (OSError, ValueError) as e:  # a spec being edited: say so, try again later
+            # a spec being edited, or git busy: say so, try again later
+            except (OSError, ValueError, subprocess.SubprocessError) as e:
                 if not a.every:
                     raise
                 print(f"{spec}: {e}; retrying in {a.every:g} s", file=sys.stderr, flush=True)

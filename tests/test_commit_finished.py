@@ -349,3 +349,7 @@ def test_commit_paths_commits_only_its_paths_and_heads_readme_prose(
     head = g("rev-parse", "HEAD")
     assert not commit_finished.commit_paths("again", ["run.csv"], {"blob/model.pt": b"w"})
     assert g("rev-parse", "HEAD") == head
+    # a path neither on disk nor in HEAD: False with git's reason, no crash, HEAD stays
+    (repo / "other.txt").write_text("other v3\n")
+    assert not commit_finished.commit_paths("bad", ["other.txt", "never.txt"])
+    assert g("rev-parse", "HEAD") == head
