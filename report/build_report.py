@@ -405,14 +405,17 @@ def budget_txt(run: Run) -> str:
     )
 
 
-def inexact_resumes_txt(run: Run) -> str:
+def inexact_resumes_txt(run: Run, brief: bool = False) -> str:
     """The resumes config.json records that did not continue the run exactly (the replay
-    refilled with the current policy, or a restart from step 0), or ''."""
+    refilled with the current policy, or a restart from step 0), or ''. ``brief`` (the lever
+    table, page limit): their steps only, as 'resumed inexactly at ...'."""
     from dqnlib.analysis import inexact_resumes
 
     rs = inexact_resumes(run.meta)
     if not rs:
         return ""
+    if brief:
+        return "resumed inexactly at " + ", ".join(f"{int(r.get('step', 0)):,}" for r in rs)
     what = {"refilled": "replay refilled", "restart": "restarted from 0"}
 
     def how(r: dict) -> str:  # "from": "model.pt": its checkpoint was gone (a fresh clone)
@@ -788,7 +791,7 @@ def lever_runs_txt(
             if f not in group:
                 parts.setdefault(f, []).append(slot)
             item = spec_run.name if r is None else (
-                spec_run.name, ev[kind]["returns"], inexact_resumes_txt(r))  # fmt: skip
+                spec_run.name, ev[kind]["returns"], inexact_resumes_txt(r, brief=True))  # fmt: skip
             group.setdefault(f, []).append(item)
             continue
         if not r.completed and not (ev and gb):
@@ -800,7 +803,7 @@ def lever_runs_txt(
             txt = f"{name} trained, not tested yet"
         else:
             txt = f"{name} tested, no finished recipe seed to compare with"
-        inexact = inexact_resumes_txt(r) if r.completed else ""
+        inexact = inexact_resumes_txt(r, brief=True) if r.completed else ""
         if inexact:  # a stopped run's are in budget_txt
             txt += f" ({inexact})"
         parts.setdefault(f, []).append(txt)
@@ -1036,8 +1039,8 @@ and names the adopted recipe's stopped tested runs after them (adopted_stopped_t
 
 GOAL900_MORE_SEEDS = {
     "static": "raised from 3 when seeds 0-2 left it open, before seeds 3 and 4 trained",
-    "randomized": "seed 3 planned in place of seed 0, closed at 93 % when its checkpoint was "
-                  "lost, before seeds 1 and 2 were tested",
+    "randomized": "seed 3 in place of the closed seed 0, planned before seeds 1 and 2 were "
+                  "tested",
 }  # fmt: skip
 """Per colour kind, why the adopted recipe plans more seeds than the issue's 3 (``{n}``: the
 count its spec plans, closed seeds left out), said after the goal's verdict while the spec
@@ -2906,10 +2909,9 @@ def bench_data() -> dict:
     return {
         "header": header,
         "text": "Training throughput of a short DQN run on CarRacing pixels (3,000 agent steps, the "
-        "same settings in both libraries), dqnlib against Stable-Baselines3 as a reference, on the "
-        f"2-core CPU the runs used, median env frames/s ({' vs '.join(systems)}): {medians}. "
-        f"{len(files)} result files in {code('bench/results/')}; settings, run counts, ranges "
-        f"and the remaining tables in {code('bench/README.md')}.",
+        "same settings in both), dqnlib against Stable-Baselines3, on the runs' 2-core CPU, "
+        f"median env frames/s ({' vs '.join(systems)}): {medians}. Settings, ranges and the "
+        f"other tables: {code('bench/README.md')} ({len(files)} result files).",
         "rows": rows,
     }
 

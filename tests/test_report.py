@@ -825,7 +825,7 @@ def test_bench_table_puts_the_systems_side_by_side_per_renderer_and_threads(monk
         ["fast", "1", "3", "200", "100–300", "1", "120", "120–120"],
         ["stock", "2", "1", "50", "50–50", "–", "–", "–"],
     ]
-    assert "1 result files" in d["text"]
+    assert "(1 result files)" in d["text"]
     assert "(dqnlib vs sb3): fast renderer, 1 thread: 200 vs 120; stock renderer, 2 threads: " \
         "50 vs –." in d["text"]  # fmt: skip
 
@@ -979,8 +979,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
         "`tinylevers`: `dropout=0.1-double-continuous-s0`, `-s1` scores higher than the recipe"
     )
     assert "750 vs 550" in drop and "n = 2 seeds \u00d7 2 tracks vs n = 2 seeds" in drop
-    assert drop.endswith("tracks) (s1 resumed at 2 (from its committed float16 weights: "
-                         "optimizer new, replay refilled))")  # fmt: skip
+    assert drop.endswith("tracks) (s1 resumed inexactly at 2)")
     assert levers["n_step"].startswith(
         "`tinylevers`: `n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested; "
     )
@@ -992,7 +991,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     )
     assert levers["batch_size"] == (
         "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet (resumed "
-        "at 3 (from its committed float16 weights: optimizer new, replay refilled))"
+        "inexactly at 3)"
     )
     assert levers["lr_decay"] == (  # its two seeds in one entry
         "`tinylevers`: `lr_decay=small-double-continuous-s0`, `-s1` planned, not started"
