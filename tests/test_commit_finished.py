@@ -191,6 +191,23 @@ def test_no_snapshot_without_a_checkpoint_or_with_a_model_of_another_step(
     assert commit_finished.snapshot_files(run_dir, ["best"]) is None  # none yet
 
 
+def _scratch_git(repo: Path):
+    """``git init`` in ``repo`` (made if missing) with a committer set; returns g(*args) -> the
+    stdout of git run there (raising on failure)."""
+    import subprocess
+
+    repo.mkdir(parents=True, exist_ok=True)
+
+    def g(*args):
+        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True,
+                              check=True).stdout  # fmt: skip
+
+    g("init", "-q")
+    g("config", "user.email", "t@t")
+    g("config", "user.name", "t")
+    return g
+
+
 TINY_SPEC = """
 name = "tiny"
 env = "carracing"
@@ -212,17 +229,10 @@ def test_snapshot_commits_the_running_run_into_git_and_leaves_its_files(
     import sys
 
     repo = tmp_path / "repo"
-    (repo / "experiments").mkdir(parents=True)
+    g = _scratch_git(repo)
+    (repo / "experiments").mkdir()
     (repo / "experiments" / "tiny.toml").write_text(TINY_SPEC)
     (repo / ".gitignore").write_text("checkpoint.pt\n.lock\n")
-
-    def g(*args):
-        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True,
-                              check=True).stdout  # fmt: skip
-
-    g("init", "-q")
-    g("config", "user.email", "t@t")
-    g("config", "user.name", "t")
     g("add", "-A")
     g("commit", "-qm", "spec")
     run_dir = repo / "results" / "carracing" / "tiny" / "dqn-discrete-s0"
@@ -303,18 +313,8 @@ def test_commit_paths_commits_only_its_paths_and_heads_readme_prose(
     """In a scratch repository: an uncommitted README prose edit, a staged unrelated file and
     another modified file stay out of the commit; the named paths (one deleted) and a blob go
     in; the index then holds the new HEAD at those paths and keeps the unrelated staging."""
-    import subprocess
-
     repo = tmp_path / "repo"
-    repo.mkdir()
-
-    def g(*args):
-        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True,
-                              check=True).stdout  # fmt: skip
-
-    g("init", "-q")
-    g("config", "user.email", "t@t")
-    g("config", "user.name", "t")
+    g = _scratch_git(repo)
     (repo / "README.md").write_text(README_HEAD)
     for name in ("run.csv", "gone.pt", "other.txt", "staged.txt"):
         (repo / name).write_text(f"{name} v1\n")
