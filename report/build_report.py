@@ -3246,7 +3246,7 @@ def compile_pdf(out: Path | None = None, data: dict | None = None) -> Path:
     typst.compile(
         str(REPORT / "report.typ"),
         output=str(out),
-        root=str(ROOT),
+        root=str(REPORT),  # the template and its figures; a copy of report/ builds alone
         ignore_system_fonts=True,  # only the wheel's fonts: the same PDF on every machine
         sys_inputs=inputs,
     )

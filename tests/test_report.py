@@ -17,8 +17,28 @@ import build_report  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def data():
-    return build_report.build_data()
+def report_copy(tmp_path_factory):
+    """A copy of report/ (template, references, the notebooks' figures) for the build to write
+    its figures into, so the tests leave the work tree's report/figures as they found them."""
+    import shutil
+
+    d = tmp_path_factory.mktemp("report")
+    for name in ("report.typ", "refs.yml"):
+        shutil.copy2(ROOT / "report" / name, d / name)
+    shutil.copytree(ROOT / "report" / "figures", d / "figures")
+    return d
+
+
+@pytest.fixture(scope="module")
+def data(report_copy):
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(build_report, "REPORT", report_copy)
+        mp.setattr(build_report, "FIG", report_copy / "figures")
+        before = {f: f.stat().st_mtime_ns for f in (ROOT / "report" / "figures").glob("*")}
+        built = build_report.build_data()
+    after = {f: f.stat().st_mtime_ns for f in (ROOT / "report" / "figures").glob("*")}
+    assert after == before, "build_data wrote into the work tree's report/figures"
+    return built
 
 
 ONE_EPISODE = "episode,steps,frames,return,length,epsilon,wall_time\n0,10,40,1.0,10,0.1,1.0\n"
@@ -39,15 +59,16 @@ def car_run(d: Path, meta: dict, evals: dict | None = None, text: dict | None = 
     return d
 
 
-def test_pdf_builds_within_15_pages_with_its_figures(data, tmp_path):
+def test_pdf_builds_within_15_pages_with_its_figures(data, report_copy, tmp_path, monkeypatch):
     pypdf = pytest.importorskip("pypdf")
+    monkeypatch.setattr(build_report, "REPORT", report_copy)
     pdf = build_report.compile_pdf(tmp_path / "report.pdf", data=data)
     reader = pypdf.PdfReader(pdf)
     assert 1 <= len(reader.pages) <= 15, len(reader.pages)
     files = build_report.figure_files(data)
     assert files, "the report references no figure"
     for f in files:
-        assert (ROOT / "report" / f).is_file(), f
+        assert (report_copy / f).is_file(), f
     # every image() in the template goes through data["fig"]; none is a literal path
     template = (ROOT / "report" / "report.typ").read_text()
     assert not re.search(r'image\("', template)
