@@ -99,8 +99,51 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def json_text(obj: Any, indent: int = 2) -> str:
+    """JSON with one object key per line and every list that holds no object on one line.
+
+    An evaluation's per-episode lists (seeds, returns, poses) take a line each rather than a
+    line per number, about a third of ``json.dumps(obj, indent=2)``; the data is the same.
+
+    >>> print(json_text({"n": 2, "returns": [1.5, -2.0], "poses": [[0, 1], [2, 3]], "s": {}}))
+    {
+      "n": 2,
+      "returns": [1.5, -2.0],
+      "poses": [[0, 1], [2, 3]],
+      "s": {}
+    }
+    >>> print(json_text([{"a": 1}, {"b": [True, None]}]))
+    [
+      {
+        "a": 1
+      },
+      {
+        "b": [true, null]
+      }
+    ]
+    """
+
+    def holds_object(x: Any) -> bool:
+        if isinstance(x, dict):
+            return True
+        return isinstance(x, list | tuple) and any(holds_object(v) for v in x)
+
+    def dump(x: Any, level: int) -> str:
+        pad, inner = " " * indent * level, " " * indent * (level + 1)
+        if isinstance(x, dict) and x:
+            # a key as json.dumps writes it: 1 -> "1", True -> "true", None -> "null"
+            items = [f"{inner}{json.dumps(k if isinstance(k, str) else json.dumps(k))}: "
+                     f"{dump(v, level + 1)}" for k, v in x.items()]  # fmt: skip
+            return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+        if isinstance(x, list | tuple) and holds_object(x):
+            return "[\n" + ",\n".join(inner + dump(v, level + 1) for v in x) + "\n" + pad + "]"
+        return json.dumps(x)
+
+    return dump(obj, 0)
+
+
 def save_json(path: str | os.PathLike, obj: Any) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    atomic_write_text(path, json_text(obj) + "\n")
 
 
 def load_json(path: str | os.PathLike) -> Any:

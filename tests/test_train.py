@@ -35,6 +35,7 @@ from dqnlib.runs import (
     load_policy,
     read_episodes,
     safe_load,
+    save_json,
     save_model,
 )
 from dqnlib.train import episode_seed, train
@@ -562,3 +563,27 @@ def test_cli_rejects_unknown_method_and_field(tmp_path, capsys):
     assert rc == 2 and "gama" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="key=value"):
         cli.main(["train", "--steps", "10", "--set", "lr", "--run-dir", str(tmp_path)])
+
+
+def test_save_json_keeps_the_data_and_puts_each_list_on_one_line(tmp_path):
+    """An evaluation-shaped dict (nested records, per-episode lists, a NaN, a non-str key)
+    reads back equal, each number list on one line, in less than indent=2 takes."""
+    import json
+    import math
+
+    ev = {"env": {"name": "robotnav"}, "n": 3, "best": {"held_out": {
+        "seeds": [1000000000, 1000000001, 1000000002], "returns": [1.25, -3.5, 0.0],
+        "poses": [[[0.1, 0.2], [0.3, 0.4]], [[1.0, 2.0]]], "mean_loss": math.nan,
+        "episodes": [{"i": 0, "ok": True}, {"i": 1, "ok": None}]}}, 7: "seven"}  # fmt: skip
+    save_json(tmp_path / "eval.json", ev)
+    text = (tmp_path / "eval.json").read_text()
+    back = load_json(tmp_path / "eval.json")
+    held = back["best"]["held_out"]
+    assert held["seeds"] == [1000000000, 1000000001, 1000000002]
+    assert held["returns"] == [1.25, -3.5, 0.0] and math.isnan(held["mean_loss"])
+    assert held["poses"] == [[[0.1, 0.2], [0.3, 0.4]], [[1.0, 2.0]]]
+    assert held["episodes"] == [{"i": 0, "ok": True}, {"i": 1, "ok": None}]
+    assert back["7"] == "seven" and back["env"] == {"name": "robotnav"}
+    assert text.splitlines()[7] == '      "seeds": [1000000000, 1000000001, 1000000002],'
+    assert '"poses": [[[0.1, 0.2], [0.3, 0.4]], [[1.0, 2.0]]],' in text
+    assert text.endswith("}\n") and len(text) < len(json.dumps(ev, indent=2))
