@@ -440,6 +440,12 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert short.startswith(head) and short.endswith(". (@sec-900)")
     assert "per seed" not in short
     assert "resumed" not in short and "left out" not in short
+    # the README's headline: the conclusion's two verdicts, a bullet each, above its table
+    goals = build_report.readme_goals()
+    static_short = build_report.goal900_sentences(cells, scale=False)[0]
+    assert f"\n- {short.removesuffix(' (@sec-900)')}\n" in goals
+    assert f"\n- {static_short.removesuffix(' (@sec-900)')}\n" in goals
+    assert "@sec" not in goals and build_report.readme_table().startswith(goals)
 
     # The random-colour run stopped before its budget: its score is given as that, no verdict.
     d = tmp_path / "carracing" / "part1_900" / "randomized-double_dueling-continuous-s0"
