@@ -1005,7 +1005,7 @@ def r900_data(runs: list[Run], goal900: list[str], study: dict[str, list[int]]) 
         ["learning-rate schedule", "`lr_end`, `lr_decay_steps`",
          lever("lr_decay", lambda r: dqn(r, "lr_end", None) is not None)],
         ["gradient steps per decision", "`gradient_steps`",
-         users(lambda r: (dqn(r, "gradient_steps", 1) or 1) > 1)],
+         lever("gradient_steps", lambda r: (dqn(r, "gradient_steps", 1) or 1) > 1)],
         ["n-step returns (an extra)", "`n_step`",
          lever("n_step", lambda r: (dqn(r, "n_step", 1) or 1) > 1)],
         ["prioritized replay (an extra)", "`per_alpha`, `per_beta`",

@@ -63,8 +63,7 @@ in a world with only border walls and in one with obstacles.
 
 Everything runs on one small library (`dqnlib`) that both notebooks import; every number below is
 computed from the run directories in `results/` (configuration, episode log, weights,
-evaluations), so re-running the generator after new runs updates every table, figure and
-comparison. Intervals are 95 % bootstrap intervals over seeds and test tracks (rates: Wilson
+evaluations), so re-running the generator updates every table, figure and comparison. Intervals are 95 % bootstrap intervals over seeds and test tracks (rates: Wilson
 intervals @efron @wilson @agarwal); $n$ states how many seeds and episodes they rest on. A comparison is called higher or
 lower only when the interval of the difference excludes zero.
 
@@ -343,18 +342,15 @@ seeds of the headline runs.], width: 50%) <fig:rnlevers>
 
 == Discussion
 #paras(p2.text)
-With border walls only, the pose observation holds all the agent needs: the goal direction and
-the heading determine the turn. Among obstacles, a `PoseOnly` agent cannot see what lies ahead and
-does not know its own position, so it can only head for the goal and collide whenever an obstacle
-is in the way; what it achieves measures how often the straight-ish path is free. The local map
-gives it that information. The environment changes of @tab:changes were each
-measured before they were kept: winnable starts, the creeping turn, the robot frame and the
-progress reward with a small time penalty.
+With border walls only, the pose holds all the agent needs: goal direction and heading determine
+the turn. Among obstacles, a `PoseOnly` agent sees nothing ahead and does not know its position,
+so it heads for the goal and collides when an obstacle is in the way; the local map gives it that
+information. Each environment change of @tab:changes was measured before it was kept: winnable
+starts, the creeping turn, the robot frame and the progress reward with a small time penalty.
 
 = Conclusion
 #paras(p1.conclusion)
 #paras(p2.summary)
-The library, the notebooks and this report are generated from one set of committed runs.
 #md(data.pending)
 
 #[#set text(size: 8.5pt); #bibliography("refs.yml", title: "References", style: "ieee")]
