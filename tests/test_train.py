@@ -187,6 +187,24 @@ def test_resume_continues_steps_episodes_and_epsilon(tmp_path):
     assert load_json(tmp_path / "config.json")["resumes"] == [{"step": N, "replay": "refilled"}]
 
 
+def test_gradient_steps_take_that_many_updates_each_on_its_own_batch(tmp_path, monkeypatch):
+    # gradient_steps 2: at each of the 84 update decisions of 400 steps (the count worked out
+    # in the resume test above) two updates, each on a fresh sample: 168 updates, and the two
+    # batches of a decision differ.
+    seen: list[np.ndarray] = []
+    update = DQNAgent.update
+
+    def spy(self, batch):
+        seen.append(np.asarray(batch.obs).copy())
+        return update(self, batch)
+
+    monkeypatch.setattr(DQNAgent, "update", spy)
+    run(tmp_path, 400, small(gradient_steps=2))
+    ck = safe_load(tmp_path / "checkpoint.pt")
+    assert ck["agent"]["updates"] == len(seen) == 2 * 84
+    assert all(not np.array_equal(a, b) for a, b in zip(seen[::2], seen[1::2], strict=True))
+
+
 def test_the_learning_rate_decays_linearly_and_a_resume_continues_it(tmp_path):
     # lr 1e-3 -> 1e-4 over 2N = 800 agent steps. An update uses the rate of the decision it
     # runs beside, whose epsilon is that of step index t = steps done so far (0-based), like
