@@ -98,23 +98,32 @@ def rolling(values, window: int = WINDOW) -> np.ndarray:
     return rolling_mean(values, window)
 
 
-def rng_for(label: str) -> np.random.Generator:
-    """A bootstrap RNG seeded by the label: adding a run never changes another run's interval."""
-    return np.random.default_rng(zlib.crc32(label.encode()))
+def rng_for(groups: list[np.ndarray], salt: str = "") -> np.random.Generator:
+    """A bootstrap RNG seeded by the data it resamples (and ``salt``): the same returns get
+    the same draws, so one set of runs has one interval wherever it is quoted (README, report,
+    the goal's verdict), and adding a run never changes another run's interval."""
+    crc = zlib.crc32(salt.encode())
+    for g in groups:
+        crc = zlib.crc32(np.ascontiguousarray(g, dtype=float).tobytes(), zlib.crc32(b"|", crc))
+    return np.random.default_rng(crc)
 
 
 # ----------------------------------------------------------------------------- statistics
-def boot_means(groups: list[list[float]], label: str, n_boot: int = N_BOOT) -> np.ndarray:
+def boot_means(groups: list[list[float]], salt: str = "", n_boot: int = N_BOOT) -> np.ndarray:
     """Bootstrap distribution of the mean over seeds of each seed's mean over episodes.
 
     Two levels: seeds are resampled (when there are several), then episodes within each seed.
+    The draws follow the data (rng_for); ``salt`` makes two samples of a difference
+    independent even where their values coincide.
 
-    >>> d = boot_means([[1.0, 1.0, 1.0]], "x", n_boot=50)
+    >>> d = boot_means([[1.0, 1.0, 1.0]], n_boot=50)
     >>> float(d.min()), float(d.max())
     (1.0, 1.0)
     """
-    groups = [np.asarray(g, dtype=float) for g in groups if len(g)]
-    rng = rng_for(label)
+    # in a canonical order: the mean over seeds does not depend on it, and so the draws don't
+    groups = sorted((np.asarray(g, dtype=float) for g in groups if len(g)),
+                    key=lambda g: (len(g), g.tobytes()))  # fmt: skip
+    rng = rng_for(groups, salt)
     k = len(groups)
     means = np.stack(
         [g[rng.integers(len(g), size=(n_boot, len(g)))].mean(axis=1) for g in groups], axis=1
@@ -125,13 +134,14 @@ def boot_means(groups: list[list[float]], label: str, n_boot: int = N_BOOT) -> n
     return means[np.arange(n_boot)[:, None], picks].mean(axis=1)
 
 
-def estimate(groups: list[list[float]], label: str) -> tuple[float, float, float]:
-    """(mean over seeds of the per-seed means, 95 % bootstrap CI low, high)."""
+def estimate(groups: list[list[float]]) -> tuple[float, float, float]:
+    """(mean over seeds of the per-seed means, 95 % bootstrap CI low, high); the same groups
+    give the same interval wherever they are quoted."""
     groups = [g for g in groups if len(g)]
     if not groups:
         return (float("nan"),) * 3
     m = float(np.mean([np.mean(g) for g in groups]))
-    d = boot_means(groups, label)
+    d = boot_means(groups)
     return (m, float(np.percentile(d, 2.5)), float(np.percentile(d, 97.5)))
 
 
@@ -552,7 +562,7 @@ def mode_scale_sentence(cells: dict[str, list[Run]]) -> str:
         if not groups or pset not in shared:
             continue
         mode = "continuous" if r.env.get("continuous") else "discrete"
-        est = estimate(groups, f"{cell}|scale")
+        est = estimate(groups)
         if mode not in best or est[0] > best[mode][0][0]:
             best[mode] = (est, cell.split(" [")[0], len(groups), len(groups[0]), pset)
     if not best:
@@ -681,7 +691,7 @@ def part1_data() -> dict:
             for proto in ("brief", "large"):
                 for kind in ("static", "randomized"):
                     g = eval_groups(members, proto, pol, kind)
-                    row.append(ci_txt(estimate(g, f"{cell}|{pol}|{proto}|{kind}")) if g else "–")
+                    row.append(ci_txt(estimate(g)) if g else "–")
                 g = eval_groups(members, proto, pol)
                 row.append(n_txt(g).removeprefix("n = ") if g else "–")
             row[0] = cell_label(cell, members)
@@ -1047,7 +1057,7 @@ count its spec plans, closed seeds left out), said after the goal's verdict whil
 plans more than 3, closed ones included."""
 
 
-def adopted_stopped_txt(runs: list[Run], kind: str, key: str, lever: str) -> str:
+def adopted_stopped_txt(runs: list[Run], kind: str, lever: str) -> str:
     """The adopted recipe's runs that stopped before their budget but were tested: each one's
     score on the 100 test tracks of ``kind``, labelled a stopped run's ('' when none)."""
     parts = []
@@ -1055,7 +1065,7 @@ def adopted_stopped_txt(runs: list[Run], kind: str, key: str, lever: str) -> str
         ev = r.evals.get("eval_200.json") or {}
         if r.completed or kind not in ev:
             continue
-        one = estimate([ev[kind]["returns"]], f"{key}|best|large|{kind}")
+        one = estimate([ev[kind]["returns"]])
         parts.append(f"seed {r.seed} (stopped at {budget_share(r):.0%}) {ci_txt(one)} "
                      f"(n = {len(ev[kind]['returns'])} tracks)")  # fmt: skip
     if not parts:
@@ -1083,7 +1093,8 @@ def goal900_verdict(
     bootstrap estimate ``est``), the per-seed means, and the verdict: met only with the whole
     interval at or above the goal and every planned seed done (``n_planned``, the count fixed
     in advance: at least the issue's 3), 'above it so far' with fewer seeds. ``brief`` (the
-    conclusion): without the per-seed means."""
+    conclusion): without the per-seed means. Where the interval's low end rounds to the goal,
+    the verdict gives it to one decimal (a low end of 899.6 prints as 900 but misses)."""
     goal = GOAL900[kind]
     m, lo, hi = est
     n_planned = max(3, n_planned)
@@ -1091,6 +1102,10 @@ def goal900_verdict(
         ("met" if n_done >= n_planned else "above it so far") if lo >= goal
         else "not settled (the interval straddles it)" if hi >= goal else "missed"
     )  # fmt: skip
+    if fmt(lo) == fmt(goal) and lo >= goal:
+        verdict += f", narrowly (the interval's low end: {lo:.1f})"
+    elif fmt(lo) == fmt(goal) and hi >= goal:
+        verdict = f"not settled (the interval straddles it: its low end is {lo:.1f})"
     seeds = "" if brief else "; per seed " + ", ".join(fmt(float(np.mean(x))) for x in g)
     colours = "random-colour" if kind == "randomized" else "static-colour"
     return (
@@ -1138,10 +1153,10 @@ def goal900_sentences(
     stopped seeds) and the scale, ``ref`` (the README: none)."""
     adopted = GOAL900_ADOPTED if adopted is None else adopted
     out = []
-    for cell, members in cells.items():
+    for members in cells.values():
         done = [r for r in members if r.campaign == "part1_900" and r.completed]
         if not done:
-            out += goal900_stopped(cell, members)
+            out += goal900_stopped(members)
             continue
         randomized = bool(done[0].env.get("randomize"))
         kind = "randomized" if randomized else "static"
@@ -1150,11 +1165,11 @@ def goal900_sentences(
             continue
         g = [e[kind]["returns"] for e in evs]
         # the same bootstrap draws as the evaluation table's cell (@tab:eval)
-        base = estimate(g, f"{cell}|best|large|{kind}")
+        base = estimate(g)
         subject = f"`part1_900` trained {'with' if randomized else 'without'} random colours"
         # the conclusion (``scale`` off) gives the verdicts; their caveats stay in @sec-900
         text = goal900_verdict(kind, subject, g, base, len(done), brief=not scale) + (
-            goal900_caveats(cell, members, done, kind) if scale else ""
+            goal900_caveats(members, done, kind) if scale else ""
         )
         lap = None
         if kind in adopted:
@@ -1164,35 +1179,33 @@ def goal900_sentences(
             a_evs = [e for r in a_done for e in [r.evals.get("eval_200.json")] if e and kind in e]
             if a_evs:
                 ga = [e[kind]["returns"] for e in a_evs]
-                key = f"{campaign}/{prefix}"
                 subject = (f"the recipe with the {lever} lever (`{campaign}`, adopted on "
                            f"{basis})" if scale
                            else f"the {lever} recipe (`{campaign}`)")  # fmt: skip
                 n_planned = spec_seeds(EXPERIMENTS / f"{campaign}.toml", prefix)
                 n_all = spec_seeds(EXPERIMENTS / f"{campaign}.toml", prefix, closed=True)
                 text = (
-                    goal900_verdict(kind, subject, ga, estimate(ga, f"{key}|best|large|{kind}"),
+                    goal900_verdict(kind, subject, ga, estimate(ga),
                                     len(a_done), brief=not scale, n_planned=n_planned)
                     + (f" ({GOAL900_MORE_SEEDS[kind].format(n=n_planned)})"
                        if scale and n_all > 3 and kind in GOAL900_MORE_SEEDS else "")
-                    + (goal900_caveats(key, a_members, a_done, kind, campaign) if scale else "")
+                    + (goal900_caveats(a_members, a_done, kind, campaign) if scale else "")
                     + (f"; `part1_900` scores {ci_txt(base)} ({n_txt(g)})" if scale else "")
                 )  # fmt: skip
                 done, evs, lap = a_done, a_evs, lap_file
             else:
-                text += adopted_stopped_txt(a_members, kind, f"{campaign}/{prefix}", lever)
+                text += adopted_stopped_txt(a_members, kind, lever)
                 lap = lap_file  # its replay names the runs it holds, stopped ones labelled
         out.append(text + "." + (goal900_scale(done, evs, kind, lap) if scale else ref))
     return out
 
 
 def goal900_caveats(
-    cell: str, members: list[Run], done: list[Run], kind: str, campaign: str = "part1_900"
+    members: list[Run], done: list[Run], kind: str, campaign: str = "part1_900"
 ) -> str:
     """What the goal's number leaves out or rests on: each completed seed's inexact resumes,
     and each stopped seed of ``campaign`` among ``members`` that was tested (left out of the
-    number, its own score given as a stopped run's, drawn with the bootstrap label of
-    ``cell``, as goal900_stopped does)."""
+    number, its own score given as a stopped run's, as goal900_stopped does)."""
     text = "".join(
         f"; seed {r.seed} {inexact_resumes_txt(r)}" for r in done if inexact_resumes_txt(r)
     )
@@ -1200,7 +1213,7 @@ def goal900_caveats(
         ev = r.evals.get("eval_200.json") or {}
         if r.campaign != campaign or r.completed or kind not in ev:
             continue
-        one = estimate([ev[kind]["returns"]], f"{cell}|best|large|{kind}")
+        one = estimate([ev[kind]["returns"]])
         text += (
             f"; seed {r.seed}, stopped at {r.steps:,} of {r.budget:,} steps, is left out "
             f"(it scores {ci_txt(one)} as it stopped)"
@@ -1208,7 +1221,7 @@ def goal900_caveats(
     return text
 
 
-def goal900_stopped(cell: str, members: list[Run]) -> list[str]:
+def goal900_stopped(members: list[Run]) -> list[str]:
     """A goal's sentence where no run of the recipe completed its budget but a stopped one was
     evaluated: its score, labelled as a stopped single run, never as the goal's measurement."""
     out = []
@@ -1224,7 +1237,7 @@ def goal900_stopped(cell: str, members: list[Run]) -> list[str]:
             f"Issue 13's {colours} goal ({fmt(GOAL900[kind])} on 100 unseen {colours} tracks): "
             f"no run of `part1_900` trained {'with' if randomized else 'without'} random "
             f"colours has completed its budget. `{r.name}`, stopped at {r.steps:,} of "
-            f"{r.budget:,} steps, scores {ci_txt(estimate(g, f'{cell}|best|large|{kind}'))} on "
+            f"{r.budget:,} steps, scores {ci_txt(estimate(g))} on "
             f"them ({n_txt(g)}): a shorter training than the recipe's, not the goal's measurement."
         )
     return out
@@ -1426,7 +1439,7 @@ def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
         else "the larger test set (standard and random colours pooled)"
     )
     out = []
-    est = estimate(scored[best], f"{best}|best|{proto}|all")
+    est = estimate(scored[best])
     stopped = [r for r in cells[best] if not r.completed]
     label = (f" ({len(stopped)} of {len(cells[best])} run(s) stopped before the budget: "
              + ", ".join(code(r.name) for r in stopped) + ")") if stopped else ""  # fmt: skip
@@ -1436,10 +1449,10 @@ def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
     # pairwise differences on equal terms: @tab:methods (method_table)
     # the 10-scenario numbers are noisy: say how wide their intervals are
     widths = []
-    for c, m in cells.items():
+    for m in cells.values():
         g = eval_groups(m, "brief", "best")
         if g:
-            e = estimate(g, f"{c}|best|brief|all")
+            e = estimate(g)
             widths.append(e[2] - e[1])
     if widths:
         out.append(
@@ -1527,9 +1540,9 @@ def campaign_table(cells: dict[str, list[Run]]) -> dict | None:
         if not (large or brief):
             continue
         flat = [x for g in large for x in g]
-        el = estimate(large, f"{c}|best|large|all")  # the mean's CI as in @tab:eval
+        el = estimate(large)  # the mean's CI as in @tab:eval
         ilo, ihi = bootstrap_ci(large, stat=iqm) if large else (math.nan, math.nan)
-        eb = estimate(brief, f"{c}|best|brief|all")
+        eb = estimate(brief)
         done = sum(r.completed for r in m)
         rows.append([name, METHOD_NAMES[m[0].method], control, colours,
                      f"{done} of {rn_planned(m)}",
@@ -1605,7 +1618,7 @@ def q_gap_table(cells: dict[str, list[Run]], last: int = 3) -> dict | None:
     """One row per cell that logs Q estimates: the bias with its 95 % CI and its sign."""
     rows = []
     for cell, g in q_gaps(cells, last).items():
-        e = estimate(g, f"{cell}|qgap")
+        e = estimate(g)
         sign = "over" if e[1] > 0 else ("under" if e[2] < 0 else None)
         rows.append([cell_label(cell, cells[cell]), str(len(g)), ci_txt(e, 1),
                      f"{sign}estimates" if sign else "not resolved (CI includes 0)"])  # fmt: skip
@@ -1736,9 +1749,7 @@ def train_vs_eval(runs: list[Run]) -> list[str]:
         ev = carracing_evals(r).get(("brief", "best"))
         if not ev or not math.isfinite(r.best20()):
             continue
-        e = estimate(
-            [ev["static"]["returns"] + ev["randomized"]["returns"]], f"{cell_of(r)}|best|brief|all"
-        )
+        e = estimate([ev["static"]["returns"] + ev["randomized"]["returns"]])
         b = r.best20()
         above, inside, below = above + (b > e[2]), inside + (e[1] <= b <= e[2]), below + (b < e[1])
     n = above + inside + below
@@ -2051,7 +2062,7 @@ def study_spec_data() -> dict:
                          "here when its runs are committed.", *([length] if length else [])],
                 **empty}  # fmt: skip
     rows = [["(baseline)", "all at the baseline's value", str(len(base)),
-             ci_txt(estimate(base, "study|baseline")) if base else "–",
+             ci_txt(estimate(base)) if base else "–",
              fmt(float(np.nanmean([r["val_auc"] for r in runs
                                    if r["factor"] == "baseline" and r["completed"]])))
              if base else "–"]]  # fmt: skip
@@ -2063,7 +2074,7 @@ def study_spec_data() -> dict:
             g = [r["returns"] for r in mine if r["completed"]]
             aucs = [r["val_auc"] for r in mine if r["completed"]]
             rows.append([f.name, label, f"{len(g)} of {len(mine)}",
-                         ci_txt(estimate(g, f"study|{f.name}|{label}")) if g else "–",
+                         ci_txt(estimate(g)) if g else "–",
                          fmt(float(np.nanmean(aucs))) if aucs else "–"])  # fmt: skip
             value = next(iter(f.settings[f.labels.index(label)].values()), None)
             panel.append((label, [float(np.mean(x)) for x in g], value))
@@ -2725,7 +2736,7 @@ def fig_eval(runs: list[Run]) -> str | None:
         for kind in ("static", "randomized"):
             g = eval_groups(members, proto, "best", kind)
             if g:
-                items.append((cell, proto_txt, kind, estimate(g, f"{cell}|best|{proto}|{kind}")))
+                items.append((cell, proto_txt, kind, estimate(g)))
     if not items:
         return None
     labels = list(dict.fromkeys(c for c, *_ in items))
@@ -2974,7 +2985,7 @@ def car_test_txt(members: list[Run], cell: str) -> str:
     for kind, word in (("static", "standard"), ("randomized", "random colours")):
         g = eval_groups(members, proto, "best", kind)
         if g:
-            parts.append(f"{ci_txt(estimate(g, f'{cell}|best|{proto}|{kind}'))} {word}")
+            parts.append(f"{ci_txt(estimate(g))} {word}")
             counts.append(str(sum(map(len, g))))
     if not parts:
         return "not evaluated"

@@ -8,6 +8,7 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -140,8 +141,8 @@ def test_compare_picks_the_verb_from_the_interval():
 
 
 def test_bootstrap_is_reproducible_and_pools_seeds():
-    a = build_report.estimate([[1.0, 2.0, 3.0], [10.0, 11.0]], "x")
-    assert a == build_report.estimate([[1.0, 2.0, 3.0], [10.0, 11.0]], "x")
+    a = build_report.estimate([[1.0, 2.0, 3.0], [10.0, 11.0]])
+    assert a == build_report.estimate([[1.0, 2.0, 3.0], [10.0, 11.0]])
     assert a[0] == pytest.approx((2.0 + 10.5) / 2)
     assert a[1] < a[0] < a[2]
 
@@ -456,6 +457,38 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     assert "no run of `part1_900` trained with random colours has completed its budget" in rand
     assert "stopped at 10 of 40 steps, scores 820 [820, 820] on them (n = 1 seed" in rand
     assert "not the goal's measurement" in rand and "met" not in rand
+
+
+def test_a_goal_verdict_at_the_edge_gives_the_low_end_to_one_decimal():
+    """An interval whose low end rounds to the goal: 'met, narrowly' at or above it, else the
+    straddle, each with the low end that the rounding hides."""
+    verdict = build_report.goal900_verdict
+    g = [[900.0] * 99 + [960.0]] * 3  # a resample's mean is 900 + 0.6 x (draws of the 960)
+    est = build_report.estimate(g)
+    # all three seeds draw no 960 with probability 0.366^3 = 0.049 > 0.025: the low end is 900
+    assert est[1] == 900.0
+    text = verdict("static", "X", g, est, 3)
+    assert "X scores 901 [900, " in text  # the mean 900.6, its low end 900
+    assert "(n = 3 seeds × 100 tracks; per seed 901, 901, 901): " in text
+    assert text.endswith(": met, narrowly (the interval's low end: 900.0)")
+    text = verdict("static", "X", g, (912.0, 899.6, 921.0), 5, n_planned=5)
+    assert "scores 912 [900, 921]" in text
+    assert text.endswith(": not settled (the interval straddles it: its low end is 899.6)")
+    assert verdict("static", "X", g, (912.0, 901.0, 921.0), 3).endswith(": met")
+
+
+def test_one_set_of_returns_has_one_interval_wherever_it_is_quoted():
+    """The bootstrap's draws follow the data, not the caller: the README's cell and the goal's
+    sentence quote the same interval for the same seeds, in any order; a salt (differences)
+    draws anew."""
+    rng = np.random.default_rng(0)
+    g = [list(rng.normal(900, 30, 100)) for _ in range(5)]
+    a = build_report.estimate(g)
+    assert a == build_report.estimate(g[::-1]) == build_report.estimate([list(x) for x in g])
+    assert a != build_report.estimate([g[0][1:]] + g[1:])  # other data, other draws
+    d = build_report.boot_means(g)
+    assert (d == build_report.boot_means(g[::-1])).all()
+    assert not (d == build_report.boot_means(g, "salt")).all()
 
 
 def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypatch, tmp_path):
