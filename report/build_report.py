@@ -1054,7 +1054,14 @@ GOAL900_MORE_SEEDS = {
 }  # fmt: skip
 """Per colour kind, why the adopted recipe plans more seeds than the issue's 3 (``{n}``: the
 count its spec plans, closed seeds left out), said after the goal's verdict while the spec
-plans more than 3, closed ones included."""
+plans more than 3, closed ones included (more_seeds_txt)."""
+
+
+def more_seeds_txt(kind: str, n_planned: int, n_done: int) -> str:
+    """GOAL900_MORE_SEEDS' reason after the verdict: in brackets after 'only k of its n planned
+    seeds are done', or once all are done as '; n seeds, <reason>'."""
+    why = GOAL900_MORE_SEEDS[kind].format(n=n_planned)
+    return f"; {n_planned} seeds, {why}" if n_done >= n_planned else f" ({why})"
 
 
 def adopted_stopped_txt(runs: list[Run], kind: str, lever: str) -> str:
@@ -1103,7 +1110,7 @@ def goal900_verdict(
         else "not settled (the interval straddles it)" if hi >= goal else "missed"
     )  # fmt: skip
     if fmt(lo) == fmt(goal) and lo >= goal:
-        verdict += f", narrowly (the interval's low end: {lo:.1f})"
+        verdict += f", narrowly (the interval's low end is {lo:.1f})"
     elif fmt(lo) == fmt(goal) and hi >= goal:
         verdict = f"not settled (the interval straddles it: its low end is {lo:.1f})"
     seeds = "" if brief else "; per seed " + ", ".join(fmt(float(np.mean(x))) for x in g)
@@ -1187,7 +1194,7 @@ def goal900_sentences(
                 text = (
                     goal900_verdict(kind, subject, ga, estimate(ga),
                                     len(a_done), brief=not scale, n_planned=n_planned)
-                    + (f" ({GOAL900_MORE_SEEDS[kind].format(n=n_planned)})"
+                    + (more_seeds_txt(kind, n_planned, len(a_done))
                        if scale and n_all > 3 and kind in GOAL900_MORE_SEEDS else "")
                     + (goal900_caveats(a_members, a_done, kind, campaign) if scale else "")
                     + (f"; `part1_900` scores {ci_txt(base)} ({n_txt(g)})" if scale else "")

@@ -470,7 +470,7 @@ def test_a_goal_verdict_at_the_edge_gives_the_low_end_to_one_decimal():
     text = verdict("static", "X", g, est, 3)
     assert "X scores 901 [900, " in text  # the mean 900.6, its low end 900
     assert "(n = 3 seeds × 100 tracks; per seed 901, 901, 901): " in text
-    assert text.endswith(": met, narrowly (the interval's low end: 900.0)")
+    assert text.endswith(": met, narrowly (the interval's low end is 900.0)")
     text = verdict("static", "X", g, (912.0, 899.6, 921.0), 5, n_planned=5)
     assert "scores 912 [900, 921]" in text
     assert text.endswith(": not settled (the interval straddles it: its low end is 899.6)")
@@ -595,7 +595,8 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     run("levers", "skip=1-double-continuous-s3", [940.0] * 100)
     run("levers", "skip=1-double-continuous-s4", [960.0] * 100)
     text = static_sentence()
-    assert "(n = 5 seeds × 100 tracks; per seed 950, 990, 930, 940, 960): met" in text
+    assert "(n = 5 seeds × 100 tracks; per seed 950, 990, 930, 940, 960): met; 5 seeds, " in text
+    assert "; 5 seeds, raised from 3 when seeds 0-2 left it open, before seeds 3 and 4" in text
     assert "planned seeds" not in text
 
 
