@@ -104,7 +104,7 @@ def rng_for(groups: list[np.ndarray], salt: str = "") -> np.random.Generator:
     the goal's verdict), and adding a run never changes another run's interval."""
     crc = zlib.crc32(salt.encode())
     for g in groups:
-        crc = zlib.crc32(np.ascontiguousarray(g, dtype=float).tobytes(), zlib.crc32(b"|", crc))
+        crc = zlib.crc32(g.tobytes(), zlib.crc32(b"|", crc))  # float64 arrays (boot_means)
     return np.random.default_rng(crc)
 
 
@@ -1171,7 +1171,7 @@ def goal900_sentences(
         if not evs:
             continue
         g = [e[kind]["returns"] for e in evs]
-        # the same bootstrap draws as the evaluation table's cell (@tab:eval)
+        # the evaluation table's interval (@tab:eval): the draws follow the data
         base = estimate(g)
         subject = f"`part1_900` trained {'with' if randomized else 'without'} random colours"
         # the conclusion (``scale`` off) gives the verdicts; their caveats stay in @sec-900
@@ -2983,7 +2983,7 @@ def readme_cells(runs: list[Run]) -> dict[str, list[Run]]:
     return cells
 
 
-def car_test_txt(members: list[Run], cell: str) -> str:
+def car_test_txt(members: list[Run]) -> str:
     """A Part I row's test result: the best policies' mean return per test colour with its 95 %
     CI (the larger test set where a run has it, else the 10 scenarios), and the track counts."""
     large = any(("large", "best") in carracing_evals(m) for m in members)
@@ -3062,9 +3062,6 @@ def readme_table() -> str:
     ]
     for key, members in readme_cells(discover("carracing")).items():
         r = members[0]
-        # the report's cell label (so the same bootstrap draws, the same interval as its
-        # evaluation table); a study value is a cell of its own
-        cell = key if is_study(r) else cell_of(r)
         planned = car_planned(members)
         if planned == 1:
             name, steps = f"`{r.name}`", budget_txt(r)
@@ -3078,7 +3075,7 @@ def readme_table() -> str:
         lines.append(
             f"| I | {name} | {METHOD_NAMES[r.method]}, {control_of(r)}, {colours_of(r)} | "
             f"{steps} | {train_txt(members)}{short_episodes_txt(members)} | "
-            f"{car_test_txt(members, cell)} | {sum(m.wall_s() for m in members) / 60:.0f} |"
+            f"{car_test_txt(members)} | {sum(m.wall_s() for m in members) / 60:.0f} |"
         )
     for cfg, members in rn_configs(discover("robotnav")).items():
         r = members[0]
