@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,25 +32,93 @@ def iqm(values: Sequence[float]) -> float:
     return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
 
 
+N_BOOT = 4000  # bootstrap draws: the 2.5 % point moves by ~0.3 return between seeds of the draws
+
+
+def _groups(per_seed: Sequence[Sequence[float]]) -> list[np.ndarray]:
+    """The non-empty seeds' returns as float64 arrays, in a canonical order: every statistic
+    here is symmetric in the seeds, so the draws need not depend on their order."""
+    gs = (np.asarray(g, dtype=float).ravel() for g in per_seed if len(g))
+    return sorted(gs, key=lambda g: (len(g), g.tobytes()))
+
+
+def rng_for(groups: Sequence[np.ndarray], salt: str = "") -> np.random.Generator:
+    """A bootstrap RNG seeded by the data it resamples (and ``salt``): the same returns get
+    the same draws, so one set of runs has one interval wherever it is quoted (notebook,
+    README, report, the goal's verdict), and adding a run never changes another run's."""
+    crc = zlib.crc32(salt.encode())
+    for g in groups:
+        crc = zlib.crc32(np.asarray(g, dtype=float).tobytes(), zlib.crc32(b"|", crc))
+    return np.random.default_rng(crc)
+
+
+def boot_means(
+    per_seed: Sequence[Sequence[float]], salt: str = "", n_boot: int = N_BOOT
+) -> np.ndarray:
+    """Bootstrap distribution of the mean over seeds of each seed's mean over episodes.
+
+    Two levels: seeds are resampled (when there are several), then episodes within each seed.
+    The draws follow the data (rng_for); ``salt`` makes two samples of a difference
+    independent even where their values coincide.
+
+    >>> d = boot_means([[1.0, 1.0, 1.0]], n_boot=50)
+    >>> float(d.min()), float(d.max())
+    (1.0, 1.0)
+    """
+    groups = _groups(per_seed)
+    if not groups:
+        return np.full(n_boot, np.nan)
+    rng = rng_for(groups, salt)
+    k = len(groups)
+    means = np.stack(
+        [g[rng.integers(len(g), size=(n_boot, len(g)))].mean(axis=1) for g in groups], axis=1
+    )  # (n_boot, k): a resample of every seed's episodes per draw
+    if k == 1:
+        return means[:, 0]
+    picks = rng.integers(k, size=(n_boot, k))  # resampled seeds
+    return means[np.arange(n_boot)[:, None], picks].mean(axis=1)
+
+
+def estimate(per_seed: Sequence[Sequence[float]]) -> tuple[float, float, float]:
+    """(mean over seeds of the per-seed means, 95 % bootstrap CI low, high); the same
+    returns give the same interval wherever they are quoted."""
+    groups = _groups(per_seed)
+    if not groups:
+        return (float("nan"),) * 3
+    lo, hi = np.percentile(boot_means(groups), [2.5, 97.5])
+    return float(np.mean([g.mean() for g in groups])), float(lo), float(hi)
+
+
 def bootstrap_ci(
     per_seed: Sequence[Sequence[float]],
     stat=np.mean,
-    reps: int = 2000,
+    reps: int = N_BOOT,
     level: float = 0.95,
-    seed: int = 0,
+    seed: int | None = None,
 ) -> tuple[float, float]:
-    """Two-level bootstrap CI of ``stat`` over all returns: resample seeds, then each chosen
-    seed's tracks. With one seed it is the CI over that seed's tracks only (say n!)."""
-    groups = [np.asarray(g, dtype=float) for g in per_seed if len(g)]
+    """Two-level bootstrap CI of ``stat``: resample seeds, then each chosen seed's tracks.
+    With one seed it is the CI over that seed's tracks only (say n!).
+
+    By default the draws follow the data (rng_for), and ``stat=np.mean`` is the mean over
+    seeds of the per-seed means (boot_means: the same as the mean over all returns when the
+    seeds have as many tracks each), so this is the interval that ``estimate`` and the report
+    give for the same returns. Any other ``stat`` (e.g. ``iqm``) is taken over the pooled
+    resampled returns. An int ``seed`` draws from it instead, over the pooled returns for
+    every ``stat`` (experiments/action_set_pilot.py's committed intervals use seed 0)."""
+    groups = _groups(per_seed) if seed is None else [
+        np.asarray(g, dtype=float) for g in per_seed if len(g)]  # fmt: skip
     if not groups:
         return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
+    a = (1 - level) / 2
+    if seed is None and stat is np.mean:
+        d = boot_means(groups, n_boot=reps)
+        return float(np.quantile(d, a)), float(np.quantile(d, 1 - a))
+    rng = np.random.default_rng(seed) if seed is not None else rng_for(groups, "stat")
     out = np.empty(reps)
     for i in range(reps):
         pick = rng.integers(len(groups), size=len(groups))
         sample = [groups[j][rng.integers(len(groups[j]), size=len(groups[j]))] for j in pick]
         out[i] = stat(np.concatenate(sample))
-    a = (1 - level) / 2
     return float(np.quantile(out, a)), float(np.quantile(out, 1 - a))
 
 

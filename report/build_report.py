@@ -19,7 +19,6 @@ import json
 import math
 import re
 import sys
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,10 +28,12 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+# one bootstrap for the notebook, README and report: the same returns, the same interval
+from dqnlib.analysis import boot_means, estimate  # noqa: E402
+
 REPORT = ROOT / "report"
 FIG = REPORT / "figures"
 RESULTS = ROOT / "results"
-N_BOOT = 4000
 WINDOW = 20  # the brief's 20-episode rolling mean
 GOAL = 200.0  # the brief's bar
 METHOD_NAMES = {
@@ -98,53 +99,7 @@ def rolling(values, window: int = WINDOW) -> np.ndarray:
     return rolling_mean(values, window)
 
 
-def rng_for(groups: list[np.ndarray], salt: str = "") -> np.random.Generator:
-    """A bootstrap RNG seeded by the data it resamples (and ``salt``): the same returns get
-    the same draws, so one set of runs has one interval wherever it is quoted (README, report,
-    the goal's verdict), and adding a run never changes another run's interval."""
-    crc = zlib.crc32(salt.encode())
-    for g in groups:
-        crc = zlib.crc32(g.tobytes(), zlib.crc32(b"|", crc))  # float64 arrays (boot_means)
-    return np.random.default_rng(crc)
-
-
 # ----------------------------------------------------------------------------- statistics
-def boot_means(groups: list[list[float]], salt: str = "", n_boot: int = N_BOOT) -> np.ndarray:
-    """Bootstrap distribution of the mean over seeds of each seed's mean over episodes.
-
-    Two levels: seeds are resampled (when there are several), then episodes within each seed.
-    The draws follow the data (rng_for); ``salt`` makes two samples of a difference
-    independent even where their values coincide.
-
-    >>> d = boot_means([[1.0, 1.0, 1.0]], n_boot=50)
-    >>> float(d.min()), float(d.max())
-    (1.0, 1.0)
-    """
-    # in a canonical order: the mean over seeds does not depend on it, and so the draws don't
-    groups = sorted((np.asarray(g, dtype=float) for g in groups if len(g)),
-                    key=lambda g: (len(g), g.tobytes()))  # fmt: skip
-    rng = rng_for(groups, salt)
-    k = len(groups)
-    means = np.stack(
-        [g[rng.integers(len(g), size=(n_boot, len(g)))].mean(axis=1) for g in groups], axis=1
-    )  # (n_boot, k): a resample of every seed's episodes per draw
-    if k == 1:
-        return means[:, 0]
-    picks = rng.integers(k, size=(n_boot, k))  # resampled seeds
-    return means[np.arange(n_boot)[:, None], picks].mean(axis=1)
-
-
-def estimate(groups: list[list[float]]) -> tuple[float, float, float]:
-    """(mean over seeds of the per-seed means, 95 % bootstrap CI low, high); the same groups
-    give the same interval wherever they are quoted."""
-    groups = [g for g in groups if len(g)]
-    if not groups:
-        return (float("nan"),) * 3
-    m = float(np.mean([np.mean(g) for g in groups]))
-    d = boot_means(groups)
-    return (m, float(np.percentile(d, 2.5)), float(np.percentile(d, 97.5)))
-
-
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float, float]:
     """Rate k/n with its Wilson 95 % interval.
 

@@ -7,7 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from dqnlib.analysis import bootstrap_ci, campaign_runs, cell_table, iqm, seed_band
+from dqnlib.analysis import (
+    bootstrap_ci,
+    campaign_runs,
+    cell_table,
+    estimate,
+    iqm,
+    seed_band,
+)
 
 
 def test_iqm_is_the_middle_half_mean():
@@ -24,6 +31,17 @@ def test_bootstrap_ci_brackets_the_mean_and_collapses_on_constants():
     lo, hi = bootstrap_ci(groups)
     m = np.mean(np.concatenate(groups))
     assert lo < m < hi and hi - lo < 20
+
+
+def test_one_bootstrap_gives_the_notebook_and_the_report_the_same_interval():
+    rng = np.random.default_rng(7)
+    one = list(rng.normal(800, 120, 100))
+    assert bootstrap_ci([one]) == estimate([one])[1:]  # a run's row in notebook 01 = README
+    seeds = [list(rng.normal(900, 50, 100)) for _ in range(3)]
+    assert bootstrap_ci(seeds) == estimate(seeds)[1:] == bootstrap_ci(seeds[::-1])
+    assert bootstrap_ci(seeds, stat=iqm) == bootstrap_ci(seeds[::-1], stat=iqm)
+    # an explicit seed keeps the old pooled draws (the action-set pilot's committed intervals)
+    assert bootstrap_ci([one], seed=0) != bootstrap_ci([one])
 
 
 def test_seed_band_interpolates_within_each_curve():
