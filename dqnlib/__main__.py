@@ -230,8 +230,9 @@ def cmd_campaign(a: argparse.Namespace) -> int:
     from .campaign import parse_spec, run_campaign, summary
 
     campaign = parse_spec(a.spec, results=a.results)
+    only = [x for item in a.only for x in item.split(",")] if a.only else None
     if a.status:
-        print(summary(campaign))
+        print(summary(campaign, only))
         return 0
     from .campaign import parse_start_until
 
@@ -240,7 +241,6 @@ def cmd_campaign(a: argparse.Namespace) -> int:
         raise ValueError("--start-until works with the local engine (Ray schedules its trials)")
     _set_threads(a.threads, a.stock_kernels)
     _sigterm_as_interrupt()
-    only = [x for item in a.only for x in item.split(",")] if a.only else None
     if a.engine == "ray":  # the same runs as Ray Tune trials (dqnlib/ray_engine.py)
         from .ray_engine import run_ray
 

@@ -666,17 +666,23 @@ def _own_state(campaign: Campaign, run: RunSpec) -> tuple[str, str]:
     return "resume", f"stopped at step {steps} ({meta.get('stop_reason', 'killed')})"
 
 
-def summary(campaign: Campaign) -> str:
-    """A table of the runs and their state, and a count per state."""
-    rows = [(r.name, *run_state(campaign, r)) for r in campaign.runs]
+def summary(campaign: Campaign, only: list[str] | None = None) -> str:
+    """A table of the runs (or those named in ``only``) and their state, a count per state,
+    and the frames they have left to train, timed at the rate of all the campaign's done runs."""
+    picked = {r.name for r in select_runs(campaign, only)}
+    states = {r.name: run_state(campaign, r) for r in campaign.runs}
+    runs = [r for r in campaign.runs if r.name in picked]
+    rows = [(r.name, *states[r.name]) for r in runs]
     width = max(len(r[0]) for r in rows)
-    lines = [f"campaign {campaign.name}: {len(rows)} runs under {campaign.root}"]
+    of = f" of {len(campaign.runs)}" if len(runs) < len(campaign.runs) else ""
+    noun = "run" if len(campaign.runs) == 1 else "runs"
+    lines = [f"campaign {campaign.name}: {len(rows)}{of} {noun} under {campaign.root}"]
     lines += [f"  {n:<{width}}  {s:<8}  {d}" for n, s, d in rows]
     counts: dict[str, int] = {}
     for _, s, _ in rows:
         counts[s] = counts.get(s, 0) + 1
     lines.append("  " + ", ".join(f"{k}: {v}" for k, v in sorted(counts.items())))
-    done = [r for r, row in zip(campaign.runs, rows, strict=True) if row[1] == "done"]
+    done = [r for r in campaign.runs if states[r.name][0] == "done"]
     totals = compute_totals(campaign, done)
     if totals["runs"]:
         lines.append(
@@ -684,7 +690,7 @@ def summary(campaign: Campaign) -> str:
             f"{totals['wall_s'] / 3600:.2f} h of training (validation included, test "
             f"evaluation not): {totals['frames'] / max(totals['wall_s'], 1e-9):.0f} env frames/s"
         )
-    left = frames_left(campaign, [r for r, row in zip(campaign.runs, rows, strict=True)
+    left = frames_left(campaign, [r for r, row in zip(runs, rows, strict=True)
                                   if row[1] in ("new", "resume", "running")])  # fmt: skip
     # The rate of the campaign's own done runs where it has any: a study's reused baseline
     # runs may have been trained by older, slower code.

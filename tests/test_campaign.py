@@ -205,6 +205,12 @@ def test_status_estimates_the_frames_and_hours_left(tmp_path):
         "worker "
         "(test evaluations not included)"
     )
+    # --only: the named runs' rows and frames left, at the rate of the campaign's done runs
+    one = summary(c, [new.name]).splitlines()
+    assert one[0].startswith("campaign eta: 1 of 3 runs under") and len(one) == 5
+    assert one[-1].startswith("  left to train: 4,000 env frames, ~0.6 h")  # 2000 s at 2 frames/s
+    with pytest.raises(ValueError, match=r"unknown runs \['nope'\]"):
+        summary(c, ["nope"])
 
 
 def _rows(path, keys=("episode", "steps", "return", "length", "epsilon", "mean_loss")):
