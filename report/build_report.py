@@ -3088,8 +3088,14 @@ def run_times_text(records: list[dict] | None = None) -> str:
               and (r.get("other_cores", 0) < IDLE_CORES) == idle]  # fmt: skip
         return rs[-1] if rs else None
 
+    # the test count of the newest green run heads the line; an older timing names its own
+    tests_runs = [r for r in records if r.get("job") == "tests"]
+    n_now = tests_runs[-1].get("passed") if tests_runs else None
+
     def when(r: dict) -> str:
-        return f"{r.get('date', '?')}, commit {str(r.get('commit', '?'))[:7]}"
+        n = r.get("passed")
+        count = f"{n} tests, " if r.get("job") == "tests" and n is not None and n != n_now else ""
+        return f"{count}{r.get('date', '?')}, commit {str(r.get('commit', '?'))[:7]}"
 
     def busy(r: dict | None, what: str) -> str:
         if r is None:
@@ -3114,7 +3120,7 @@ def run_times_text(records: list[dict] | None = None) -> str:
     t_idle, t_busy = latest("tests", True), latest("tests", False)
     ref = t_idle or t_busy
     tests = "**Tests** (`.ci/run` on a fresh clone: setup, ruff and `pytest`"
-    tests += f", {ref['passed']} tests" if ref and "passed" in ref else ""
+    tests += f", {n_now} tests" if n_now is not None else ""
     tests += " incl. both notebooks, the PDF builds and the Ray engine): "
     if ref:
         if t_idle:

@@ -915,6 +915,17 @@ def test_readme_run_times_come_from_the_timing_records():
     assert ", 450 tests incl." in text
     assert "pytest took 4 min 49 s on an idle machine, 7 min 10 s with the setup" in text
     assert "while" not in text.split("**Tests**")[1]  # no busy timing of the tests
+    # a newer green run beside other work with more tests: its count heads the line, and the
+    # older idle timing names its own
+    busy = rec | {"job": "tests", "wall_s": 2760.0, "cpu_s": 450.0, "other_cores": 1.8,
+                  "passed": 452, "pytest_s": 1600.0, "commit": "0123456789ab"}  # fmt: skip
+    text = build_report.run_times_text(records + [busy])
+    assert ", 452 tests incl." in text and ", 450 tests incl." not in text
+    assert "7 min 10 s with the setup (450 tests, 2026-12-19, commit abcdef1)" in text
+    assert (
+        "the whole run 46 min while other processes kept 1.8 of the 2 cores busy "
+        "(2026-12-19, commit 0123456)." in text
+    )
     empty = build_report.run_times_text([])
     assert empty.count("not timed yet.") == 2
 
