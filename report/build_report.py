@@ -29,7 +29,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 # one bootstrap for the notebook, README and report: the same returns, the same interval
-from dqnlib.analysis import boot_means, estimate  # noqa: E402
+from dqnlib.analysis import boot_means, bootstrap_ci, estimate, inexact_resumes, iqm  # noqa: E402
 
 REPORT = ROOT / "report"
 FIG = REPORT / "figures"
@@ -374,8 +374,6 @@ def inexact_resumes_txt(run: Run, brief: bool = False) -> str:
     """The resumes config.json records that did not continue the run exactly (the replay
     refilled with the current policy, or a restart from step 0), or ''. ``brief`` (the lever
     table, page limit): their steps only, as 'resumed inexactly at ...'."""
-    from dqnlib.analysis import inexact_resumes
-
     rs = inexact_resumes(run.meta)
     if not rs:
         return ""
@@ -802,8 +800,6 @@ COLOUR_CONTRAST = "colour_contrast_900.json"
 def stopped_brief(run: Run) -> str:
     """A stopped, tested run's label in a table cell: its share of the budget and how many of
     its resumes were inexact (inexact_resumes_txt names them)."""
-    from dqnlib.analysis import inexact_resumes
-
     n = len(inexact_resumes(run.meta))
     return (f"stopped at {budget_share(run):.0%}"
             + (f", {n} inexact resume{'s' * (n > 1)}" if n else "")
@@ -1490,8 +1486,6 @@ def campaign_table(cells: dict[str, list[Run]]) -> dict | None:
     """The campaign cells (method x control x training colours): finished seeds, the mean and
     the IQM (Agarwal et al. 2021) of the larger test set's returns with two-level bootstrap
     95 % CIs (seeds, then tracks), and the brief's 10 scenarios beside them."""
-    from dqnlib.analysis import bootstrap_ci, iqm  # IQM's CI: the same two-level resampling
-
     order = list(METHOD_NAMES)
     rows = []
     camp = sorted(((m[0].campaign, control_of(m[0]), colours_of(m[0]), order.index(m[0].method)), c)
