@@ -79,6 +79,17 @@ def boot_means(
     return means[np.arange(n_boot)[:, None], picks].mean(axis=1)
 
 
+def seed_mean(per_seed: Sequence[Sequence[float]]) -> float:
+    """The mean over seeds of each seed's mean return: the centre of ``bootstrap_ci``'s
+    interval (the pooled mean would weigh a seed by its track count).
+
+    >>> seed_mean([[1.0, 1.0, 1.0, 1.0], [3.0]])
+    2.0
+    """
+    groups = _groups(per_seed)
+    return float(np.mean([g.mean() for g in groups])) if groups else float("nan")
+
+
 def estimate(per_seed: Sequence[Sequence[float]]) -> tuple[float, float, float]:
     """(mean over seeds of the per-seed means, 95 % bootstrap CI low, high); the same
     returns give the same interval wherever they are quoted."""
@@ -86,7 +97,7 @@ def estimate(per_seed: Sequence[Sequence[float]]) -> tuple[float, float, float]:
     if not groups:
         return (float("nan"),) * 3
     lo, hi = np.percentile(boot_means(groups), [2.5, 97.5])
-    return float(np.mean([g.mean() for g in groups])), float(lo), float(hi)
+    return seed_mean(groups), float(lo), float(hi)
 
 
 def bootstrap_ci(
@@ -190,7 +201,7 @@ def cell_table(runs: list[dict[str, Any]], key: str = "eval100") -> list[dict[st
             flat = [x for g in groups for x in g]
             row[kind] = {
                 "n": len(flat),
-                "mean": float(np.mean(flat)) if flat else float("nan"),
+                "mean": seed_mean(groups),
                 "mean_ci": bootstrap_ci(groups),
                 "iqm": iqm(flat),
                 "iqm_ci": bootstrap_ci(groups, stat=iqm),
@@ -427,7 +438,7 @@ def _setting_row(sel: list[dict[str, Any]]) -> dict[str, Any]:
         "seeds": len(done),
         "unfinished": len(sel) - len(done),
         "n": len(flat),
-        "mean": float(np.mean(flat)) if flat else float("nan"),
+        "mean": seed_mean(per_seed),
         "mean_ci": bootstrap_ci(per_seed),
         "seed_means": [float(np.mean(g)) if len(g) else float("nan") for g in per_seed],
         "val_auc": mean("val_auc"),

@@ -80,6 +80,18 @@ def test_cell_table_counts_completed_seeds_only(tmp_path):
     assert lo <= 1800 / 8 <= hi
 
 
+def test_cell_table_mean_is_the_centre_its_interval_is_drawn_around(tmp_path):
+    """Seeds with unequal track counts: the row's mean is the mean of the seed means (the
+    statistic the bootstrap resamples), not the pooled mean."""
+    _run(tmp_path, "dqn-discrete-s0", False, False, 0, True, [100.0] * 4, [100.0] * 4)
+    _run(tmp_path, "dqn-discrete-s1", False, False, 1, True, [400.0], [400.0])
+    row = cell_table(campaign_runs(tmp_path))[0]
+    assert row["static"]["mean"] == pytest.approx(250.0)  # pooled would be 160
+    assert row["all"]["mean"] == pytest.approx(250.0)
+    lo, hi = row["static"]["mean_ci"]
+    assert lo <= 250.0 <= hi
+
+
 def test_campaign_runs_names_the_inexact_resumes(tmp_path):
     """config.json's resumes: an exact one (replay restored) is not listed; one whose replay
     was refilled (a fresh clone without the checkpoint) and a restart are, by step."""
