@@ -304,7 +304,7 @@ def test_a_reused_baseline_brings_its_campaigns_further_seeds_of_the_same_settin
     main = study.runs[0]  # the spec's settings of the cell, as train saves them
     dqn = preset(main.method, **main.dqn).to_dict()
     for seed, returns, change, done in ((0, [10] * 4, {}, True), (1, [20] * 4, {}, True),
-                                        (2, [60] * 4, {"dropout": None}, True),
+                                        (2, [60] * 2, {"dropout": None}, True),
                                         (3, [90] * 4, {"lr": 1e-3}, True),
                                         (4, [90] * 4, {}, False)):  # fmt: skip
         _fake_run(base / f"dqn-plain-s{seed}", returns, completed=done)
@@ -320,7 +320,8 @@ def test_a_reused_baseline_brings_its_campaigns_further_seeds_of_the_same_settin
     row = study_table(study, runs)[0]
     assert row["is_baseline"] and row["seeds"] == 3 and row["unfinished"] == 0
     assert row["seed_means"] == [10.0, 20.0, 60.0]
-    assert row["mean"] == pytest.approx(30.0)
+    # the mean of the seed means: seed 2 has 2 tracks, not 4 (the pooled mean would be 24)
+    assert row["n"] == 10 and row["mean"] == pytest.approx(30.0)
 
 
 def test_a_factor_may_run_on_some_of_the_seeds_only(tmp_path):
