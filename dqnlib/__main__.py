@@ -253,7 +253,9 @@ def cmd_campaign(a: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m dqnlib", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m dqnlib", description=" ".join(__doc__.split("\n\n")[0].split())
+    )
     sub = p.add_subparsers(dest="cmd", required=True)
 
     t = sub.add_parser("train", help="train an agent into a run directory")

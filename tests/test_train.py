@@ -561,6 +561,13 @@ def test_cli_help(sub, capsys):
     assert "usage: python -m dqnlib" in capsys.readouterr().out
 
 
+def test_cli_help_describes_itself_in_a_whole_sentence(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "drive the same functions as the notebooks." in text
+
+
 def test_cli_bad_value_names_the_field(tmp_path, capsys):
     rc = cli.main(
         ["train", "--env", "CartPole-v1", "--steps", "10", "--set", "gamma=2",
