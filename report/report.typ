@@ -196,8 +196,8 @@ greedy and run 1000 frames.)
 #if p1.campaign_table != none [
   #figure(tbl(p1.campaign_table, size: 6.5pt), caption: [The campaign's cells: test return per
   episode of the reported (validation-chosen) policies; the mean (of the seed means) and the
-  interquartile mean (of all episodes) over the larger test set (standard and random colours), 95 % bootstrap CI
-  over seeds, then tracks (with one seed, over tracks only).]) <tab:campaign>
+  interquartile mean (of all episodes) over the larger test set (standard and random colours),
+  95 % bootstrap CI over seeds, then tracks (with one seed, over tracks only).]) <tab:campaign>
 ]
 #if data.fig.car_campaign.file != none [
   #fig(data.fig.car_campaign, [The campaign's learning curves per control mode and method:
