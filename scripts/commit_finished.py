@@ -13,6 +13,9 @@ holds it with only its generated blocks (the results table, the run times) taken
 rebuilt file, so an uncommitted prose edit of README.md stays uncommitted in the work tree.
 The frozen spec beside the runs goes in as the work tree holds it (``prepare`` writes it at a
 run's start; edit the spec in experiments/, not that copy).
+The rebuild reads the template, the experiment specs and the timing records from the work
+tree, so a commit (or snapshot) waits, saying why, while one of REPORT_INPUTS holds an
+uncommitted edit: commit it first, and the next pass goes on.
 
     python scripts/commit_finished.py experiments/part1_matrix.toml            # once
     python scripts/commit_finished.py experiments/part1_matrix.toml --every 120  # loop
@@ -80,6 +83,11 @@ from dqnlib.runs import atomic_torch_save, safe_load, truncate_rows  # noqa: E40
 FILES = ("config.json", "episodes.csv", "validation.csv", "model.pt")
 SLIM_ABOVE = 1_000_000
 """Bytes: a model.pt larger than this keeps only the ``--keep`` policies."""
+REPORT_INPUTS = ("report/report.typ", "report/build_report.py", "experiments", "bench/results",
+                 "dqnlib")  # fmt: skip
+"""What ``build_report.py --committed`` reads from the work tree besides results/ (which it
+reads as git's index holds it): a results commit waits while one of them differs from HEAD,
+since its report would show that uncommitted edit."""
 
 
 def slim_model(path: Path, keep: list[str]) -> None:
@@ -271,6 +279,8 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
     if git("diff", "--cached", "--name-only").stdout.strip():
         print("snapshot skipped: the index holds staged changes", file=sys.stderr)
         return []
+    if not report_inputs_clean("snapshot"):
+        return []
     rel, labels, blobs = [], [], {}
     for run in campaign.runs:
         if not campaign.trains(run) or run_state(campaign, run)[0] != "running":
@@ -312,6 +322,21 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
         print(f"could not commit the snapshot of {labels}", file=sys.stderr)
         return []
     return labels
+
+
+def edited_report_inputs() -> list[str]:
+    """The REPORT_INPUTS files that differ from HEAD (modified, staged or untracked)."""
+    out = git("status", "--porcelain", "--untracked-files=all", "--", *REPORT_INPUTS).stdout
+    return [line[3:] for line in out.splitlines()]
+
+
+def report_inputs_clean(what: str) -> bool:
+    """False (saying so on stderr) while the report's work-tree inputs hold edits."""
+    edited = edited_report_inputs()
+    if edited:
+        print(f"{what} waits: the report would be built from uncommitted edits of "
+              f"{', '.join(edited)}; commit or stash them", file=sys.stderr)  # fmt: skip
+    return not edited
 
 
 def rebuild_report() -> str | None:
@@ -371,7 +396,7 @@ def once(
         done.append(run.name)
         labels.append(label if partial else run.name)
         rel += files
-    if not done:
+    if not done or not report_inputs_clean(f"commit of {', '.join(done)}"):
         return []
     for frozen in sorted(campaign.root.glob("spec.*")):  # the report counts planned seeds in it
         rel.append(str(frozen.relative_to(ROOT)))

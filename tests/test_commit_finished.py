@@ -353,3 +353,45 @@ def test_commit_paths_commits_only_its_paths_and_heads_readme_prose(
     (repo / "other.txt").write_text("other v3\n")
     assert not commit_finished.commit_paths("bad", ["other.txt", "never.txt"])
     assert g("rev-parse", "HEAD") == head
+
+
+def test_results_commits_wait_while_the_reports_inputs_hold_edits(
+    tmp_path, commit_finished, monkeypatch, capsys
+):
+    """build_report reads report.typ (and the specs, the timing records) from the work tree: a
+    snapshot or a finished run's commit made while one is edited would carry that edit into
+    the committed report.pdf. Both wait, naming the file, and go on once it is committed."""
+    repo = tmp_path / "repo"
+    g = _scratch_git(repo)
+    (repo / "experiments").mkdir()
+    (repo / "experiments" / "tiny.toml").write_text(TINY_SPEC)
+    (repo / "report").mkdir()
+    (repo / "report" / "report.typ").write_text("= Report\n")
+    g("add", "-A")
+    g("commit", "-qm", "start")
+    monkeypatch.setattr(commit_finished, "ROOT", repo)
+    assert commit_finished.edited_report_inputs() == []
+    (repo / "report" / "report.typ").write_text("= Report, edited\n")
+    (repo / "experiments" / "new.toml").write_text(TINY_SPEC)  # untracked counts too
+    assert sorted(commit_finished.edited_report_inputs()) == [
+        "experiments/new.toml",
+        "report/report.typ",
+    ]
+    assert commit_finished.snapshot("experiments/tiny.toml", ["best"]) == []
+    assert "snapshot waits" in capsys.readouterr().err
+    # a finished run: its state is 'done' (monkeypatched), its files are not committed yet
+    run_dir = repo / "results" / "carracing" / "tiny" / "dqn-discrete-s0"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.json").write_text("{}")
+    (run_dir / "model.pt").write_bytes(b"small")  # under SLIM_ABOVE: left as it is
+    monkeypatch.setattr(commit_finished, "run_state", lambda campaign, run: ("done",))
+    built = []
+    monkeypatch.setattr(commit_finished, "rebuild_report", lambda: built.append(1))
+    assert commit_finished.once("experiments/tiny.toml", ["best"]) == []
+    err = capsys.readouterr().err
+    assert "commit of dqn-discrete-s0 waits" in err and "report/report.typ" in err
+    assert built == [] and "start" in g("log", "-1", "--format=%s")
+    g("add", "-A", "--", "report", "experiments")
+    g("commit", "-qm", "the edits")
+    assert commit_finished.once("experiments/tiny.toml", ["best"]) == ["dqn-discrete-s0"]
+    assert built == [1] and "dqn-discrete-s0" in g("log", "-1", "--format=%s")
