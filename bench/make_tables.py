@@ -3,7 +3,7 @@
 Every number it prints is read from (or is a ratio of numbers in) those files:
 
     python bench/make_tables.py bench/results/train_throughput_t2.json \
-        bench/results/train_throughput_t1.json bench/results/replay_memory.json \
+        bench/results/train_throughput_t1_same_tracks.json bench/results/replay_memory.json \
         bench/results/profile_t1_400steps.json
 """
 

@@ -4,10 +4,10 @@ the notebooks.
 Examples::
 
     python -m dqnlib train --env carracing --method double_dueling --steps 60000 \\
-        --run-dir results/carracing/ddqn_discrete --env-set early_stop_patience=25 --stop-at 600
-    python -m dqnlib train --run-dir results/carracing/ddqn_discrete --resume --steps 80000
-    python -m dqnlib eval --run-dir results/carracing/ddqn_discrete            # 10 scenarios
-    python -m dqnlib plot --run-dir results/carracing/ddqn_discrete --out curve.png
+        --run-dir runs/ddqn --env-set early_stop_patience=25 --stop-at 600
+    python -m dqnlib train --run-dir runs/ddqn --resume --steps 80000
+    python -m dqnlib eval --run-dir runs/ddqn            # 10 scenarios
+    python -m dqnlib plot --run-dir runs/ddqn --out curve.png
     python -m dqnlib campaign experiments/part1_matrix.toml --status          # a spec's runs
 """
 
@@ -333,7 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
         "campaign",
         help="train, validate and evaluate every run of a spec file (rerun to continue it)",
     )
-    c.add_argument("spec", help="the campaign's .toml or .json spec, e.g. experiments/part1.toml")
+    c.add_argument(
+        "spec", help="the campaign's .toml or .json spec, e.g. experiments/part1_matrix.toml"
+    )
     c.add_argument("--status", action="store_true", help="print the table of runs and exit")
     c.add_argument("--only", action="append", help="run only these runs (names, comma-separated)")
     c.add_argument("--jobs", type=positive_int, default=1,
@@ -350,8 +352,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "differ by rounding")  # fmt: skip
     c.add_argument("--save-replay", action="store_true",
                    help="save the replay with each checkpoint, so a run killed or stopped "
-                   "half-way resumes exactly (CarRacing: ~0.7 GiB per run on disk, removed "
-                   "when the run finishes)")  # fmt: skip
+                   "half-way resumes exactly (on disk, removed when the run finishes; "
+                   "CarRacing: ~0.7 GiB at 100k grey frames, 4.2 GiB at 200k RGB)")  # fmt: skip
     c.add_argument("--start-until", metavar="HH:MM",
                    help="start or resume no training after this time (HH:MM: its next "
                    "occurrence, local time; or an ISO date and time): a run started "
