@@ -186,6 +186,8 @@ def cmd_eval(a: argparse.Namespace) -> int:
     from .evaluate import eval_seeds, evaluate
     from .runs import load_policy, save_json
 
+    if a.out is not None and (Path(a.out).name != a.out or a.out in ("", ".", "..")):
+        raise ValueError(f"--out {a.out!r} must be a file name inside the run dir, not a path")
     run_dir = Path(a.run_dir)
     saved = load_run_config(run_dir)
     env_config = saved["env"]

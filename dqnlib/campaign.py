@@ -185,6 +185,29 @@ def _load(path: Path) -> dict[str, Any]:
         raise ValueError(f"{path}: not valid TOML ({e})") from None
 
 
+def _word(value: Any) -> bool:
+    """A name that can be a folder: letters, digits, - and _ (no path separators, no ..)."""
+    return isinstance(value, str) and value.replace("_", "").replace("-", "").isalnum()
+
+
+def _table(spec: dict, key: str, where: str) -> dict[str, Any]:
+    """``spec[key]`` (a copy), which must be a table when present; {} when absent."""
+    v = spec.get(key, {})
+    if not isinstance(v, dict):
+        raise ValueError(f"{where}: {key} = {v!r} must be a table of settings, e.g. [{key}]")
+    return dict(v)
+
+
+def _positive_int(table: dict, key: str, where: str, default: int | None = None) -> int | None:
+    """``table[key]`` (or ``default``), an integer >= 1 (not a bool)."""
+    v = table.get(key, default)
+    if v is None and default is None:
+        return None
+    if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+        raise ValueError(f"{where}: {key}={v!r} must be an integer >= 1")
+    return v
+
+
 def _int_list(spec: dict, key: str, where: str) -> list[int]:
     v = spec.get(key)
     if not (isinstance(v, list) and v and all(isinstance(x, int) and x >= 0 for x in v)):
@@ -202,17 +225,23 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
     if unknown:
         raise ValueError(f"{where}: unknown keys {unknown}; allowed: {sorted(SPEC_KEYS)}")
     name = spec.get("name")
-    if not (isinstance(name, str) and name.replace("_", "").replace("-", "").isalnum()):
+    if not _word(name):
         raise ValueError(f"{where}: name={name!r} must be a word (letters, digits, - and _)")
     env_name = spec.get("env", "carracing")
+    from .envs import check_env_name
+
+    try:
+        check_env_name(env_name)
+    except ValueError as e:
+        raise ValueError(f"{where}: env: {e}") from None
     steps = spec.get("steps")
-    if not (isinstance(steps, int) and steps >= 1):
+    if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
         raise ValueError(f"{where}: steps={steps!r} must be an integer >= 1 (agent steps)")
     modes = spec.get("modes", {"default": {}})
     if not (isinstance(modes, dict) and modes and all(isinstance(m, dict) for m in modes.values())):
         raise ValueError(f"{where}: modes must be a table of tables, e.g. [modes.discrete]")
-    shared_dqn = dict(spec.get("dqn", {}))
-    shared_env = dict(spec.get("env_settings", {}))
+    shared_dqn = _table(spec, "dqn", where)
+    shared_env = _table(spec, "env_settings", where)
     # The main group (top-level methods and seeds, every mode); a spec of extras only has none.
     has_main = "methods" in spec or "seeds" in spec or not spec.get("extra")
     main = {"name": None, **{k: spec[k] for k in ("methods", "seeds") if k in spec}}
@@ -222,12 +251,26 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
             raise ValueError(f"{where}: main_modes={main['modes']!r} must be a non-empty list")
     groups = [main]
     groups = groups if has_main else []
+    if not isinstance(spec.get("extra", []), list):
+        raise ValueError(f"{where}: extra must be a list of tables ([[extra]] entries)")
     for i, extra in enumerate(spec.get("extra", [])):
+        if not isinstance(extra, dict):
+            raise ValueError(f"{where}: extra[{i}] = {extra!r} must be a table ([[extra]])")
         bad = sorted(set(extra) - EXTRA_KEYS)
         if bad or "name" not in extra:
             raise ValueError(
                 f"{where}: extra[{i}] needs a 'name' and only {sorted(EXTRA_KEYS)}; got {bad}"
             )
+        if not _word(extra["name"]):
+            raise ValueError(
+                f"{where}: extra[{i}] name={extra['name']!r} must be a word (letters, digits, "
+                "- and _): it starts the names of the run folders"
+            )
+        ewhere = f"{where} extra {extra['name']!r}"
+        extra = {**extra, "dqn": _table(extra, "dqn", ewhere),
+                 "env_settings": _table(extra, "env_settings", ewhere)}  # fmt: skip
+        if "steps" in extra:
+            _positive_int(extra, "steps", ewhere)
         groups.append(extra)
     runs: list[RunSpec] = []
     for g in groups:
@@ -286,13 +329,15 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
     if isinstance(per_kind, int):
         per_kind = [per_kind]
     _int_list({"per_kind": per_kind}, "per_kind", f"{where} [test]")
+    if 0 in per_kind:
+        raise ValueError(f"{where} [test]: per_kind={per_kind!r}: tracks per kind must be >= 1")
     pairs = None
     if env_name == "robotnav":
         pairs = test.get("pairs", 500)
         if not (isinstance(pairs, int) and not isinstance(pairs, bool) and pairs >= 1):
             raise ValueError(f"{where} [test]: pairs={pairs!r} must be an integer >= 1")
         per_kind = []
-    validation = dict(spec.get("validation", {}))
+    validation = _table(spec, "validation", where)
     allowed_val = {"every", "select", "pairs" if env_name == "robotnav" else "tracks"}
     if validation.get("select", "return") not in ("return", "success"):
         raise ValueError(
@@ -304,7 +349,11 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
             f"{where} [validation]: {sorted(set(validation) - allowed_val)} not "
             f"allowed; the keys are {sorted(allowed_val)}"
         )
+    for key in ("every", "tracks", "pairs"):
+        _positive_int(validation, key, f"{where} [validation]")
     part = spec.get("part", "carracing" if env_name == "carracing" else env_name)
+    if not _word(part):
+        raise ValueError(f"{where}: part={part!r} must be a word (letters, digits, - and _)")
     campaign = Campaign(
         name=name,
         root=Path(results) / part / name,
@@ -312,7 +361,7 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
         validation=validation,
         test_per_kind=per_kind,
         test_pairs=pairs,
-        checkpoint_every=int(spec.get("checkpoint_every", 10_000)),
+        checkpoint_every=_positive_int(spec, "checkpoint_every", where, 10_000),
         spec_path=path,
         factors=factors,
         closed=_parse_closed(spec.get("closed", {}), runs, where),
@@ -796,6 +845,33 @@ def _validation(campaign: Campaign, run: RunSpec, gamma: float):
     )
 
 
+def env_spaces(env_config: dict[str, Any]) -> tuple[tuple[int, ...], int]:
+    """(observation shape, number of actions) of the env ``env_config`` describes."""
+    from .envs import make_env
+
+    env = make_env(env_config)
+    try:
+        return tuple(env.observation_space.shape), int(env.action_space.n)
+    finally:
+        env.close()
+
+
+def check_envs(campaign: Campaign, runs: list[RunSpec]) -> None:
+    """Build each distinct env of ``runs`` once (then close it), so a wrong env setting (a
+    RobotNav key, a CarRacing value such as frame_stack = 0 or an unknown action_set) fails
+    now, naming the spec and the run, not when its run starts after the others have trained."""
+    seen: set[str] = set()
+    for run in runs:
+        key = json.dumps(run.env, sort_keys=True, default=repr)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            env_spaces(run.env)
+        except (TypeError, ValueError, RuntimeError) as e:
+            raise ValueError(f"{campaign.spec_path}, run {run.name}: env settings: {e}") from None
+
+
 def evaluate_run(campaign: Campaign, run: RunSpec, log=print) -> None:
     """The test evaluations of a trained run (its 'best' policy, chosen by validation)."""
     from .evaluate import eval_seeds, evaluate
@@ -814,7 +890,8 @@ def evaluate_run(campaign: Campaign, run: RunSpec, log=print) -> None:
             res = evaluate_robot(d, n=campaign.test_pairs, save=False, device=None)
             save_json(d / "eval.json", res | {"chosen_by": chosen} | done)
         return
-    policy = load_policy(d, "best")
+    obs_shape, n_actions = env_spaces(run.env)  # a model.pt for another env: a clear error
+    policy = load_policy(d, "best", obs_shape=obs_shape, n_actions=n_actions)
     offset = 0
     for n in campaign.test_per_kind:
         out = d / eval_file(n)
@@ -959,6 +1036,7 @@ def run_campaign(
     ``start_until``: start (or resume) no training after this time; a run that started before
     it trains on to its budget, and trained runs still get their evaluation."""
     runs = select_runs(campaign, only)
+    check_envs(campaign, [r for r in runs if run_state(campaign, r)[0] not in SKIP_STATES])
     prepare(campaign)
     log(summary(campaign))
     if jobs > 1:

@@ -89,6 +89,9 @@ def action_labels(continuous: bool, action_set: str | None) -> list[str]:
     """
     if not continuous:
         return list(DISCRETE_ACTIONS)
+    action_set = action_set or "basic5"  # make_carracing's default
+    if action_set not in ACTION_SETS:
+        raise ValueError(f"unknown action_set {action_set!r}; valid: {list(ACTION_SETS)}")
     return [f"steer {s:+.1f} gas {g:.1f} brake {b:.1f}" for s, g, b in ACTION_SETS[action_set]]
 
 
@@ -177,6 +180,11 @@ def make_carracing(
     for name, v, lo in counts:
         if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= lo):
             raise ValueError(f"{name}={v!r} is not allowed: must be an integer >= {lo}")
+    # numpy integers pass the check; Gymnasium's wrappers want Python ints
+    frame_stack, action_repeat = int(frame_stack), int(action_repeat)
+    early_stop_grace, max_episode_steps = int(early_stop_grace), int(max_episode_steps)
+    if early_stop_patience is not None:
+        early_stop_patience = int(early_stop_patience)
     if same_track is not None and not (
         isinstance(same_track, int | np.integer)
         and not isinstance(same_track, bool)
@@ -193,8 +201,13 @@ def make_carracing(
         )
     if action_set is not None and not isinstance(action_set, str):
         raise ValueError(f"action_set={action_set!r} must be a name in {list(ACTION_SETS)}")
-    if render_mode is not None and not isinstance(render_mode, str):
-        raise ValueError(f"render_mode={render_mode!r} must be None or a string")
+    from gymnasium.envs.box2d.car_racing import CarRacing
+
+    if render_mode is not None and render_mode not in CarRacing.metadata["render_modes"]:
+        raise ValueError(
+            f"render_mode={render_mode!r} must be None or one of "
+            f"{CarRacing.metadata['render_modes']}"
+        )
     if not continuous and action_set is not None:
         raise ValueError(
             f"action_set={action_set!r} needs continuous=True (the discrete env has its own 5)"
@@ -204,9 +217,10 @@ def make_carracing(
         if action_set not in ACTION_SETS:
             raise ValueError(f"unknown action_set {action_set!r}; valid: {list(ACTION_SETS)}")
     if resize is not None and not (
-        isinstance(resize, int) and not isinstance(resize, bool) and 8 <= resize <= 96
+        isinstance(resize, int | np.integer) and not isinstance(resize, bool) and 8 <= resize <= 96
     ):
         raise ValueError(f"resize={resize!r} is not allowed: an integer in [8, 96] or None")
+    resize = None if resize is None else int(resize)
     if same_track is not None and not isinstance(same_track, int | np.integer):
         raise ValueError(f"same_track={same_track!r} must be an integer seed or None")
     if max_episode_steps < 1:

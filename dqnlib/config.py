@@ -240,6 +240,8 @@ class DQNConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DQNConfig:
         """Inverse of :meth:`to_dict`; unknown keys are an error that names them."""
+        if not isinstance(d, dict):
+            raise ValueError(f"a DQNConfig is read from a dict of its fields, got {d!r}")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
@@ -273,7 +275,7 @@ def preset(name: str, **overrides: Any) -> DQNConfig:
         ...
     ValueError: unknown method 'rainbow'; valid: ['dqn', 'double', 'dueling', 'double_dueling']
     """
-    if name not in PRESETS:
+    if not isinstance(name, str) or name not in PRESETS:
         raise ValueError(f"unknown method {name!r}; valid: {list(PRESETS)}")
     return DQNConfig().replace(**{**PRESETS[name], **overrides})
 

@@ -142,8 +142,15 @@ class ConvQNet(nn.Module):
             c_in = c_out
         layers.append(nn.Flatten())
         self.trunk = nn.Sequential(*layers)
-        with torch.no_grad():
-            n_features = self.trunk(torch.zeros(1, channels, height, width)).shape[1]
+        try:
+            with torch.no_grad():
+                n_features = self.trunk(torch.zeros(1, channels, height, width)).shape[1]
+        except RuntimeError:  # a kernel larger than what the layers before it left
+            raise ValueError(
+                f"conv={[tuple(c) for c in conv]} does not fit {height}x{width} observations: "
+                "a layer's kernel is larger than its input; use a larger frame (resize) or "
+                "fewer, smaller or less strided layers"
+            ) from None
         self.n_features = n_features
         self.head = _head(n_features, n_actions, hidden, dueling, dropout)
 

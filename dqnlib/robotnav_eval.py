@@ -247,12 +247,20 @@ def evaluate_run(
     """
     from .runs import load_json, load_policy, save_json
 
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+        raise ValueError(f"n={n!r} must be an integer >= 1 (held-out start/goal pairs)")
+    if isinstance(policies, str) or not policies:
+        raise ValueError(f"policies={policies!r} must be a non-empty list, e.g. ['best', 'final']")
     run_dir = Path(run_dir)
     env_config = load_json(run_dir / "config.json")["env"]
     cfg = held_out_env_config(env_config)
     res: dict[str, Any] = {"env": cfg, "n": n, "seeds": eval_seeds(n)}
+    from .campaign import env_spaces
+
+    obs_shape, n_actions = env_spaces(cfg)  # a model.pt for another env: a clear error
     for which in policies:
-        policy = load_policy(run_dir, which, device=device)
+        policy = load_policy(run_dir, which, device=device, obs_shape=obs_shape,
+                             n_actions=n_actions)  # fmt: skip
         res[which] = {
             "held_out": evaluate_rates(policy, cfg, eval_seeds(n)),
             "default": evaluate_rates(policy, cfg, eval_seeds(1), options={"random": False}),

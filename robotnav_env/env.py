@@ -401,6 +401,13 @@ class RobotNavEnv(gym.Env):
         self.progress_scale = _check_real(progress_scale, "progress_scale")
         self.time_penalty = _check_real(time_penalty, "time_penalty")
         self.random_start_goal = _check_bool(random_start_goal, "random_start_goal")
+        diagonal = math.hypot(*self.world_size)
+        if self.random_start_goal and self.min_start_goal_distance >= diagonal:
+            raise ValueError(
+                f"min_start_goal_distance={self.min_start_goal_distance} m: no start/goal pair "
+                f"of this {self.world_size[0]:g} x {self.world_size[1]:g} m world is that far "
+                f"apart (its diagonal is {diagonal:.1f} m); use a smaller distance"
+            )
         self.check_winnable = _check_bool(check_winnable, "check_winnable")
         if frame not in FRAMES:
             raise ValueError(f"frame must be one of {list(FRAMES)}, got {frame!r}")

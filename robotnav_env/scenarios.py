@@ -163,6 +163,11 @@ class Scenario:
 
     def with_obstacles(self, obstacles) -> Scenario:
         """Copy of this scenario with its obstacle list replaced by ``obstacles``."""
+        if isinstance(obstacles, str | bytes) or not hasattr(obstacles, "__iter__"):
+            raise ValueError(
+                f"obstacles={obstacles!r} must be a list of obstacle specs: Box/Circle, "
+                "('box', cx, cy, w, h), ('circle', cx, cy, r) or a dict with a 'type' key"
+            )
         return Scenario(
             name=self.name,
             width=self.width,

@@ -236,10 +236,10 @@ def test_save_replay_resumes_an_interrupted_run_exactly_and_cleans_up(tmp_path, 
     assert run_campaign(ref, log=quiet, save_replay=True) == 0
     make_env, built = dqnlib.envs.make_env, []
 
-    def first_env_interrupts(cfg):  # the training env of the first run only
-        env = make_env(cfg)
+    def first_env_interrupts(cfg):  # the training env of the first run only: the second env
+        env = make_env(cfg)  # built (the first is check_envs' one test build of the spec's env)
         built.append(env)
-        return CtrlC(env) if len(built) == 1 else env
+        return CtrlC(env) if len(built) == 2 else env
 
     c = parse_spec(write(tmp_path), results=tmp_path / "cut")
     monkeypatch.setattr(dqnlib.envs, "make_env", first_env_interrupts)
@@ -401,3 +401,62 @@ def test_a_run_being_evaluated_by_another_worker_is_skipped(tmp_path, monkeypatc
         unlock_run_dir(held)
     assert C.run_one(c, run, log=quiet) == "done" and len(calls) == 1
     assert not run_dir_is_locked(c.run_dir(run))  # released after the evaluation
+
+
+MIN = 'name = "tiny"\nenv = "CartPole-v1"\nsteps = 300\nmethods = ["dqn"]\nseeds = [4]\n'
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        (MIN + "dqn = 5\n", r"dqn = 5 must be a table of settings"),
+        (MIN + "env_settings = [1, 2]\n", r"env_settings = \[1, 2\] must be a table"),
+        (MIN + "validation = 5\n", r"validation = 5 must be a table"),
+        (MIN + "extra = 5\n", r"extra must be a list of tables"),
+        (MIN + "checkpoint_every = 0\n", r"checkpoint_every=0 must be an integer >= 1"),
+        (MIN + "checkpoint_every = true\n", r"checkpoint_every=True must be an integer >= 1"),
+        (MIN.replace("steps = 300", "steps = true"), r"steps=True must be an integer >= 1"),
+        (MIN.replace('"CartPole-v1"', '"robotnv"'), r"env: unknown env 'robotnv'"),
+        (MIN + 'part = "../.."\n', r"part='../..' must be a word"),
+        (MIN + '[[extra]]\nname = "../../evil"\n', r"name='../../evil' must be a word"),
+        (MIN + '[[extra]]\nname = "long"\nsteps = -5\n', r"extra 'long': steps=-5 must be an"),
+        (MIN + '[[extra]]\nname = "long"\ndqn = 5\n', r"extra 'long': dqn = 5 must be a table"),
+        (MIN + '[validation]\ntracks = "x"\n', r"\[validation\]: tracks='x' must be an integer"),
+        (MIN + "[validation]\nevery = 0\n", r"\[validation\]: every=0 must be an integer >= 1"),
+        (MIN + "[test]\nper_kind = [0]\n", r"per_kind=\[0\]: tracks per kind must be >= 1"),
+    ],
+)
+def test_spec_values_of_the_wrong_type_fail_at_parse_naming_the_key(tmp_path, text, match):
+    """Each of these used to fail deep inside (a TypeError naming neither key nor file), only
+    when its run started, or not at all (a run folder outside the campaign's, a NaN test)."""
+    with pytest.raises(ValueError, match=match):
+        parse_spec(write(tmp_path, text), results=tmp_path / "results")
+
+
+def test_a_bad_env_setting_fails_before_any_run_trains(tmp_path):
+    """The second run's env cannot be built: the campaign says so up front, naming the run,
+    instead of training the first run for hours and failing when the second one starts."""
+    text = MIN + '[[extra]]\nname = "bad"\nenv_settings = { polez = 1 }\n'
+    c = parse_spec(write(tmp_path, text), results=tmp_path / "results")
+    assert [r.name for r in c.runs] == ["dqn-default-s4", "bad-dqn-default-s4"]
+    with pytest.raises(ValueError, match=r"run bad-dqn-default-s4: env settings: .*polez"):
+        run_campaign(c, log=quiet)
+    assert not c.root.exists()  # nothing trained, nothing written
+
+
+def test_the_test_evaluation_refuses_a_model_made_for_another_env(tmp_path):
+    """A trained run whose spec now names another env (other spaces): the evaluation says
+    which shapes differ instead of failing inside the net."""
+    from dqnlib.campaign import evaluate_run
+    from dqnlib.runs import CheckpointError
+
+    text = MIN + 'part = "x"\n[dqn]\nhidden = [8]\nlearning_starts = 64\nbatch_size = 16\n'
+    c = parse_spec(write(tmp_path, text), results=tmp_path / "results")
+    train_run(c, c.runs[0], log=quiet)
+    other = parse_spec(
+        write(tmp_path, text.replace("CartPole-v1", "Acrobot-v1"), name="other.toml"),
+        results=tmp_path / "results",
+    )
+    assert other.run_dir(other.runs[0]) == c.run_dir(c.runs[0])
+    with pytest.raises(CheckpointError, match=r"\(4,\).*\(6,\)|\(6,\).*\(4,\)"):
+        evaluate_run(other, other.runs[0], log=quiet)

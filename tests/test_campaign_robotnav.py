@@ -217,3 +217,16 @@ def test_robot_campaign_keeps_the_policy_with_most_validation_goals(tmp_path):
     bad = spec.replace('select = "success"', 'select = "goals"')
     with pytest.raises(ValueError, match=r"select='goals' is not allowed: 'return'"):
         parse_spec(write(tmp_path, bad))
+
+
+def test_a_misspelt_robot_env_key_fails_before_any_run_trains(tmp_path):
+    c = parse_spec(write(tmp_path, SPEC.replace('actions = "creep"', 'actionz = "creep"')),
+                   results=tmp_path / "results")  # fmt: skip
+    with pytest.raises(ValueError, match=r"run obstacles-dqn-map-s1: env settings: .*actionz"):
+        run_campaign(c, log=lambda m: None)
+    assert not c.root.exists()  # the first run did not train
+
+
+def test_unreachable_start_goal_distance_is_refused_at_construction():
+    with pytest.raises(ValueError, match=r"min_start_goal_distance=100.0 m: no start/goal pair"):
+        make_env({"name": "robotnav", "random_start_goal": True, "min_start_goal_distance": 100})

@@ -4,7 +4,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from dqnlib.carracing import ACTION_SETS, eval_env_config, evaluate_carracing, make_carracing
+from dqnlib.carracing import (
+    ACTION_SETS,
+    action_labels,
+    eval_env_config,
+    evaluate_carracing,
+    make_carracing,
+)
 from dqnlib.wrappers import ActionRepeat, DiscreteActionSet, NegativeRewardTermination
 
 
@@ -79,11 +85,32 @@ def test_discrete_action_set_maps_indices_to_vectors():
         ({"action_set": "basic5"}, "needs continuous=True"),
         ({"continuous": True, "action_set": "turbo"}, "unknown action_set 'turbo'"),
         ({"resize": 200}, "resize=200"),
+        ({"render_mode": "rgb"}, r"render_mode='rgb' must be None or one of \["),
     ],
 )
 def test_make_carracing_rejects_bad_values(kwargs, message):
     with pytest.raises(ValueError, match=message):
         make_carracing(**kwargs)
+
+
+def test_action_labels_default_to_make_carracings_set_and_name_an_unknown_one():
+    assert action_labels(True, None) == action_labels(True, "basic5")
+    assert len(action_labels(True, None)) == len(ACTION_SETS["basic5"])
+    with pytest.raises(ValueError, match="unknown action_set 'turbo'; valid"):
+        action_labels(True, "turbo")
+
+
+def test_make_carracing_takes_numpy_integers_as_ints():
+    """np.int64 settings (e.g. from a numpy grid) pass the checks and must then work too:
+    Gymnasium's FrameStackObservation and TimeLimit refuse numpy integers."""
+    i = np.int64
+    env = make_carracing(frame_stack=i(2), action_repeat=i(3), resize=i(48),
+                         max_episode_steps=i(50), early_stop_patience=i(5))  # fmt: skip
+    assert env.observation_space.shape == (2, 48, 48)
+    env.reset(seed=0)
+    _, _, _, trunc, _ = env.step(0)
+    assert not trunc
+    env.close()
 
 
 def test_make_carracing_shapes_and_action_sets():

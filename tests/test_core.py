@@ -397,6 +397,10 @@ def test_from_dict_rejects_unknown_key_and_round_trips_json():
     with pytest.raises(ValueError, match="gama") as e:
         DQNConfig.from_dict({"gama": 0.9})
     assert "gamma" in str(e.value)  # the valid names are listed
+    with pytest.raises(ValueError, match="read from a dict of its fields, got None"):
+        DQNConfig.from_dict(None)
+    with pytest.raises(ValueError, match=r"unknown method \['dqn'\]; valid"):
+        preset(["dqn"])
     with pytest.raises(ValueError, match="bogus"):
         DQNConfig().replace(bogus=1)
     cfg = preset("double", hidden=(32, 16), conv=((8, 4, 2),), lr=3e-4)
@@ -598,3 +602,10 @@ def test_an_mlp_is_not_given_scaled_pixels():
     x = torch.tensor([[1, 2, 3], [4, 5, 6]], dtype=torch.uint8)
     agent.update(Batch(x, torch.tensor([0, 1]), torch.zeros(2), x, torch.zeros(2)))
     assert seen == [torch.uint8]  # the MLP's own float() sees the raw values, as before
+
+
+def test_a_conv_trunk_that_does_not_fit_the_frame_is_a_clear_error():
+    # 12 -> (12 - 3) // 2 + 1 = 5 -> 5 - 3 + 1 = 3: a third layer's 5x5 kernel does not fit
+    ConvQNet((2, 12, 12), 3, conv=((4, 3, 2), (8, 3, 1)), hidden=(8,))
+    with pytest.raises(ValueError, match=r"does not fit 12x12 observations"):
+        ConvQNet((2, 12, 12), 3, conv=((4, 3, 2), (8, 3, 1), (8, 5, 1)), hidden=(8,))

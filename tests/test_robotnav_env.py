@@ -353,6 +353,8 @@ def test_bad_constructor_values_raise():
         RobotNavEnv(obstacles=[Circle(1.5, 1.5, 0.5)])  # covers the default start
     with pytest.raises(ValueError, match="invalid obstacle spec"):
         RobotNavEnv(obstacles=[("triangle", 1.0, 2.0)])
+    with pytest.raises(ValueError, match="obstacles=5 must be a list of obstacle specs"):
+        RobotNavEnv(obstacles=5)
     env = RobotNavEnv()
     env.reset()
     with pytest.raises(ValueError, match="action must be an int"):

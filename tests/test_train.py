@@ -579,6 +579,14 @@ def test_cli_bad_value_names_the_field(tmp_path, capsys):
     assert not (tmp_path / "r").exists()  # nothing written for a rejected config
 
 
+def test_cli_eval_out_must_stay_inside_the_run_dir(tmp_path, capsys):
+    """--out is a file name in the run dir: a path is refused before any evaluation."""
+    for out in ("../x.json", "sub/x.json", ".."):
+        rc = cli.main(["eval", "--run-dir", str(tmp_path / "r"), "--out", out])
+        assert rc == 2 and f"--out {out!r} must be a file name" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists() and not (tmp_path / "r").exists()
+
+
 def test_cli_rejects_unknown_method_and_field(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         cli.main(["train", "--method", "rainbow", "--steps", "10", "--run-dir", str(tmp_path)])
