@@ -847,10 +847,17 @@ def _validation(campaign: Campaign, run: RunSpec, gamma: float):
 
 def env_spaces(env_config: dict[str, Any]) -> tuple[tuple[int, ...], int]:
     """(observation shape, number of actions) of the env ``env_config`` describes."""
+    import gymnasium as gym
+
     from .envs import make_env
 
     env = make_env(env_config)
     try:
+        if not isinstance(env.action_space, gym.spaces.Discrete):
+            raise ValueError(
+                f"{type(env.action_space).__name__} actions ({env.action_space}); DQN needs "
+                "Discrete ones (CarRacing: continuous = true needs an action_set)"
+            )
         return tuple(env.observation_space.shape), int(env.action_space.n)
     finally:
         env.close()

@@ -444,6 +444,14 @@ def test_a_bad_env_setting_fails_before_any_run_trains(tmp_path):
     assert not c.root.exists()  # nothing trained, nothing written
 
 
+def test_an_env_with_continuous_actions_fails_before_any_run_trains(tmp_path):
+    c = parse_spec(write(tmp_path, MIN.replace("CartPole-v1", "Pendulum-v1")),
+                   results=tmp_path / "results")  # fmt: skip
+    with pytest.raises(ValueError, match=r"run dqn-default-s4: env settings: Box actions"):
+        run_campaign(c, log=quiet)
+    assert not c.root.exists()
+
+
 def test_the_test_evaluation_refuses_a_model_made_for_another_env(tmp_path):
     """A trained run whose spec now names another env (other spaces): the evaluation says
     which shapes differ instead of failing inside the net."""
