@@ -856,7 +856,7 @@ def env_spaces(env_config: dict[str, Any]) -> tuple[tuple[int, ...], int]:
         if not isinstance(env.action_space, gym.spaces.Discrete):
             raise ValueError(
                 f"{type(env.action_space).__name__} actions ({env.action_space}); DQN needs "
-                "Discrete ones (CarRacing: continuous = true needs an action_set)"
+                "Discrete ones"
             )
         return tuple(env.observation_space.shape), int(env.action_space.n)
     finally:
