@@ -745,9 +745,13 @@ def lever_runs_txt(
     parts: dict[str, list[str]] = {}  # factor -> its texts, and where a group's text goes
     planned: dict[str, list[str]] = {}  # factor -> its runs not started: one entry
     pooled: dict[str, list[tuple[str, list, str]]] = {}  # its complete tested runs: one test
+    last: dict[str, str] = {}  # factor -> the name of its previous run
     for spec_run in (r for r in c.runs if r.factor):
         f, r = spec_run.factor, have.get(spec_run.name)
-        name = code(spec_run.name)
+        cell = spec_run.name[: spec_run.name.rindex("-")]
+        same = last.get(f, "").rsplit("-", 1)[0] == cell  # the cell of the run named before
+        name = code(spec_run.name[len(cell) :] if same else spec_run.name)  # then by its seed
+        last[f] = spec_run.name
         ev = r.evals.get("eval_200.json") if r else None
         if r is None or (r.completed and ev is not None and gb):
             group, slot = (planned, PLANNED) if r is None else (pooled, POOLED)
@@ -757,8 +761,10 @@ def lever_runs_txt(
                 spec_run.name, ev[kind]["returns"], inexact_resumes_txt(r, brief=True))  # fmt: skip
             group.setdefault(f, []).append(item)
             continue
-        if not r.completed and not (ev and gb):
-            txt = f"{name} {budget_txt(r)}, " + ("tested as it stopped" if ev else "not tested")
+        if not r.completed and not (ev and gb):  # the share only: the steps are in the tables
+            txt = f"{name} {budget_txt(r).split(': ', 1)[1]}, " + (
+                "tested as it stopped" if ev else "not tested"
+            )
         elif not r.completed:  # tested as it stopped: its numbers, labelled so
             txt = compare(f"{name} ({budget_txt(r)}, tested as it stopped)",
                           [ev[kind]["returns"]], recipe, gb, where).rstrip(".")  # fmt: skip

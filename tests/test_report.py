@@ -995,7 +995,7 @@ seeds = [0]
 [[vary]]
 factor = "batch_size"
 dqn = { batch_size = [16] }
-seeds = [0]
+seeds = [0, 1]
 [[vary]]
 factor = "lr_decay"
 labels = ["small"]
@@ -1040,6 +1040,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     run("tinylevers", "n_step=5-double-continuous-s0", 300.0, steps=5)  # closed, then tested
     lost = {"step": 3, "replay": "refilled", "from": "model.pt"}  # its checkpoint was gone
     run("tinylevers", "batch_size=16-double-continuous-s0", None, resumes=[lost])
+    run("tinylevers", "batch_size=16-double-continuous-s1", None, steps=4)  # named by its seed
     monkeypatch.setattr(build_report, "RESULTS", tmp_path)
     monkeypatch.setattr(build_report, "R900_LEVERS_SPEC", spec)
     base = [r for r in build_report.discover("carracing") if r.campaign == "tinybase"]
@@ -1053,7 +1054,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     assert "750 vs 550" in drop and "n = 2 seeds \u00d7 2 tracks vs n = 2 seeds" in drop
     assert drop.endswith("tracks) (s1 resumed inexactly at 2)")
     assert levers["n_step"].startswith(
-        "`tinylevers`: `n_step=3-double-continuous-s0` 4 of 10: stopped at 40%, not tested; "
+        "`tinylevers`: `n_step=3-double-continuous-s0` stopped at 40%, not tested; "
     )
     assert levers["n_step"].endswith(
         "; `n_step=5-double-continuous-s0` (5 of 10: stopped at 50%, tested as it stopped) "
@@ -1063,7 +1064,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     )
     assert levers["batch_size"] == (
         "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet (resumed "
-        "inexactly at 3)"
+        "inexactly at 3); `-s1` stopped at 40%, not tested"
     )
     assert levers["lr_decay"] == (  # its two seeds in one entry
         "`tinylevers`: `lr_decay=small-double-continuous-s0`, `-s1` planned, not started"
