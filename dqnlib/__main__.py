@@ -83,28 +83,6 @@ def load_run_config(run_dir: Path) -> dict[str, Any]:
     return saved
 
 
-def check_spaces(env: Any, env_config: dict[str, Any]) -> None:
-    """The CLI's Q-nets take array observations and discrete actions: say so before training."""
-    import gymnasium as gym
-
-    settings = ", ".join(f"{k}={v!r}" for k, v in env_config.items() if k != "name")
-    which = f"env {env_config.get('name')!r}" + (f" with {settings}" if settings else "")
-    if not isinstance(env.observation_space, gym.spaces.Box):
-        hint = (
-            " (use mode=PoseOnly or mode=PoseAndLocalMapInline)"
-            if env_config.get("name") == "robotnav"
-            else ""
-        )
-        raise ValueError(
-            f"{which} has {type(env.observation_space).__name__} observations; the CLI's "
-            f"Q-nets take arrays (a Box space){hint}"
-        )
-    if not isinstance(env.action_space, gym.spaces.Discrete):
-        raise ValueError(
-            f"{which} has {type(env.action_space).__name__} actions; DQN needs Discrete ones"
-        )
-
-
 def _set_threads(n: int, stock_kernels: bool = False) -> None:
     """torch's CPU threads and, with ``stock_kernels``, torch's own kernels instead of those
     of dqnlib.kernels (the same maths either way)."""
@@ -127,7 +105,7 @@ def _sigterm_as_interrupt() -> None:
 
 
 def cmd_train(a: argparse.Namespace) -> int:
-    from .envs import make_env
+    from .envs import check_spaces, make_env
     from .train import train
 
     run_dir = Path(a.run_dir)
@@ -182,7 +160,7 @@ def cmd_train(a: argparse.Namespace) -> int:
 
 
 def cmd_eval(a: argparse.Namespace) -> int:
-    from .envs import make_env
+    from .envs import env_spaces, make_env
     from .evaluate import eval_seeds, evaluate
     from .runs import load_policy, save_json
 
@@ -192,11 +170,9 @@ def cmd_eval(a: argparse.Namespace) -> int:
     saved = load_run_config(run_dir)
     env_config = saved["env"]
     _set_threads(a.threads)
-    env = make_env(env_config)  # checks the env name and settings; its spaces check model.pt
-    check_spaces(env, env_config)
-    space = (tuple(env.observation_space.shape), int(env.action_space.n))
-    env.close()
-    policy = load_policy(run_dir, a.which, obs_shape=space[0], n_actions=space[1])
+    # the env name and settings checked by building it; its spaces check model.pt
+    obs_shape, n_actions = env_spaces(env_config)
+    policy = load_policy(run_dir, a.which, obs_shape=obs_shape, n_actions=n_actions)
     carracing = env_config.get("name") == "carracing"
     default = 5 if carracing else 10  # CarRacing: 5 tracks per kind, the brief's 10 scenarios
     n = default if a.episodes is None else a.episodes

@@ -333,9 +333,7 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
         raise ValueError(f"{where} [test]: per_kind={per_kind!r}: tracks per kind must be >= 1")
     pairs = None
     if env_name == "robotnav":
-        pairs = test.get("pairs", 500)
-        if not (isinstance(pairs, int) and not isinstance(pairs, bool) and pairs >= 1):
-            raise ValueError(f"{where} [test]: pairs={pairs!r} must be an integer >= 1")
+        pairs = _positive_int(test, "pairs", f"{where} [test]", 500)
         per_kind = []
     validation = _table(spec, "validation", where)
     allowed_val = {"every", "select", "pairs" if env_name == "robotnav" else "tracks"}
@@ -845,28 +843,12 @@ def _validation(campaign: Campaign, run: RunSpec, gamma: float):
     )
 
 
-def env_spaces(env_config: dict[str, Any]) -> tuple[tuple[int, ...], int]:
-    """(observation shape, number of actions) of the env ``env_config`` describes."""
-    import gymnasium as gym
-
-    from .envs import make_env
-
-    env = make_env(env_config)
-    try:
-        if not isinstance(env.action_space, gym.spaces.Discrete):
-            raise ValueError(
-                f"{type(env.action_space).__name__} actions ({env.action_space}); DQN needs "
-                "Discrete ones"
-            )
-        return tuple(env.observation_space.shape), int(env.action_space.n)
-    finally:
-        env.close()
-
-
 def check_envs(campaign: Campaign, runs: list[RunSpec]) -> None:
     """Build each distinct env of ``runs`` once (then close it), so a wrong env setting (a
     RobotNav key, a CarRacing value such as frame_stack = 0 or an unknown action_set) fails
     now, naming the spec and the run, not when its run starts after the others have trained."""
+    from .envs import env_spaces
+
     seen: set[str] = set()
     for run in runs:
         key = json.dumps(run.env, sort_keys=True, default=repr)
@@ -897,6 +879,8 @@ def evaluate_run(campaign: Campaign, run: RunSpec, log=print) -> None:
             res = evaluate_robot(d, n=campaign.test_pairs, save=False, device=None)
             save_json(d / "eval.json", res | {"chosen_by": chosen} | done)
         return
+    from .envs import env_spaces
+
     obs_shape, n_actions = env_spaces(run.env)  # a model.pt for another env: a clear error
     policy = load_policy(d, "best", obs_shape=obs_shape, n_actions=n_actions)
     offset = 0

@@ -67,3 +67,34 @@ def make_env(env_config: dict[str, Any], **overrides: Any) -> gym.Env:
         raise ValueError(
             f"unknown env {name!r}: use 'carracing', 'robotnav' or a Gymnasium id ({e})"
         ) from e
+
+
+def check_spaces(env: Any, env_config: dict[str, Any]) -> None:
+    """The CLI's Q-nets take array observations and discrete actions: say so before training."""
+    settings = ", ".join(f"{k}={v!r}" for k, v in env_config.items() if k != "name")
+    which = f"env {env_config.get('name')!r}" + (f" with {settings}" if settings else "")
+    if not isinstance(env.observation_space, gym.spaces.Box):
+        hint = (
+            " (use mode=PoseOnly or mode=PoseAndLocalMapInline)"
+            if env_config.get("name") == "robotnav"
+            else ""
+        )
+        raise ValueError(
+            f"{which} has {type(env.observation_space).__name__} observations; the CLI's "
+            f"Q-nets take arrays (a Box space){hint}"
+        )
+    if not isinstance(env.action_space, gym.spaces.Discrete):
+        raise ValueError(
+            f"{which} has {type(env.action_space).__name__} actions; DQN needs Discrete ones"
+        )
+
+
+def env_spaces(env_config: dict[str, Any]) -> tuple[tuple[int, ...], int]:
+    """(observation shape, number of actions) of the env ``env_config`` describes, built once
+    and closed; check_spaces' errors for spaces the Q-nets cannot take."""
+    env = make_env(env_config)
+    try:
+        check_spaces(env, env_config)
+        return tuple(env.observation_space.shape), int(env.action_space.n)
+    finally:
+        env.close()

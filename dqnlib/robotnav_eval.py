@@ -255,7 +255,7 @@ def evaluate_run(
     env_config = load_json(run_dir / "config.json")["env"]
     cfg = held_out_env_config(env_config)
     res: dict[str, Any] = {"env": cfg, "n": n, "seeds": eval_seeds(n)}
-    from .campaign import env_spaces
+    from .envs import env_spaces
 
     obs_shape, n_actions = env_spaces(cfg)  # a model.pt for another env: a clear error
     for which in policies:

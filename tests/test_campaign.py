@@ -447,7 +447,7 @@ def test_a_bad_env_setting_fails_before_any_run_trains(tmp_path):
 def test_an_env_with_continuous_actions_fails_before_any_run_trains(tmp_path):
     c = parse_spec(write(tmp_path, MIN.replace("CartPole-v1", "Pendulum-v1")),
                    results=tmp_path / "results")  # fmt: skip
-    with pytest.raises(ValueError, match=r"run dqn-default-s4: env settings: Box actions"):
+    with pytest.raises(ValueError, match=r"run dqn-default-s4: env settings: .*has Box actions"):
         run_campaign(c, log=quiet)
     assert not c.root.exists()
 
