@@ -42,12 +42,21 @@ def learning_curves(
         ax: axes to draw into (a new figure if None).
         raw: also draw the per-episode returns.
     """
+    labels = {"frames": "env frames", "steps": "agent steps", "episode": "episode"}
+    if x not in labels:
+        raise ValueError(f"x={x!r}: expected one of {', '.join(map(repr, labels))}")
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 4))
     for label, run in runs.items():
         eps = read_episodes(run)
         if not eps:
             continue
+        missing = [c for c in (x, "return") if c not in eps[0]]
+        if missing:
+            raise ValueError(
+                f"{run}: episodes.csv has no {' or '.join(map(repr, missing))} column (it has "
+                f"{', '.join(eps[0]) or 'none'}); plot another x (frames, steps, episode)"
+            )
         xs = np.array([e[x] for e in eps])
         ys = np.array([e["return"] for e in eps])
         (line,) = ax.plot(xs, rolling_mean(ys, window), label=f"{label} ({window}-ep mean)")
@@ -55,7 +64,7 @@ def learning_curves(
             ax.plot(xs, ys, color=line.get_color(), alpha=0.2, linewidth=0.8)
     if goal is not None:
         ax.axhline(goal, color="k", linestyle="--", linewidth=1, label=f"goal {goal:g}")
-    ax.set_xlabel({"frames": "env frames", "steps": "agent steps", "episode": "episode"}[x])
+    ax.set_xlabel(labels[x])
     ax.set_ylabel("training episode return")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

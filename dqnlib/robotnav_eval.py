@@ -232,7 +232,7 @@ def evaluate_run(
     n: int = 100,
     policies: Sequence[str] = ("best", "final"),
     save: bool = True,
-    device: str | None = "cpu",
+    device: str | None = None,
     hard_cases: bool = True,
 ) -> dict[str, Any]:
     """Evaluate a run's policies on ``n`` held-out random start/goal pairs and the default pair.
@@ -243,7 +243,8 @@ def evaluate_run(
     one entry per policy of ``model.pt`` ('best': the best validated policy where the run
     validated, else the highest 20-episode training mean; 'final': the last weights), each
     part holding the :func:`evaluate_rates` fields (``hard_cases``: :func:`hard_case_results`,
-    with ``names`` and ``poses``, if ``hard_cases``).
+    with ``names`` and ``poses``, if ``hard_cases``). ``device``: where the policies run
+    (None: CUDA when present, as :func:`dqnlib.runs.load_policy` picks).
     """
     from .runs import load_json, load_policy, save_json
 

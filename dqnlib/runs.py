@@ -436,10 +436,13 @@ def save_model(
 class GreedyPolicy:
     """A Q-net that acts greedily (eq. 1), with optional epsilon for evaluation noise."""
 
-    def __init__(self, net: torch.nn.Module, n_actions: int, device: torch.device | str = "cpu"):
+    def __init__(
+        self, net: torch.nn.Module, n_actions: int, device: torch.device | str | None = None
+    ):
         self.net = net.eval()
         self.n_actions = n_actions
-        self.device = torch.device(device)
+        # None: where the net's weights are (a CUDA net gets CUDA inputs)
+        self.device = torch.device(device) if device is not None else next(net.parameters()).device
 
     @torch.no_grad()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
@@ -873,6 +876,14 @@ class TrainingRun:
         keep_replay = None
         if resume:
             saved, keep_replay = self._resume(meta)
+            if self.step > self.total_steps:  # it would end at once, as if at its budget
+                budget = saved.get("total_steps")
+                raise ValueError(
+                    f"{run_dir}: total_steps={self.total_steps:,} (--steps) is below the "
+                    f"{self.step:,} steps the run has done; the budget is a total: resume with "
+                    f"at least {self.step:,} (its saved budget: "
+                    f"{f'{budget:,}' if isinstance(budget, int) else 'none'})"
+                )
             meta["total_steps"] = max(self.total_steps, saved.get("total_steps", 0))
             # Every resume on record: an exact one (replay restored) or not (replay refilled
             # with the current policy, or a restart from step 0 when no checkpoint existed).

@@ -1758,20 +1758,22 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
     """Random-colour training against its standard-colour twin: one table row per pair, test
     set and test colours (the 10 scenarios only for a pair without a larger test set; means,
     the difference with its 95 % bootstrap CI, the verdict); one sentence per pair for the body
-    (on equal terms or why not) and one per pair on equal terms for the conclusion (the larger
-    test set)."""
+    (on equal terms or why not) and one sentence for the conclusion: the verdicts on the larger
+    test set of the pairs on equal terms, counted per test colour, and the pair with the largest
+    difference on random-colour tracks with its numbers (the table has every pair)."""
     pairs = randomized_pairs(cells)
     if not pairs:
         return {"text": ["No run trained with random colours is committed yet."],
                 "table": None, "summary": []}  # fmt: skip
-    rows, text, summary = [], [], []
+    rows, text = [], []
+    equal: dict[str, list[tuple[float, str, str]]] = {}  # kind -> (difference, verdict, numbers)
     for rnd, std, why in pairs:
         ra, rb = cells[rnd], cells[std]
         what = f"{METHOD_NAMES[ra[0].method]}, {control_of(ra[0])}"
         camps = f"{ra[0].campaign or '–'} / {rb[0].campaign or '–'}"
         if why:  # the pairs themselves are the table's rows
             text.append(f"{esc(what)} [{esc(camps)}] (" + "; ".join(why) + ")")
-        parts, large = [], False
+        large = False
         for proto, proto_txt in (("large", "larger test set"), ("brief", "10 scenarios")):
             if proto == "brief" and large:  # its 10 scenarios are in the evaluation table
                 continue
@@ -1788,13 +1790,29 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
                              verdict])  # fmt: skip
                 if proto == "large":
                     large = True
-                    parts.append(f"{kind_txt}-colour tracks {fmt(xa)} vs {fmt(xb)}, "
-                                 f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]: "
-                                 f"{verdict.removeprefix('random ')}")  # fmt: skip
-        if parts and not why:
-            summary.append(f"Training with random colours ({esc(what)}, {esc(camps)}) against "
-                           f"the same recipe on standard colours, larger test set: "
-                           + "; ".join(parts) + ".")  # fmt: skip
+                    if not why:
+                        equal.setdefault(kind_txt, []).append((
+                            xa - xb, verdict.removeprefix("random "),
+                            f"{esc(what)}, {esc(camps)}: {fmt(xa)} vs {fmt(xb)}, "
+                            f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]"))  # fmt: skip
+    summary = []
+    if equal:
+        n = max(len(v) for v in equal.values())
+        parts = []
+        for kind_txt in ("random", "standard"):
+            got = equal.get(kind_txt)
+            if not got:
+                continue
+            counts = {v: sum(1 for g in got if g[1] == v) for v in dict.fromkeys(g[1] for g in got)}
+            part = f"on {kind_txt}-colour tracks " + ", ".join(
+                f"{v} in {c} of {len(got)}" for v, c in counts.items()
+            )
+            if kind_txt == "random":
+                part += f" (largest difference: {max(got)[2]})"
+            parts.append(part)
+        summary.append(f"Training with random colours against the same recipe on standard "
+                       f"colours ({n} pair{'s' if n > 1 else ''} on equal terms, larger test "
+                       f"set, @tab:random): " + "; ".join(parts) + ".")  # fmt: skip
     table = {"header": ["method, control [campaigns: random / standard]", "test set",
                         "test colours", "seeds", "random-colour training",
                         "standard-colour training", "difference [95 % CI]", "verdict"],
@@ -2884,10 +2902,9 @@ def bench_data() -> dict:
     )
     return {
         "header": header,
-        "text": "Training throughput of a short DQN run on CarRacing pixels (3,000 agent steps, the "
-        "same settings in both), dqnlib against Stable-Baselines3, on the runs' 2-core CPU, "
-        f"median env frames/s ({' vs '.join(systems)}): {medians}. Settings, ranges and the "
-        f"other tables: {code('bench/README.md')} ({len(files)} result files).",
+        "text": "dqnlib's throughput against Stable-Baselines3 (a 3,000-step DQN run on pixels, "
+        f"the same settings, the runs' 2-core CPU), median env frames/s ({' vs '.join(systems)}): {medians} "
+        f"(ranges, other tables: {code('bench/README.md')}, {len(files)} result files).",
         "rows": rows,
     }
 

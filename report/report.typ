@@ -165,7 +165,7 @@ schedule, ending at the last logged step; dots are the $epsilon$ logged at episo
 == Training runs and rewards per episode <sec-runs>
 @tab:runs lists the committed runs and their budgets; @fig:curves shows the reward per training
 episode (20-episode rolling mean) against environment frames. #md(p1.unfinished) #md(p1.goal_text)
-#md(p1.kernels_text)
+#md(p1.kernels_text) #md(data.bench.text)
 
 #figure(tbl(p1.runs, size: 6.3pt, cols: (1.5fr, 1fr, 1fr, 0.9fr, auto, 2.2fr, 1fr, 0.8fr, 0.7fr, 0.8fr, 0.8fr)), caption: [CarRacing training runs, one row per cell (its
 seeds' runs; frames, episodes and wall time summed, 20-episode means averaged over the seeds).
@@ -355,5 +355,3 @@ starts, the creeping turn, the robot frame and the progress reward with a small 
 
 #[#set text(size: 8.5pt); #bibliography("refs.yml", title: "References", style: "ieee")]
 
-#heading(numbering: none)[Appendix: benchmarks]
-#md(data.bench.text)

@@ -609,3 +609,21 @@ def test_a_conv_trunk_that_does_not_fit_the_frame_is_a_clear_error():
     ConvQNet((2, 12, 12), 3, conv=((4, 3, 2), (8, 3, 1)), hidden=(8,))
     with pytest.raises(ValueError, match=r"does not fit 12x12 observations"):
         ConvQNet((2, 12, 12), 3, conv=((4, 3, 2), (8, 3, 1), (8, 5, 1)), hidden=(8,))
+
+
+def test_greedy_policy_defaults_to_the_device_of_its_nets_weights():
+    """Without a device, GreedyPolicy feeds its inputs to where the net's weights are (a CUDA
+    net gets CUDA inputs on Colab; here the 'meta' device stands in for one), never to a fixed
+    'cpu'; a given device wins. On CPU its greedy action is the argmax of the net's Q-values."""
+    from dqnlib.runs import GreedyPolicy
+
+    net = torch.nn.Linear(3, 2)
+    assert GreedyPolicy(net.to("meta"), 2).device == torch.device("meta")
+    assert GreedyPolicy(net, 2, "cpu").device == torch.device("cpu")
+    cpu = torch.nn.Linear(3, 2)
+    with torch.no_grad():
+        cpu.weight.copy_(torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+        cpu.bias.zero_()
+    policy = GreedyPolicy(cpu, 2)
+    assert policy.device == torch.device("cpu")
+    assert policy(np.array([0.2, 0.9, 5.0], dtype=np.float32)) == 1  # Q = (0.2, 0.9)

@@ -886,9 +886,9 @@ def test_bench_table_puts_the_systems_side_by_side_per_renderer_and_threads(monk
         ["fast", "1", "3", "200", "100–300", "1", "120", "120–120"],
         ["stock", "2", "1", "50", "50–50", "–", "–", "–"],
     ]
-    assert "(1 result files)" in d["text"]
+    assert "1 result files)." in d["text"]
     assert "(dqnlib vs sb3): fast renderer, 1 thread: 200 vs 120; stock renderer, 2 threads: " \
-        "50 vs –." in d["text"]  # fmt: skip
+        "50 vs – (" in d["text"]  # fmt: skip
 
 
 def test_readme_run_times_come_from_the_timing_records():
@@ -1281,3 +1281,41 @@ def test_the_random_colour_paragraph_names_only_the_pairs_not_on_equal_terms(mon
         "twin; not on equal terms: DQN, discrete [c / c] (stopped before the budget: "
         "`c/randomized-dqn-discrete-s0`)."
     )
+
+
+def test_random_colour_conclusion_counts_the_verdicts_and_names_the_largest_gain(
+    monkeypatch, tmp_path
+):
+    """The conclusion's one sentence on random-colour training: per test colour, how many
+    pairs on equal terms got each verdict on the larger test set, and the pair with the largest
+    difference on random-colour tracks with its means and CI (constant returns: CI = the
+    difference). A pair stopped before its budget is left out of the counts."""
+
+    def run(name, dqn, env, static, randomized, completed=True):
+        meta = {"env": {"name": "carracing", **env}, "seed": 0, "dqn": dqn, "total_steps": 10,
+                "steps_done": 10 if completed else 5, "completed": completed}  # fmt: skip
+        ev = {"static": {"returns": [static] * 50}, "randomized": {"returns": [randomized] * 50},
+              "policy": "best"}  # fmt: skip
+        car_run(tmp_path / "carracing" / "camp" / name, meta, {"eval_100.json": ev})
+
+    dd, dbl, dq = ({"double": True, "dueling": True}, {"double": True, "dueling": False},
+                   {"double": False, "dueling": False})  # fmt: skip
+    cont = {"continuous": True, "action_set": "race8"}
+    run("rand-dd-discrete-s0", dd, {"continuous": False, "randomize": True}, 700.0, 600.0)
+    run("dd-discrete-s0", dd, {"continuous": False}, 700.0, 100.0)
+    run("rand-double-continuous-s0", dbl, {**cont, "randomize": True}, 500.0, 300.0)
+    run("double-continuous-s0", dbl, cont, 600.0, 200.0)
+    run("rand-dqn-discrete-s0", dq, {"continuous": False, "randomize": True}, 0.0, 900.0, False)
+    run("dqn-discrete-s0", dq, {"continuous": False}, 0.0, 0.0)
+    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    cells = build_report.group_cells(build_report.discover("carracing"))
+    (summary,) = build_report.randomized_data(cells)["summary"]
+    head = "Training with random colours against the same recipe on standard colours (2 pairs"
+    assert summary.startswith(head + " on equal terms, larger test set")
+    assert "on random-colour tracks higher in 2 of 2 (largest difference: Double Dueling DQN, " \
+        "discrete, camp / camp: 600 vs 100, 500 [500, 500])" in summary  # fmt: skip
+    standard = summary.split("; on standard-colour tracks ")[1]
+    assert sorted(standard.rstrip(".").split(", ")) == [
+        "lower in 1 of 2",
+        "not told apart in 1 of 2",
+    ]

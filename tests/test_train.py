@@ -296,6 +296,11 @@ def test_ctrl_c_saves_a_checkpoint_and_returns(tmp_path):
     assert ck["replay_saved"] is False
     assert (tmp_path / "model.pt").exists()
     assert any(f"interrupted at step {k}" in m for m in logs)
+    # A budget below the steps done is refused, naming both, and changes nothing.
+    before = {f.name: f.read_bytes() for f in tmp_path.iterdir() if f.is_file()}
+    with pytest.raises(ValueError, match=f"total_steps={k - 1} .* below the {k} steps"):
+        run(tmp_path, k - 1, resume=True)
+    assert {f.name: f.read_bytes() for f in tmp_path.iterdir() if f.is_file()} == before
     # The run can go on from there.
     res2 = run(tmp_path, k + 100, resume=True)
     assert res2.stop_reason == "budget" and res2.steps == k + 100
@@ -585,6 +590,21 @@ def test_cli_eval_out_must_stay_inside_the_run_dir(tmp_path, capsys):
         rc = cli.main(["eval", "--run-dir", str(tmp_path / "r"), "--out", out])
         assert rc == 2 and f"--out {out!r} must be a file name" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists() and not (tmp_path / "r").exists()
+
+
+def test_cli_plot_names_a_missing_column_and_writes_nothing(tmp_path, capsys):
+    """An episodes.csv without the x column asked for (an old or foreign log) is a named error
+    listing the columns it has, before any image is written; another x plots it."""
+    run = tmp_path / "r"
+    run.mkdir()
+    (run / "episodes.csv").write_text("episode,steps,return\n1,100,5.0\n2,200,7.0\n")
+    out = tmp_path / "curves.png"
+    rc = cli.main(["plot", "--run-dir", str(run), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "no 'frames' column (it has episode, steps, return)" in err
+    assert not out.exists()
+    assert cli.main(["plot", "--run-dir", str(run), "--out", str(out), "--x", "steps"]) == 0
+    assert out.stat().st_size > 0
 
 
 def test_cli_rejects_unknown_method_and_field(tmp_path, capsys):
