@@ -364,8 +364,8 @@ def budget_txt(run: Run) -> str:
     # a snapshot (scripts/commit_finished.py --snapshot-every): committed while it trained on
     still = str(run.meta.get("stop_reason") or "").startswith("snapshot")
     return (
-        f"{run.steps:,} of {run.budget:,}: stopped at {share:.0%}"
-        + (" (a snapshot taken while it trained)" if still else "")
+        f"{run.steps:,} of {run.budget:,}: "
+        + (f"at {share:.0%}, training on (a snapshot)" if still else f"stopped at {share:.0%}")
         + (f" ({inexact})" if inexact else "")
     )
 
@@ -3206,10 +3206,7 @@ def pending_text(specs: list[Path] | None = None) -> str:
             parts.append(f"{code(spec.name)}: {done} of {len(own)} runs done")
     if not parts:
         return "Every run that the campaign specs in `experiments/` plan is committed."
-    return (
-        "Runs still to come: " + "; ".join(parts) + ". The sections that say data is missing "
-        "fill themselves as they are committed."
-    )
+    return "Runs still to come: " + "; ".join(parts) + "."  # the sections they fill say so
 
 
 def build_data() -> dict:

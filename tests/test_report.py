@@ -721,8 +721,7 @@ def test_conclusion_says_which_planned_runs_are_still_to_come(monkeypatch, tmp_p
 
     finish(0)
     assert build_report.pending_text([spec]) == (
-        "Runs still to come: `tiny.toml`: 1 of 2 runs done. The sections that say data is "
-        "missing fill themselves as they are committed."
+        "Runs still to come: `tiny.toml`: 1 of 2 runs done."
     )
     finish(1)
     assert build_report.pending_text([spec]).startswith("Every run that the campaign specs")
@@ -754,6 +753,9 @@ def test_budget_text_labels_inexact_resumes():
     assert build_report.budget_txt(stopped) == (
         "1,000 of 4,000: stopped at 25% (resumed at 500 (replay refilled))"
     )
+    # a snapshot commit_finished took while the run trained on says so, not "stopped"
+    snap = run(total_steps=4000, completed=False, stop_reason=build_report_snapshot_reason())
+    assert build_report.budget_txt(snap) == "1,000 of 4,000: at 25%, training on (a snapshot)"
     # a cell of seeds: the completed seed's inexact resume is named, the exact one is not
     seeds = [run(completed=True, seed=0, resumes=[{"step": 33275, "replay": "refilled"}]),
              run(completed=True, seed=1, resumes=[{"step": 300, "replay": "restored"}]),
