@@ -308,7 +308,7 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
     if specs:  # the report counts planned seeds in the frozen spec
         git("add", "--", *specs)
         rel += specs
-    err = rebuild_report()
+    err = rebuild_report() or report_overflow()  # a snapshot can wait; CI cannot take it
     if err is not None:
         git("reset", "-q", "--", *rel)
         print(f"report rebuild failed, no snapshot committed: {err}", file=sys.stderr)
@@ -344,6 +344,26 @@ def rebuild_report() -> str | None:
     r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
                        capture_output=True, text=True)  # fmt: skip
     return None if r.returncode == 0 else r.stderr.strip()[-500:]
+
+
+PAGE_LIMIT = 15
+"""The brief's report length; tests/test_report.py fails CI above it."""
+
+
+def report_overflow() -> str | None:
+    """None, or what is wrong with the rebuilt report.pdf: more pages than PAGE_LIMIT (a run's
+    labels can push it over: trim the report before CI runs)."""
+    pdf = ROOT / "report" / "report.pdf"
+    if not pdf.is_file():
+        return None
+    from pypdf import PdfReader
+
+    n = len(PdfReader(pdf).pages)
+    return (
+        f"report/report.pdf takes {n} pages (limit {PAGE_LIMIT}): trim it"
+        if n > PAGE_LIMIT
+        else None
+    )
 
 
 def report_paths() -> list[str]:
@@ -408,6 +428,9 @@ def once(
         print(f"report rebuild failed, nothing committed: {err}", file=sys.stderr)
         return []
     report = report_paths()
+    over = report_overflow()  # finished runs go in all the same: results first
+    if over:
+        print(f"warning: {over} before CI runs", file=sys.stderr)
     if partial:
         msg = (f"results: {campaign.name} runs stopped before their budget, committed at their "
                f"checkpoints and labelled so: {'; '.join(labels)}; logs cut to the checkpoint "

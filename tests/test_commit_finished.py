@@ -220,7 +220,7 @@ continuous = false
 
 
 def test_snapshot_commits_the_running_run_into_git_and_leaves_its_files(
-    tmp_path, commit_finished, monkeypatch
+    tmp_path, commit_finished, monkeypatch, capsys
 ):
     """In a scratch repository: the snapshot commit holds the checkpoint's state, the work
     tree keeps the trainer's files (shown modified), nothing stays staged, and a second pass
@@ -249,6 +249,14 @@ def test_snapshot_commits_the_running_run_into_git_and_leaves_its_files(
         monkeypatch.setattr(commit_finished, "ROOT", repo)
         built = []
         monkeypatch.setattr(commit_finished, "rebuild_report", lambda: built.append(1))
+        # a rebuilt report over the page limit: no snapshot, nothing left staged
+        head = g("rev-parse", "HEAD")
+        monkeypatch.setattr(commit_finished, "report_overflow", lambda: "16 pages (limit 15)")
+        assert commit_finished.snapshot("experiments/tiny.toml", ["best"]) == []
+        assert g("rev-parse", "HEAD") == head and g("diff", "--cached", "--name-only") == ""
+        assert "16 pages (limit 15)" in capsys.readouterr().err
+        monkeypatch.setattr(commit_finished, "report_overflow", lambda: None)
+        built.clear()
         labels = commit_finished.snapshot("experiments/tiny.toml", ["best"])
         assert labels == [f"dqn-discrete-s0 at {step:,} of 400 steps"] and built == [1]
         rel = "results/carracing/tiny/dqn-discrete-s0"
@@ -395,3 +403,19 @@ def test_results_commits_wait_while_the_reports_inputs_hold_edits(
     g("commit", "-qm", "the edits")
     assert commit_finished.once("experiments/tiny.toml", ["best"]) == ["dqn-discrete-s0"]
     assert built == [1] and "dqn-discrete-s0" in g("log", "-1", "--format=%s")
+
+
+def test_report_overflow_counts_the_rebuilt_pdfs_pages(tmp_path, commit_finished, monkeypatch):
+    """report_overflow: None at 15 pages or without a PDF, the count and limit above it."""
+    from pypdf import PdfWriter
+
+    monkeypatch.setattr(commit_finished, "ROOT", tmp_path)
+    assert commit_finished.report_overflow() is None
+    (tmp_path / "report").mkdir()
+    for pages, want in ((15, None), (16, "report/report.pdf takes 16 pages (limit 15)")):
+        w = PdfWriter()
+        for _ in range(pages):
+            w.add_blank_page(100, 100)
+        w.write(tmp_path / "report" / "report.pdf")
+        got = commit_finished.report_overflow()
+        assert got is None if want is None else got.startswith(want)
