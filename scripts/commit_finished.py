@@ -315,7 +315,7 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
         return []
     report = report_paths()
     msg = (f"results: {campaign.name} snapshot of running runs at their latest checkpoints, "
-           f"labelled stopped there: {'; '.join(labels)}; the runs train on (logs cut to the "
+           f"labelled snapshots: {'; '.join(labels)}; the runs train on (logs cut to the "
            "checkpoint step, model.pt keeping its final weights)")  # fmt: skip
     if not commit_paths(msg, specs + report, blobs):
         git("reset", "-q", "--", *rel)
