@@ -1803,6 +1803,9 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
             got = equal.get(kind_txt)
             if not got:
                 continue
+            if len(got) == 1:  # one pair: its verdict and numbers
+                parts.append(f"on {kind_txt}-colour tracks {got[0][1]} ({got[0][2]})")
+                continue
             counts = {v: sum(1 for g in got if g[1] == v) for v in dict.fromkeys(g[1] for g in got)}
             part = f"on {kind_txt}-colour tracks " + ", ".join(
                 f"{v} in {c} of {len(got)}" for v, c in counts.items()

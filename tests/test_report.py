@@ -1321,3 +1321,11 @@ def test_random_colour_conclusion_counts_the_verdicts_and_names_the_largest_gain
         "lower in 1 of 2",
         "not told apart in 1 of 2",
     ]
+    # one pair on equal terms: its verdict and numbers per test colour, no counts
+    del cells[next(c for c in cells if "continuous" in c and "random" in c)]
+    (one,) = build_report.randomized_data(cells)["summary"]
+    assert "(1 pair on equal terms, larger test set" in one
+    pair = "Double Dueling DQN, discrete, camp / camp"
+    rand = f"on random-colour tracks higher ({pair}: 600 vs 100, 500 [500, 500])"
+    std = f"on standard-colour tracks not told apart ({pair}: 700 vs 700, 0 [0, 0])"
+    assert one.endswith(f": {rand}; {std}.")
