@@ -79,6 +79,7 @@ sys.path.insert(0, str(ROOT))
 
 from dqnlib.campaign import parse_spec, run_state  # noqa: E402
 from dqnlib.runs import atomic_torch_save, safe_load, truncate_rows  # noqa: E402
+from scripts.report_pages_full import LIMIT as PAGE_LIMIT  # noqa: E402  (the brief's 15 pages)
 
 FILES = ("config.json", "episodes.csv", "validation.csv", "model.pt")
 SLIM_ABOVE = 1_000_000
@@ -344,10 +345,6 @@ def rebuild_report() -> str | None:
     r = subprocess.run([sys.executable, "report/build_report.py", "--committed"], cwd=ROOT,
                        capture_output=True, text=True)  # fmt: skip
     return None if r.returncode == 0 else r.stderr.strip()[-500:]
-
-
-PAGE_LIMIT = 15
-"""The brief's report length; tests/test_report.py fails CI above it."""
 
 
 def report_overflow() -> str | None:
