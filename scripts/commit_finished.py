@@ -309,10 +309,11 @@ def snapshot(spec: str, keep: list[str]) -> list[str]:
     if specs:  # the report counts planned seeds in the frozen spec
         git("add", "--", *specs)
         rel += specs
-    err = rebuild_report() or report_overflow()  # a snapshot can wait; CI cannot take it
-    if err is not None:
+    err = rebuild_report()
+    err = f"report rebuild failed: {err}" if err is not None else report_overflow()
+    if err is not None:  # a snapshot can wait; CI cannot take an overlong report
         git("reset", "-q", "--", *rel)
-        print(f"report rebuild failed, no snapshot committed: {err}", file=sys.stderr)
+        print(f"no snapshot committed: {err}", file=sys.stderr)
         return []
     report = report_paths()
     msg = (f"results: {campaign.name} snapshot of running runs at their latest checkpoints, "

@@ -249,12 +249,20 @@ def test_snapshot_commits_the_running_run_into_git_and_leaves_its_files(
         monkeypatch.setattr(commit_finished, "ROOT", repo)
         built = []
         monkeypatch.setattr(commit_finished, "rebuild_report", lambda: built.append(1))
-        # a rebuilt report over the page limit: no snapshot, nothing left staged
         head = g("rev-parse", "HEAD")
+        # a failed rebuild: no snapshot, nothing left staged, and the message says so
+        monkeypatch.setattr(commit_finished, "rebuild_report", lambda: "typst: boom")
+        assert commit_finished.snapshot("experiments/tiny.toml", ["best"]) == []
+        assert g("rev-parse", "HEAD") == head and g("diff", "--cached", "--name-only") == ""
+        err = capsys.readouterr().err
+        assert "no snapshot committed: report rebuild failed: typst: boom" in err
+        monkeypatch.setattr(commit_finished, "rebuild_report", lambda: built.append(1))
+        # a rebuilt report over the page limit: no snapshot, nothing left staged
         monkeypatch.setattr(commit_finished, "report_overflow", lambda: "16 pages (limit 15)")
         assert commit_finished.snapshot("experiments/tiny.toml", ["best"]) == []
         assert g("rev-parse", "HEAD") == head and g("diff", "--cached", "--name-only") == ""
-        assert "16 pages (limit 15)" in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert "no snapshot committed: 16 pages (limit 15)" in err and "rebuild failed" not in err
         monkeypatch.setattr(commit_finished, "report_overflow", lambda: None)
         built.clear()
         labels = commit_finished.snapshot("experiments/tiny.toml", ["best"])
