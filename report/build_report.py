@@ -19,6 +19,7 @@ import json
 import math
 import re
 import sys
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1806,7 +1807,7 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
             if len(got) == 1:  # one pair: its verdict and numbers
                 parts.append(f"on {kind_txt}-colour tracks {got[0][1]} ({got[0][2]})")
                 continue
-            counts = {v: sum(1 for g in got if g[1] == v) for v in dict.fromkeys(g[1] for g in got)}
+            counts = Counter(g[1] for g in got)  # in first-seen order
             part = f"on {kind_txt}-colour tracks " + ", ".join(
                 f"{v} in {c} of {len(got)}" for v, c in counts.items()
             )

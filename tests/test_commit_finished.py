@@ -248,7 +248,6 @@ def test_snapshot_commits_the_running_run_into_git_and_leaves_its_files(
         assert holder.stdout.readline().strip() == "held"
         monkeypatch.setattr(commit_finished, "ROOT", repo)
         built = []
-        monkeypatch.setattr(commit_finished, "rebuild_report", lambda: built.append(1))
         head = g("rev-parse", "HEAD")
         # a failed rebuild: no snapshot, nothing left staged, and the message says so
         monkeypatch.setattr(commit_finished, "rebuild_report", lambda: "typst: boom")
