@@ -110,6 +110,12 @@ def cmd_train(a: argparse.Namespace) -> int:
 
     run_dir = Path(a.run_dir)
     if a.resume:
+        if not (run_dir / "config.json").exists():
+            raise FileNotFoundError(
+                f"{run_dir / 'config.json'} does not exist: nothing to resume (the run was "
+                "stopped before it wrote one, or this is not a run dir); start afresh with "
+                "--overwrite (and --env, --method, --set as for a new run)"
+            )
         saved = load_run_config(run_dir)
         try:
             config = DQNConfig.from_dict(saved["dqn"])
@@ -139,6 +145,7 @@ def cmd_train(a: argparse.Namespace) -> int:
         save_replay=a.save_replay,
         progress=not a.no_progress,
         overlap=a.overlap,
+        allow_inexact_resume=a.allow_inexact_resume,
     )
     rets = res.returns()
     last = rets[-20:].mean() if len(rets) else float("nan")
@@ -160,15 +167,35 @@ def cmd_train(a: argparse.Namespace) -> int:
 
 
 def cmd_eval(a: argparse.Namespace) -> int:
-    from .envs import env_spaces, make_env
-    from .evaluate import eval_seeds, evaluate
-    from .runs import load_policy, save_json
+    from .runs import RunLockedError, lock_run_dir, refuse_links, unlock_run_dir
 
     if a.out is not None and (Path(a.out).name != a.out or a.out in ("", ".", "..")):
         raise ValueError(f"--out {a.out!r} must be a file name inside the run dir, not a path")
     run_dir = Path(a.run_dir)
     saved = load_run_config(run_dir)
-    env_config = saved["env"]
+    try:  # while a trainer (or another evaluation) holds the run, its model.pt is changing
+        lock = lock_run_dir(run_dir)
+    except RunLockedError as e:
+        raise RunLockedError(
+            f"{run_dir} is in use by another process (pid {e.pid}: a training or an "
+            "evaluation); evaluate it once that process has ended",
+            e.pid,
+        ) from None
+    try:
+        refuse_links(run_dir)
+        return _evaluate(a, run_dir, saved["env"])
+    finally:
+        unlock_run_dir(lock)
+
+
+def _evaluate(a: argparse.Namespace, run_dir: Path, env_config: dict[str, Any]) -> int:
+    """``eval``'s work, with the run's lock held: the policy's episodes, then the eval file
+    (recording the policy it evaluated: model.pt's step, the weights' sha256)."""
+    from .envs import env_spaces, make_env
+    from .evaluate import eval_seeds, evaluate
+    from .naming import eval_file
+    from .runs import EVAL_RECORD, load_policy, save_json
+
     _set_threads(a.threads)
     # the env name and settings checked by building it; its spaces check model.pt
     obs_shape, n_actions = env_spaces(env_config)
@@ -186,8 +213,10 @@ def cmd_eval(a: argparse.Namespace) -> int:
             policy, lambda: make_env(env_config), eval_seeds(n), progress=not a.no_progress
         )
     res["policy"] = a.which
-    # Only the default count may write eval.json: another count gets its own file.
-    out = run_dir / (a.out or ("eval.json" if n == default else f"eval_{n}.json"))
+    if getattr(policy, "record", None) is not None:  # the weights it evaluated
+        res[EVAL_RECORD] = policy.record
+    # One rule for the CLI and the campaign: the file is named by the episodes in all.
+    out = run_dir / (a.out or eval_file(2 * n if carracing else n))
     save_json(out, res)
     print(
         json.dumps({"eval": str(out), "mean": round(res["mean"], 2), "std": round(res["std"], 2)})
@@ -197,8 +226,12 @@ def cmd_eval(a: argparse.Namespace) -> int:
 
 def cmd_plot(a: argparse.Namespace) -> int:
     from . import plots
+    from .runs import read_episodes
 
     runs = {Path(d).name: d for d in a.run_dir}
+    for d in a.run_dir:
+        if not read_episodes(d):
+            raise ValueError(f"{Path(d) / 'episodes.csv'}: no episodes logged yet: nothing to plot")
     ax = plots.learning_curves(runs, x=a.x, goal=a.goal)
     print(plots.save(ax, a.out))
     return 0
@@ -227,15 +260,33 @@ def cmd_campaign(a: argparse.Namespace) -> int:
                        address=a.ray_address, log=lambda m: print(m, flush=True))  # fmt: skip
     return run_campaign(campaign, only=only, jobs=a.jobs, progress=a.progress,
                         save_replay=a.save_replay, stock_kernels=a.stock_kernels,
-                        start_until=until, log=lambda m: print(m, flush=True))  # fmt: skip
+                        start_until=until, allow_inexact_resume=a.allow_inexact_resume,
+                        log=lambda m: print(m, flush=True))  # fmt: skip
+
+
+STOCK_KERNELS_HELP = (
+    "torch's own CPU kernels instead of dqnlib.kernels' faster ones for the same maths (first "
+    "conv layer's weight gradient, fused Adam); results differ by rounding"
+)
+
+INEXACT_HELP = (
+    "resume a run whose checkpoint names a saved replay that is gone (deleted): the replay "
+    "refills with the current policy, so the run goes on, but not exactly as if uninterrupted"
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The CLI: one subcommand per job, each built by its own function below."""
     p = argparse.ArgumentParser(
         prog="python -m dqnlib", description=" ".join(__doc__.split("\n\n")[0].split())
     )
     sub = p.add_subparsers(dest="cmd", required=True)
+    for add in (_add_train, _add_eval, _add_plot, _add_campaign):
+        add(sub)
+    return p
 
+
+def _add_train(sub) -> None:
     t = sub.add_parser("train", help="train an agent into a run directory")
     t.add_argument("--run-dir", required=True, help="where the run's files go")
     t.add_argument(
@@ -271,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--checkpoint-every", type=positive_int, default=10_000, help="agent steps (10000)"
     )
     t.add_argument("--save-replay", action="store_true", help="save replay with checkpoints")
+    t.add_argument("--allow-inexact-resume", action="store_true", help=INEXACT_HELP)
     t.add_argument("--eval", action="store_true", help="evaluate the best policy afterwards")
     t.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     t.add_argument(
@@ -280,12 +332,11 @@ def build_parser() -> argparse.ArgumentParser:
         "where env and learner get a physical core each, not on a 2-vCPU box)",
     )
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.add_argument("--stock-kernels", action="store_true",
-                   help="torch's own CPU kernels instead of dqnlib.kernels' faster ones for "
-                   "the same maths (first conv layer's weight gradient, fused Adam); results "
-                   "differ by rounding")  # fmt: skip
+    t.add_argument("--stock-kernels", action="store_true", help=STOCK_KERNELS_HELP)
     t.set_defaults(func=cmd_train, out=None)
 
+
+def _add_eval(sub) -> None:
     e = sub.add_parser("eval", help="evaluate a run's policy; writes eval.json into the run")
     e.add_argument("--run-dir", required=True, help="a run directory with model.pt")
     e.add_argument("--which", default="best", choices=["best", "final"], help="which policy")
@@ -293,13 +344,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--episodes",
         type=positive_int,
         help="CarRacing: tracks per kind (default 5: the 10 scenarios); other envs: episodes "
-        "(10); another count writes eval_N.json, not eval.json",
+        "(10); another count writes eval_N.json (N episodes in all), not eval.json",
     )
     e.add_argument("--out", help="file name inside the run dir (default eval.json / eval_N.json)")
     e.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_eval)
 
+
+def _add_plot(sub) -> None:
     pl = sub.add_parser("plot", help="learning curves of one or more runs")
     pl.add_argument("--run-dir", required=True, nargs="+", help="run directories")
     pl.add_argument("--out", required=True, help="image file to write")
@@ -307,6 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--goal", type=float, default=200.0, help="goal line (default 200)")
     pl.set_defaults(func=cmd_plot)
 
+
+def _add_campaign(sub) -> None:
     c = sub.add_parser(
         "campaign",
         help="train, validate and evaluate every run of a spec file (rerun to continue it)",
@@ -324,14 +379,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--results", default="results", help="root of the results tree")
     c.add_argument("--threads", type=positive_int, default=1, help="torch threads per run")
     c.add_argument("--progress", action="store_true", help="tqdm bar per run")
-    c.add_argument("--stock-kernels", action="store_true",
-                   help="torch's own CPU kernels instead of dqnlib.kernels' faster ones for "
-                   "the same maths (first conv layer's weight gradient, fused Adam); results "
-                   "differ by rounding")  # fmt: skip
+    c.add_argument("--stock-kernels", action="store_true", help=STOCK_KERNELS_HELP)
     c.add_argument("--save-replay", action="store_true",
                    help="save the replay with each checkpoint, so a run killed or stopped "
                    "half-way resumes exactly (on disk, removed when the run finishes; "
                    "CarRacing: ~0.7 GiB at 100k grey frames, 4.2 GiB at 200k RGB)")  # fmt: skip
+    c.add_argument("--allow-inexact-resume", action="store_true", help=INEXACT_HELP)
     c.add_argument("--start-until", metavar="HH:MM",
                    help="start or resume no training after this time (HH:MM: its next "
                    "occurrence, local time; or an ISO date and time): a run started "
@@ -345,7 +398,6 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--ray-address", default=None,
                    help="ray: a running cluster ('auto'); default: start a local Ray")  # fmt: skip
     c.set_defaults(func=cmd_campaign)
-    return p
 
 
 def main(argv: list[str] | None = None) -> int:

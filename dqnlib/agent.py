@@ -15,12 +15,7 @@ import torch.nn.functional as F
 
 from . import kernels
 from .config import DQNConfig
-from .networks import ConvQNet, build_qnet, scale_pixels
-
-
-def default_device() -> torch.device:
-    """CUDA when present, else CPU (never hard-coded, so Colab's GPU is used as it is)."""
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+from .networks import ConvQNet, default_device, scale_pixels
 
 
 def td_target(
@@ -93,10 +88,7 @@ class DQNAgent:
         self.td_errors: torch.Tensor | None = None  # of the last prioritized batch
 
     def _build(self) -> torch.nn.Module:
-        c = self.config
-        return build_qnet(
-            self.obs_shape, self.n_actions, c.conv, c.hidden, c.dueling, c.map_conv, c.dropout
-        )
+        return self.config.build_qnet(self.obs_shape, self.n_actions)
 
     def _autocast(self):
         """bfloat16 autocast when the config asks for it (conv nets; a no-op context else)."""

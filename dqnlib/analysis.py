@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import zlib
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import DQNConfig, method_name
+from .naming import seed_group
 
 
 def iqm(values: Sequence[float]) -> float:
@@ -133,6 +134,23 @@ def bootstrap_ci(
     return float(np.quantile(out, a)), float(np.quantile(out, 1 - a))
 
 
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval (95 % by default) of a proportion ``k / n``.
+
+    >>> [round(v, 4) for v in wilson(495, 500)]
+    [0.9768, 0.9957]
+    >>> wilson(0, 0)
+    (0.0, 1.0)
+    """
+    if n <= 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
 def _read_json(path: Path) -> dict[str, Any] | None:
     try:
         return json.loads(path.read_text())
@@ -151,6 +169,8 @@ def campaign_runs(root: str | Path) -> list[dict[str, Any]]:
     """Every run dir under a campaign root with its config, state and test evaluations;
     ``inexact_resumes``: the steps where config.json's ``resumes`` say the run did not go on
     exactly (its replay refilled, or a restart from step 0)."""
+    from .config import DQNConfig, method_name
+
     root = Path(root)
     runs = []
     for d in sorted(p for p in root.iterdir() if (p / "config.json").exists()):
@@ -338,7 +358,7 @@ def plot_q_estimates(
     return fig
 
 
-# ---------------------------------------------------------------------------- studies (issue 14)
+# ---------------------------------------------------------------------------- studies
 def curve_auc(x: Sequence[float], y: Sequence[float], x_max: float | None = None) -> float:
     """Area under a learning curve per unit of x: the trapezoid integral of ``y`` from the first
     to the last point (those at ``x <= x_max``), divided by that span, so it is the curve's
@@ -412,7 +432,7 @@ def study_runs(campaign, eval_name: str | None = None) -> list[dict[str, Any]]:
     for r in campaign.runs:
         if r.group != "main" or r.root is None:
             continue
-        prefix = r.name.rpartition("-s")[0]
+        prefix = seed_group(r.name)[0]
         for d in sorted(Path(r.root).glob(f"{prefix}-s*")):
             seed = d.name.removeprefix(f"{prefix}-s")
             meta = _read_json(d / "config.json")

@@ -19,6 +19,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from .checks import check_bool, check_choice, check_int, is_int
 from .evaluate import eval_seeds, evaluate
 from .wrappers import (
     ActionRepeat,
@@ -48,7 +49,7 @@ ACTION_SETS: dict[str, list[list[float]]] = {
     # The discrete env's five actions, but at the continuous env's full strength.
     "basic5": [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, 0, 0.8]],
     "smooth7": _SMOOTH7,
-    # smooth7 plus full gas (issue 13: at half gas the 1000-frame limit ends most laps unfinished).
+    # smooth7 plus full gas (at half gas the 1000-frame time limit ends most laps unfinished).
     "race8": [_SMOOTH7[0], [0, 1, 0], *_SMOOTH7[1:]],
     # 3 steer x {gas, coast, brake}.
     "grid9": [
@@ -155,76 +156,89 @@ def make_carracing(
     Raises:
         ValueError: an invalid value or combination, naming it.
     """
-    from .fast_carracing import make_car_racing_env
-
-    flags = {
-        "continuous": continuous,
-        "randomize": randomize,
-        "grayscale": grayscale,
-        "crop_bar": crop_bar,
-        "fast": fast,
-        "render_skip": render_skip,
-        "tile_skip_stop": tile_skip_stop,
-    }
-    for name, v in flags.items():  # the string "False" would be truthy
-        if not isinstance(v, bool | np.bool_):
-            raise ValueError(f"{name}={v!r} is not allowed: must be a boolean (true or false)")
-    counts = (
-        ("frame_stack", frame_stack, 1),
-        ("action_repeat", action_repeat, 1),
-        ("early_stop_grace", early_stop_grace, 0),
-        ("max_episode_steps", max_episode_steps, 1),
+    settings = _checked_settings(
+        continuous=continuous,
+        action_set=action_set,
+        randomize=randomize,
+        same_track=same_track,
+        frame_stack=frame_stack,
+        action_repeat=action_repeat,
+        grayscale=grayscale,
+        resize=resize,
+        crop_bar=crop_bar,
+        early_stop_patience=early_stop_patience,
+        early_stop_grace=early_stop_grace,
+        tile_skip_stop=tile_skip_stop,
+        fast=fast,
+        render_skip=render_skip,
+        lap_complete_percent=lap_complete_percent,
+        max_episode_steps=max_episode_steps,
+        render_mode=render_mode,
     )
-    if early_stop_patience is not None:
-        counts += (("early_stop_patience", early_stop_patience, 1),)
-    for name, v, lo in counts:
-        if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= lo):
-            raise ValueError(f"{name}={v!r} is not allowed: must be an integer >= {lo}")
-    # numpy integers pass the check; Gymnasium's wrappers want Python ints
-    frame_stack, action_repeat = int(frame_stack), int(action_repeat)
-    early_stop_grace, max_episode_steps = int(early_stop_grace), int(max_episode_steps)
-    if early_stop_patience is not None:
-        early_stop_patience = int(early_stop_patience)
-    if same_track is not None and not (
-        isinstance(same_track, int | np.integer)
-        and not isinstance(same_track, bool)
-        and same_track >= 0
-    ):
+    return _wrapped(**settings)
+
+
+def _checked_settings(**s: Any) -> dict[str, Any]:
+    """make_carracing's arguments, checked (a ValueError naming the first bad one) and
+    converted to plain Python types (numpy integers pass; Gymnasium's wrappers want ints)."""
+    for name in ("continuous", "randomize", "grayscale", "crop_bar", "fast", "render_skip",
+                 "tile_skip_stop"):  # fmt: skip
+        s[name] = check_bool(name, s[name])  # the string "False" would be truthy
+    for name, lo in (("frame_stack", 1), ("action_repeat", 1), ("early_stop_grace", 0),
+                     ("max_episode_steps", 1)):  # fmt: skip
+        s[name] = check_int(name, s[name], lo)
+    if s["early_stop_patience"] is not None:
+        s["early_stop_patience"] = check_int("early_stop_patience", s["early_stop_patience"], 1)
+    same_track = s["same_track"]
+    if same_track is not None and not (is_int(same_track) and same_track >= 0):
         raise ValueError(f"same_track={same_track!r} must be an integer seed >= 0 or None")
-    if not (
-        isinstance(lap_complete_percent, int | float)
-        and not isinstance(lap_complete_percent, bool)
-        and 0 < lap_complete_percent <= 1
-    ):
-        raise ValueError(
-            f"lap_complete_percent={lap_complete_percent!r} is not allowed: a number in (0, 1]"
-        )
+    s["same_track"] = None if same_track is None else int(same_track)
+    lap = s["lap_complete_percent"]
+    if not (isinstance(lap, int | float) and not isinstance(lap, bool) and 0 < lap <= 1):
+        raise ValueError(f"lap_complete_percent={lap!r} is not allowed: a number in (0, 1]")
+    action_set = s["action_set"]
     if action_set is not None and not isinstance(action_set, str):
         raise ValueError(f"action_set={action_set!r} must be a name in {list(ACTION_SETS)}")
     from gymnasium.envs.box2d.car_racing import CarRacing
 
-    if render_mode is not None and render_mode not in CarRacing.metadata["render_modes"]:
-        raise ValueError(
-            f"render_mode={render_mode!r} must be None or one of "
-            f"{CarRacing.metadata['render_modes']}"
-        )
-    if not continuous and action_set is not None:
+    modes = CarRacing.metadata["render_modes"]
+    if s["render_mode"] is not None and s["render_mode"] not in modes:
+        raise ValueError(f"render_mode={s['render_mode']!r} must be None or one of {modes}")
+    if not s["continuous"] and action_set is not None:
         raise ValueError(
             f"action_set={action_set!r} needs continuous=True (the discrete env has its own 5)"
         )
-    if continuous:
-        action_set = action_set or "basic5"
-        if action_set not in ACTION_SETS:
-            raise ValueError(f"unknown action_set {action_set!r}; valid: {list(ACTION_SETS)}")
-    if resize is not None and not (
-        isinstance(resize, int | np.integer) and not isinstance(resize, bool) and 8 <= resize <= 96
-    ):
+    if s["continuous"]:
+        s["action_set"] = check_choice("action_set", action_set or "basic5", ACTION_SETS)
+    resize = s["resize"]
+    if resize is not None and not (is_int(resize) and 8 <= resize <= 96):
         raise ValueError(f"resize={resize!r} is not allowed: an integer in [8, 96] or None")
-    resize = None if resize is None else int(resize)
-    if same_track is not None and not isinstance(same_track, int | np.integer):
-        raise ValueError(f"same_track={same_track!r} must be an integer seed or None")
-    if max_episode_steps < 1:
-        raise ValueError(f"max_episode_steps={max_episode_steps!r} must be >= 1")
+    s["resize"] = None if resize is None else int(resize)
+    return s
+
+
+def _wrapped(
+    *,
+    continuous: bool,
+    action_set: str | None,
+    randomize: bool,
+    same_track: int | None,
+    frame_stack: int,
+    action_repeat: int,
+    grayscale: bool,
+    resize: int | None,
+    crop_bar: bool,
+    early_stop_patience: int | None,
+    early_stop_grace: int,
+    tile_skip_stop: bool,
+    fast: bool,
+    render_skip: bool,
+    lap_complete_percent: float,
+    max_episode_steps: int,
+    render_mode: str | None,
+) -> gym.Env:
+    """CarRacing-v3 inside make_carracing's wrappers, for checked settings."""
+    from .fast_carracing import make_car_racing_env
 
     env = make_car_racing_env(
         fast=fast,
@@ -235,7 +249,7 @@ def make_carracing(
         max_episode_steps=max_episode_steps,
     )
     if same_track is not None:
-        env = FixedSeedReset(env, int(same_track))
+        env = FixedSeedReset(env, same_track)
     if continuous:
         env = DiscreteActionSet(env, ACTION_SETS[action_set])
     # The repeat sits inside the observation wrappers: they are pure functions of one frame, so

@@ -12,10 +12,13 @@ ValueError: gamma=1.5 is out of range: must be in [0, 1]
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 from dataclasses import dataclass, field
 from typing import Any
+
+import torch
+
+from .checks import check_bool, check_int, check_real, is_int, is_real
+from .networks import build_qnet
 
 LOSSES = ("huber", "mse")
 
@@ -112,55 +115,33 @@ class DQNConfig:
     """Free-form notes saved with the run (not used by the agent)."""
 
     def __post_init__(self) -> None:
-        def bad(name: str, why: str) -> ValueError:
-            return ValueError(f"{name}={getattr(self, name)!r} is out of range: {why}")
+        self._coerce_scalars()
+        self._check_ranges()
+        self._normalise_layers()
 
-        def is_int(v: Any) -> bool:  # True/False are ints to Python, not to a config
-            return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+    def _bad(self, name: str, why: str) -> ValueError:
+        return ValueError(f"{name}={getattr(self, name)!r} is out of range: {why}")
 
-        def is_real(v: Any) -> bool:
-            return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
-
+    def _coerce_scalars(self) -> None:
+        """Every flag a bool, every number a plain float or int (a ValueError names the field)."""
         for name in ("double", "dueling", "bf16"):
-            v = getattr(self, name)
-            if not isinstance(v, bool):
-                raise ValueError(f"{name}={v!r} is not allowed: must be a boolean (true or false)")
+            object.__setattr__(self, name, check_bool(name, getattr(self, name)))
         for name in ("gamma", "lr", "tau", "eps_start", "eps_end", "dropout", "per_alpha",
                      "per_beta"):  # fmt: skip
+            object.__setattr__(self, name, check_real(name, getattr(self, name)))
+        for name in ("lr_end", "grad_clip"):
             v = getattr(self, name)
-            if not is_real(v):
-                raise ValueError(f"{name}={v!r} is not allowed: must be a finite number")
-            object.__setattr__(self, name, float(v))
-        if self.lr_end is not None:
-            if not is_real(self.lr_end):
-                raise ValueError(
-                    f"lr_end={self.lr_end!r} is not allowed: must be a number > 0 or None"
-                )
-            object.__setattr__(self, "lr_end", float(self.lr_end))
-        if self.grad_clip is not None:
-            if not is_real(self.grad_clip):
-                raise ValueError(
-                    f"grad_clip={self.grad_clip!r} is not allowed: must be a number > 0 or None"
-                )
-            object.__setattr__(self, "grad_clip", float(self.grad_clip))
-        for name in (
-            "batch_size",
-            "buffer_size",
-            "learning_starts",
-            "train_every",
-            "gradient_steps",
-            "target_update",
-            "n_step",
-            "eps_decay_steps",
-            "lr_decay_steps",
-            "per_beta_steps",
-            "seed",
-        ):
-            v = getattr(self, name)
-            if not is_int(v):
-                raise ValueError(f"{name}={v!r} is not allowed: must be an integer")
-            object.__setattr__(self, name, int(v))
+            if v is not None:
+                if not is_real(v):
+                    raise ValueError(f"{name}={v!r} is not allowed: must be a number > 0 or None")
+                object.__setattr__(self, name, float(v))
+        for name in ("batch_size", "buffer_size", "learning_starts", "train_every",
+                     "gradient_steps", "target_update", "n_step", "eps_decay_steps",
+                     "lr_decay_steps", "per_beta_steps", "seed"):  # fmt: skip
+            object.__setattr__(self, name, check_int(name, getattr(self, name)))
 
+    def _check_ranges(self) -> None:
+        bad = self._bad
         for name in ("gamma", "eps_start", "eps_end", "per_alpha", "per_beta"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise bad(name, "must be in [0, 1]")
@@ -198,7 +179,10 @@ class DQNConfig:
             raise bad("grad_clip", "must be > 0 or None")
         if not isinstance(self.extra, dict):
             raise ValueError(f"extra={self.extra!r} is not allowed: must be a dict")
-        # JSON gives lists back: normalise to tuples so a loaded config equals the saved one.
+
+    def _normalise_layers(self) -> None:
+        """conv, map_conv and hidden as tuples of ints: JSON gives lists back, and a loaded
+        config must equal the saved one."""
         layers_ok = isinstance(self.conv, list | tuple) and all(
             isinstance(layer, list | tuple) and len(layer) == 3 and all(map(is_int, layer))
             for layer in self.conv
@@ -210,7 +194,7 @@ class DQNConfig:
             )
         conv = tuple(tuple(int(x) for x in layer) for layer in self.conv)
         if any(min(layer) < 1 for layer in conv):
-            raise bad("conv", "each layer must be (out_channels, kernel, stride), all >= 1")
+            raise self._bad("conv", "each layer must be (out_channels, kernel, stride), all >= 1")
         map_ok = isinstance(self.map_conv, list | tuple) and all(
             isinstance(layer, list | tuple) and len(layer) == 3 and all(map(is_int, layer))
             and min(layer) >= 1
@@ -229,9 +213,20 @@ class DQNConfig:
             )
         hidden = tuple(int(h) for h in self.hidden)
         if any(h < 1 for h in hidden):
-            raise bad("hidden", "layer sizes must be >= 1")
+            raise self._bad("hidden", "layer sizes must be >= 1")
         object.__setattr__(self, "conv", conv)
         object.__setattr__(self, "hidden", hidden)
+
+    def build_qnet(self, obs_shape: tuple[int, ...], n_actions: int) -> torch.nn.Module:
+        """The Q-network this config describes, for observations of ``obs_shape`` and
+        ``n_actions`` actions (a CNN for images, an MLP for vectors; see ``networks.build_qnet``).
+
+        >>> DQNConfig(conv=(), hidden=(8,)).build_qnet((3,), 2)(torch.zeros(1, 3)).shape
+        torch.Size([1, 2])
+        """
+        return build_qnet(
+            obs_shape, n_actions, self.conv, self.hidden, self.dueling, self.map_conv, self.dropout
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict of every field."""

@@ -161,7 +161,7 @@ class Validation:
             g_start.append(disc)
             wins.append(bool(info.get("is_success", False)))
         mean, success = float(np.mean(returns)), float(np.mean(wins))
-        score = validation_score(mean, success, self.select)
+        score = self.score(mean, success)
         return {
             "returns": returns,
             "score": score,
@@ -173,6 +173,10 @@ class Validation:
             "g_start": float(np.mean(g_start)),
             "mean_max_q": float(np.mean(max_q)),
         }
+
+    def score(self, mean: float, success: float) -> float:
+        """What ranks this validation's policies: :func:`validation_score` by ``select``."""
+        return validation_score(mean, success, self.select)
 
     def close(self) -> None:
         if self._env is not None:

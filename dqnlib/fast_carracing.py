@@ -114,10 +114,8 @@ _STATE_W, _STATE_H = _cr.STATE_W, _cr.STATE_H
 _VIDEO_W, _VIDEO_H = _cr.VIDEO_W, _cr.VIDEO_H
 
 # Culling box, computed exactly as the stock comparison chain does.
-_X_LO = -_MAX_SHAPE_DIM
-_X_HI = _WINDOW_W + _MAX_SHAPE_DIM
-_Y_LO = -_MAX_SHAPE_DIM
-_Y_HI = _WINDOW_H + _MAX_SHAPE_DIM
+_X_LO, _X_HI = -_MAX_SHAPE_DIM, _WINDOW_W + _MAX_SHAPE_DIM
+_Y_LO, _Y_HI = -_MAX_SHAPE_DIM, _WINDOW_H + _MAX_SHAPE_DIM
 
 
 def _static_background_vertices() -> list[list[tuple[float, float]]]:
@@ -125,17 +123,12 @@ def _static_background_vertices() -> list[list[tuple[float, float]]]:
     bounds = _cr.PLAYFIELD
     field = [(bounds, bounds), (bounds, -bounds), (-bounds, -bounds), (-bounds, bounds)]
     g = _cr.GRASS_DIM
-    grass = []
-    for x in range(-20, 20, 2):
-        for y in range(-20, 20, 2):
-            grass.append(
-                [
-                    (g * x + g, g * y + 0),
-                    (g * x + 0, g * y + 0),
-                    (g * x + 0, g * y + g),
-                    (g * x + g, g * y + g),
-                ]
-            )
+    corners = ((g, 0), (0, 0), (0, g), (g, g))  # of each grass patch, in the stock order
+    grass = [
+        [(g * x + dx, g * y + dy) for dx, dy in corners]
+        for x in range(-20, 20, 2)
+        for y in range(-20, 20, 2)
+    ]
     return [field, *grass]
 
 
@@ -162,8 +155,7 @@ def _rotation_matches_pygame(n: int = 512) -> bool:
     pts = rng.uniform(-6000.0, 6000.0, size=(n, 2))
     for angle, (x, y) in zip(angles, pts.tolist(), strict=True):
         c, s = pygame.math.Vector2(1.0, 0.0).rotate_rad(angle)
-        xs = np.array([x])
-        ys = np.array([y])
+        xs, ys = np.array([x]), np.array([y])
         rx = (c * xs - s * ys)[0]
         ry = (s * xs + c * ys)[0]
         ref = pygame.math.Vector2((x, y)).rotate_rad(angle)
@@ -204,7 +196,7 @@ def fast_path_status(*, refresh: bool = False) -> tuple[bool, str]:
     Returns ``(ok, reason)``. The result is cached; pass ``refresh=True`` to recompute
     (e.g. after monkeypatching :data:`EXPECTED_STOCK_SOURCE_SHA256` in a test).
     """
-    global _STATUS
+    global _STATUS, _HIDDEN_ROWS
     if _STATUS is not None and not refresh:
         return _STATUS
     try:
@@ -225,7 +217,6 @@ def fast_path_status(*, refresh: bool = False) -> tuple[bool, str]:
     if not _rotation_matches_pygame():
         _STATUS = (False, "numpy rotation does not match pygame.math.Vector2.rotate_rad bitwise")
         return _STATUS
-    global _HIDDEN_ROWS
     _HIDDEN_ROWS = _panel_hidden_rows()
     _STATUS = (True, "ok")
     return _STATUS
@@ -259,8 +250,7 @@ def _covers_window(quad: list) -> bool:
     for i in range(4):
         x1, y1 = quad[i]
         x2, y2 = quad[(i + 1) % 4]
-        ex = x2 - x1
-        ey = y2 - y1
+        ex, ey = x2 - x1, y2 - y1
         for qx, qy in _COVER_CORNERS:
             cross = ex * (qy - y1) - ey * (qx - x1)
             if cross == 0:
@@ -436,12 +426,10 @@ class FastCarRacing(DeferredRender, CarRacing):
         if not self._fast_enabled:
             return super()._render_road(zoom, translation, angle)
         self._fast_prepare_episode()
-        X = self._fast_x
-        Y = self._fast_y
+        X, Y = self._fast_x, self._fast_y
         # Same operations/order as Vector2(p).rotate_rad(angle) then p * zoom + translation.
         c, s = pygame.math.Vector2(1.0, 0.0).rotate_rad(angle)
-        tx = translation[0]
-        ty = translation[1]
+        tx, ty = translation[0], translation[1]
         px = (c * X - s * Y) * zoom + tx
         py = (s * X + c * Y) * zoom + ty
         # Stock culling rule: drawn iff any vertex lies in the window grown by MAX_SHAPE_DIM.

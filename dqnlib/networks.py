@@ -19,6 +19,11 @@ from torch import nn
 from .kernels import StridedConv2d
 
 
+def default_device() -> torch.device:
+    """CUDA when present, else CPU (never hard-coded, so Colab's GPU is used as it is)."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
 def mlp(
     sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU, dropout: float = 0.0
 ) -> nn.Sequential:

@@ -30,8 +30,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from .analysis import wilson
 from .envs import make_env
 from .evaluate import eval_seeds
+from .naming import seed_group
 
 OUTCOMES = ("success", "collision", "timeout")
 """The three ways a RobotNav episode ends."""
@@ -103,23 +105,6 @@ def run_episode(
     if frames:
         out["frames"] = shots
     return out
-
-
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval (95 % by default) of a proportion ``k / n``.
-
-    >>> [round(v, 4) for v in wilson(495, 500)]
-    [0.9768, 0.9957]
-    >>> wilson(0, 0)
-    (0.0, 1.0)
-    """
-    if n <= 0:
-        return (0.0, 1.0)
-    p = k / n
-    den = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def summarize(outcomes: Sequence[str], returns: Sequence[float], lengths: Sequence[int]) -> dict:
@@ -222,9 +207,20 @@ def rotate_goal_seeking_policy(obs: np.ndarray, turn_above: float = 0.6) -> int:
     return goal_seeking_policy(obs)
 
 
-def held_out_env_config(env_config: Mapping[str, Any]) -> dict[str, Any]:
-    """The run's env config with random start/goal on (held-out pairs come from the seeds)."""
-    return {**env_config, "random_start_goal": True}
+def held_out_env_config(
+    env_config: Mapping[str, Any], layouts: str = "validation"
+) -> dict[str, Any]:
+    """The run's env config with random start/goal on (held-out pairs come from the seeds).
+
+    A run on generated worlds (``scenario="random"`` without a fixed ``layout_seed``) is
+    held out on other worlds too: ``layouts`` (``"validation"``, what the campaign validates
+    on, or ``"test"``), a new one drawn at every seeded reset (``layout_every=1``), so each
+    seed gives the same episode whatever ran before it.
+    """
+    out = {**env_config, "random_start_goal": True}
+    if out.get("scenario") == "random" and out.get("layout_seed") is None:
+        out.update(layouts=layouts, layout_every=1)
+    return out
 
 
 def evaluate_run(
@@ -254,7 +250,7 @@ def evaluate_run(
         raise ValueError(f"policies={policies!r} must be a non-empty list, e.g. ['best', 'final']")
     run_dir = Path(run_dir)
     env_config = load_json(run_dir / "config.json")["env"]
-    cfg = held_out_env_config(env_config)
+    cfg = held_out_env_config(env_config, layouts="test")
     res: dict[str, Any] = {"env": cfg, "n": n, "seeds": eval_seeds(n)}
     from .envs import env_spaces
 
@@ -292,42 +288,13 @@ def trajectories(
     return out
 
 
-def rates_table(
-    evals: Mapping[str, Mapping[str, Any]], part: str = "held_out", which: str = "best"
-) -> list[dict]:
-    """One row per labelled eval dict: n and the rates of ``ev[which][part]``.
-
-    An eval dict without a ``which`` entry (e.g. a baseline) is read as ``ev[part]``.
-
-    >>> ev = {"held_out": summarize(["success", "collision"], [90.0, -100.0], [80, 20])}
-    >>> rates_table({"rule": ev})[0]["success"], rates_table({"rule": ev})[0]["collision"]
-    (0.5, 0.5)
-    """
-    rows = []
-    for label, ev in evals.items():
-        p = ev[which][part] if which in ev else ev[part]
-        rows.append(
-            {
-                "run": label,
-                "n": p["n"],
-                "success": p["success_rate"],
-                "collision": p["collision_rate"],
-                "timeout": p["timeout_rate"],
-                "mean_return": round(p["mean_return"], 1),
-                "mean_steps": round(p["mean_steps"], 1),
-            }
-        )
-    return rows
-
-
 def config_name(run_name: str) -> str:
     """A run's configuration: its name without the seed suffix.
 
     >>> config_name("map_size=15-double_dueling-obstacles_map-s1")
     'map_size=15-double_dueling-obstacles_map'
     """
-    head, sep, tail = run_name.rpartition("-s")
-    return head if sep and tail.isdigit() else run_name
+    return seed_group(run_name)[0]
 
 
 def config_rates(
@@ -451,59 +418,6 @@ def hard_case_results(policy: Any, env_config: Mapping[str, Any]) -> dict[str, A
         poses=[[[round(v, 3) for v in p] for p in r["poses"]] for r in rows],
     )
     return res
-
-
-def plot_trajectories(
-    episodes: Sequence[Mapping[str, Any]],
-    env_config: Mapping[str, Any],
-    titles: Sequence[str] | None = None,
-    suptitle: str | None = None,
-    path: str | os.PathLike | None = None,
-    cols: int = 3,
-):
-    """Draw each episode's trajectory on the scenario, one panel per episode.
-
-    ``episodes`` are :func:`run_episode` results (or dicts with ``poses``, ``goal`` and
-    ``outcome``); each panel shows the start (hollow circle), the path (green: success, red:
-    collision, orange: timeout), the final pose and the goal. Returns the matplotlib figure and
-    saves it to ``path`` if given.
-    """
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    colours = {"success": (30, 150, 60), "collision": (210, 40, 40), "timeout": (230, 140, 20)}
-    cfg = {k: v for k, v in env_config.items() if k != "random_start_goal"}
-    e = _env_fn({**cfg, "render_size": 360})()
-    u = e.unwrapped
-    n = len(episodes)
-    cols = max(1, min(cols, n))
-    rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
-    try:
-        for k, ax in enumerate(axes.flat):
-            ax.axis("off")
-            if k >= n:
-                continue
-            ep = episodes[k]
-            col = colours.get(ep.get("outcome"), (60, 60, 200))
-            img = u.render_trajectory(ep["poses"], color=col, goal=ep["goal"])
-            ax.imshow(img)
-            head = titles[k] if titles else f"episode {k}"
-            ax.set_title(
-                f"{head}\n{ep.get('outcome', '')}, {len(ep['poses']) - 1} steps", fontsize=8
-            )
-    finally:
-        e.close()
-    if suptitle:
-        fig.suptitle(suptitle, fontsize=10)
-    fig.tight_layout()
-    if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-    return fig
 
 
 # ----------------------------------------------------------------------------- search

@@ -19,7 +19,7 @@ from tqdm.auto import tqdm
 
 from .agent import DQNAgent
 from .config import DQNConfig
-from .replay import FrameReplayBuffer, PrioritizedReplay, ReplayBuffer
+from .replay import FrameReplayBuffer, PrioritizedReplay, Replay, ReplayBuffer
 from .runs import TRAIN_SEED_STRIDE, TrainingRun, episode_seed  # noqa: F401  (re-exported)
 from .worker import make_stepper
 
@@ -51,7 +51,7 @@ def find_frame_stack(env: gym.Env) -> gym.wrappers.FrameStackObservation | None:
     return None
 
 
-def make_replay(env: gym.Env, config: DQNConfig, device: torch.device):
+def make_replay(env: gym.Env, config: DQNConfig, device: torch.device) -> Replay:
     """A frame-sharing buffer behind a uint8 FrameStackObservation, else a plain ring; either
     wrapped in a PrioritizedReplay when ``config.per_alpha > 0``."""
     buffer = _uniform_replay(env, config, device)
@@ -95,6 +95,7 @@ def train(
     overlap: bool = False,
     validation=None,
     log=print,
+    allow_inexact_resume: bool = False,
 ) -> TrainResult:
     """Train a DQN-family agent on ``env`` for ``total_steps`` agent steps.
 
@@ -119,13 +120,15 @@ def train(
         device: torch device; default CUDA when present.
         overlap: step the env in a worker process while the update runs (``step_async`` ->
             update -> ``step_wait``); the results are the same either way. Off by default: on
-            this project's 2-vCPU machine it measured no faster (bench/README.md, issue 9), the
+            this project's 2-vCPU machine it measured no faster (bench/README.md), the
             update slowing beside the env; it pays where the env and the learner get a
             physical core each.
         validation: a :class:`dqnlib.evaluate.Validation`: greedy episodes on fixed validation
             seeds every ``validation.every`` steps (at the next episode end, and at the end),
             logged to validation.csv; model.pt's 'best' is then the best validated policy.
         log: where messages go (e.g. ``print`` or ``logging.info``).
+        allow_inexact_resume: on resume, a replay file the checkpoint names but that is lost
+            refills the replay (not an exact resume) instead of being an error.
     """
     if not isinstance(env.action_space, gym.spaces.Discrete):
         raise TypeError(f"DQN needs a Discrete action space, got {env.action_space}")
@@ -135,14 +138,13 @@ def train(
     obs_shape = tuple(env.observation_space.shape)
     agent = DQNAgent(obs_shape, int(env.action_space.n), c, device=device)
     replay = make_replay(env, c, agent.device)
-    per = isinstance(replay, PrioritizedReplay)
     random.seed(c.seed)
     run = TrainingRun(
         agent, replay, c, total_steps, run_dir, resume=resume, overwrite=overwrite,
         env_config=env_config,
         obs_shape=obs_shape, n_actions=int(env.action_space.n), window=window, stop_at=stop_at,
         max_episodes=max_episodes, checkpoint_every=checkpoint_every, save_replay=save_replay,
-        log=log, validation=validation,
+        log=log, validation=validation, allow_inexact_resume=allow_inexact_resume,
     )  # fmt: skip
     bar = tqdm(total=total_steps, initial=run.step, disable=not progress, unit="step",
                smoothing=0.05)  # fmt: skip
@@ -155,15 +157,13 @@ def train(
             env.step_async(action)  # with overlap, the env steps in its worker process...
             if run.should_update(len(replay)):
                 agent.set_step(run.step)  # the lr schedule, if any
-                if per:
-                    replay.set_step(run.step)  # its importance-sampling beta
+                replay.set_step(run.step)  # prioritized: its importance-sampling beta
                 for _ in range(c.gradient_steps):  # ...while we learn (else it steps next)
                     batch = replay.sample(c.batch_size)
                     if not run.log_loss(agent.update(batch)):
                         return TrainResult(run.episodes, run.stop_reason, run.step, run.frames,
                                            run.run_dir, agent)  # fmt: skip
-                    if per:
-                        replay.update_priorities(batch.indices, agent.td_errors.cpu().numpy())
+                    replay.after_update(batch, agent.td_errors)  # prioritized: new priorities
             next_obs, reward, terminated, truncated, info = env.step_wait()
             replay.add(obs, action, reward, next_obs, terminated, truncated)
             obs = next_obs  # easy to miss: the next decision starts from s'

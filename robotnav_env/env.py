@@ -3,23 +3,46 @@
 from __future__ import annotations
 
 import bisect
-import enum
 import math
-import numbers
 
 import gymnasium as gym
 import numpy as np
 import pymunk
 from gymnasium import spaces
 
-from .scenarios import Scenario, clearance, get_scenario
-from .winnable import (
-    point_clearance,
-    point_clearance_to,
-    same_component,
-    start_survives,
-    winnable,
+from .layouts import LayoutSchedule, generate_layout
+from .params import (
+    ACTION_SETS,
+    CLEARANCE_MARGIN,
+    COLLISION_REWARD,
+    CREEP_ACTIONS,
+    DEFAULT_ACTIONS,
+    DISTANCE_SCALE,
+    DT,
+    FRAMES,
+    GOAL_RADIUS,
+    GOAL_REWARD,
+    MAX_EPISODE_STEPS,
+    MAX_WHEEL_SPEED,
+    MIN_START_GOAL_DISTANCE,
+    PHYSICS_SUBSTEPS,
+    ROBOT_RADIUS,
+    ROTATE_ACTIONS,
+    WALL_THICKNESS,
+    WHEEL_BASE,
+    Modes,
+    as_mode,
+    check_bool,
+    check_int,
+    check_point,
+    check_positive,
+    check_real,
+    validate_actions,
+    wheel_speeds,
+    wrap_angle,
 )
+from .scenarios import Scenario, get_scenario
+from .winnable import point_clearance_to, sample_start_goal, start_survives, winnable
 
 __all__ = [
     "ACTION_SETS",
@@ -43,161 +66,9 @@ __all__ = [
     "wheel_speeds",
 ]
 
-# --- robot and simulation constants -------------------------------------------------------
-ROBOT_RADIUS = 0.25  # m, radius of the circular robot body
-WHEEL_BASE = 0.4  # m, distance between the left and right wheel
-MAX_WHEEL_SPEED = 1.5  # m/s, limit on |wheel rim speed| for every action
-DT = 0.1  # s, control time step (one env.step)
-PHYSICS_SUBSTEPS = 10  # pymunk steps per control step (sub-step DT/10 = 0.01 s, 1 cm at 1 m/s)
-WALL_THICKNESS = 1.0  # m, thickness of the border walls (they lie outside the world rectangle)
-CLEARANCE_MARGIN = 0.05  # m, extra gap required between a start/goal robot disc and obstacles
-
-# --- task defaults ---------------------------------------------------------------------------
-GOAL_RADIUS = 0.4  # m, the goal is reached when the robot centre is closer than this
-DISTANCE_SCALE = 0.01  # 1/m, per-step reward is -DISTANCE_SCALE * distance_to_goal
-COLLISION_REWARD = -100.0  # reward of the (terminating) step in which the robot hits something
-GOAL_REWARD = 100.0  # reward of the (terminating) step in which the goal is reached
-MAX_EPISODE_STEPS = 500  # TimeLimit used by the registered "RobotNav-v0"
-MIN_START_GOAL_DISTANCE = 3.0  # m, minimum start-goal distance when sampling them at random
-
-DEFAULT_ACTIONS: tuple[tuple[float, float], ...] = (
-    (1.0, 0.0),  # 0: forward at 1 m/s
-    (1.0, 1.5),  # 1: forward while turning left at 1.5 rad/s
-    (1.0, -1.5),  # 2: forward while turning right at 1.5 rad/s
-)
-"""Default discrete actions (the brief's three) as ``(v, omega)`` pairs in (m/s, rad/s)."""
-
-ROTATE_ACTIONS: tuple[tuple[float, float], ...] = DEFAULT_ACTIONS + (
-    (0.0, 3.0),  # 3: turn left on the spot at 3 rad/s
-    (0.0, -3.0),  # 4: turn right on the spot at 3 rad/s
-)
-"""The brief's three actions plus turning on the spot both ways (``actions="rotate"``)."""
-
-CREEP_ACTIONS: tuple[tuple[float, float], ...] = DEFAULT_ACTIONS + (
-    (0.25, 2.5),  # 3: creep forward at 0.25 m/s turning left at 2.5 rad/s (radius 0.1 m)
-    (0.25, -2.5),  # 4: the same to the right
-)
-"""The brief's three actions plus slow, tight turns (``actions="creep"``): the robot can turn
-round almost on the spot but never stands still, so alternating left and right is no
-stationary loop."""
-
-ACTION_SETS: dict[str, tuple[tuple[float, float], ...]] = {
-    "default": DEFAULT_ACTIONS,
-    "rotate": ROTATE_ACTIONS,
-    "creep": CREEP_ACTIONS,
-}
-"""Named action sets accepted by ``actions=``."""
-
-FRAMES = ("world", "robot")
-"""Observation frames: ``"world"`` (the brief's: world-frame goal direction, world-aligned map)
-or ``"robot"`` (goal direction relative to the heading, map rotated with the robot)."""
-
 _ROBOT_COLLISION_TYPE = 1
 _ROBOT_CATEGORY = 0b10
 _STATIC_COLLISION_TYPE = 2
-
-
-def wheel_speeds(v: float, omega: float) -> tuple[float, float]:
-    """Left and right wheel rim speeds (m/s) realising body speed ``v`` and turn rate ``omega``.
-
-    >>> wheel_speeds(1.0, 1.5)
-    (0.7, 1.3)
-    """
-    half = 0.5 * WHEEL_BASE * omega
-    return (round(v - half, 12), round(v + half, 12))
-
-
-class Modes(enum.Enum):
-    """Observation modes of :class:`RobotNavEnv` (``mode=`` accepts a member or its name)."""
-
-    PoseOnly = "PoseOnly"
-    """3 floats: goal direction in the world frame (2) and heading / pi (1)."""
-    PoseAndLocalMapInline = "PoseAndLocalMapInline"
-    """The 3 pose floats followed by the flattened ``map_size x map_size`` local map."""
-    PoseAndLocalMap2D = "PoseAndLocalMap2D"
-    """A Dict: ``"pose"`` (3 floats) and ``"local_map"`` (``map_size x map_size`` array)."""
-
-
-def _validate_actions(actions) -> tuple[tuple[float, float], ...]:
-    if actions is None:
-        return DEFAULT_ACTIONS
-    if isinstance(actions, str) and actions in ACTION_SETS:
-        return ACTION_SETS[actions]
-    expected = (
-        f"one of the named sets {sorted(ACTION_SETS)} or a non-empty list of (v, omega) pairs "
-        "of finite numbers"
-    )
-    if isinstance(actions, str | bytes | dict):
-        raise ValueError(f"actions must be {expected}, got {actions!r}")
-    try:
-        items = list(actions)
-    except TypeError:
-        raise ValueError(f"actions must be {expected}, got {actions!r}") from None
-    if not items:
-        raise ValueError(f"actions must be {expected}, got an empty {type(actions).__name__}")
-    out = []
-    for i, act in enumerate(items):
-        if isinstance(act, str | bytes) or not hasattr(act, "__len__") or len(act) != 2:
-            raise ValueError(f"actions[{i}] must be a (v, omega) pair, got {act!r}")
-        pair = []
-        for val in act:
-            if isinstance(val, bool) or not isinstance(val, numbers.Real):
-                raise ValueError(f"actions[{i}] = {act!r}: {val!r} is not a real number")
-            if not math.isfinite(float(val)):
-                raise ValueError(f"actions[{i}] = {act!r}: {val!r} is not finite")
-            pair.append(float(val))
-        left, right = wheel_speeds(*pair)
-        if max(abs(left), abs(right)) > MAX_WHEEL_SPEED + 1e-9:
-            raise ValueError(
-                f"actions[{i}] = {act!r} needs wheel speeds ({left:g}, {right:g}) m/s, beyond "
-                f"MAX_WHEEL_SPEED = {MAX_WHEEL_SPEED} m/s (|v| + |omega| * {WHEEL_BASE / 2:g} "
-                f"must be <= {MAX_WHEEL_SPEED})"
-            )
-        out.append((pair[0], pair[1]))
-    return tuple(out)
-
-
-def _check_bool(value, name: str) -> bool:
-    """``value`` if it is a bool (numpy bools too), else a ValueError naming it."""
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    kind = type(value).__name__
-    raise ValueError(f"{name} must be a bool (True or False), got {value!r} ({kind})")
-
-
-def _check_int(value, name: str, allowed: str, low: int = 1, odd: bool = False) -> int:
-    """``value`` if it is an integer (not a bool, not a float) ``>= low`` (and odd if asked)."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be {allowed}, got {value!r} ({type(value).__name__})")
-    if value < low or (odd and value % 2 == 0):
-        raise ValueError(f"{name} must be {allowed}, got {value!r}")
-    return int(value)
-
-
-def _check_real(value, name: str, low: float | None = None) -> float:
-    """``value`` as a float if it is a finite real number (not a bool) ``>= low``."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a finite number, got {value!r} ({type(value).__name__})")
-    out = float(value)
-    if not math.isfinite(out) or (low is not None and out < low):
-        what = "a finite number" if low is None else f"a finite number >= {low:g}"
-        raise ValueError(f"{name} must be {what}, got {value!r}")
-    return out
-
-
-def _as_mode(mode) -> Modes:
-    if isinstance(mode, Modes):
-        return mode
-    if isinstance(mode, str):
-        for m in Modes:
-            if mode == m.name:
-                return m
-    raise ValueError(f"unknown mode {mode!r}; valid modes: {[m.name for m in Modes]}")
-
-
-def _wrap_angle(theta: float) -> float:
-    """Wrap an angle to ``[-pi, pi)``."""
-    return (theta + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class RobotNavEnv(gym.Env):
@@ -287,12 +158,24 @@ class RobotNavEnv(gym.Env):
     or `options={"random": True}`; values given explicitly in `options` are kept), with a start
     heading uniform in `[-pi, pi)` and `||goal - start|| >= min_start_goal_distance`. Start and
     goal must lie in the world with at least `ROBOT_RADIUS + CLEARANCE_MARGIN` (0.3 m) to any
-    wall or obstacle, otherwise a ValueError is raised. With `check_winnable=True` (default)
-    every pair is winnable (:mod:`robotnav_env.winnable`): a sampled heading from which every
-    action sequence collides is redrawn, and so is a goal outside the start's free-space
-    component; an explicit pair that fails the check raises a ValueError unless
-    `options={"allow_unwinnable": True}`. :meth:`teleport` places the robot anywhere (for
-    searches).
+    wall or obstacle, otherwise a ValueError is raised: by the constructor for `start=`/`goal=`
+    and, unless `random_start_goal`, the scenario's; else by the reset that uses them. With
+    `check_winnable=True` (default) every pair is winnable (:mod:`robotnav_env.winnable`): a
+    sampled heading from which every action sequence collides is redrawn, and so is a goal
+    outside the start's free-space component; an explicit pair that fails the check raises a
+    ValueError unless `options={"allow_unwinnable": True}`. :meth:`teleport` places the robot
+    anywhere (for searches).
+
+    ## Generated Worlds
+
+    An environment change beyond the brief: `scenario="random"` draws seeded worlds like the
+    `"obstacles"` one (:mod:`robotnav_env.layouts`: 2-8 boxes and circles, every passage at
+    least 0.8 m wide, the default start/goal clear and winnable). `layout_seed=s` fixes one
+    layout; else one is drawn with `self.np_random` from `layouts` (`"train"`: seeds 0-999999,
+    `"validation"`: 10 fixed seeds from 1000000, `"test"`: 20 fixed seeds from 2000000, or a
+    list of seeds) on the first reset and then on every `layout_every`-th reset; a reset with
+    `options={"layout_seed": s}` uses layout `s` for that episode. `info["layout_seed"]` names
+    the episode's layout.
 
     ## Episode End
 
@@ -314,7 +197,7 @@ class RobotNavEnv(gym.Env):
     ```
 
     - `mode` (`Modes` or its name, default `Modes.PoseOnly`): observation layout.
-    - `scenario` (`"empty"`, `"obstacles"` or a `Scenario`; default `"empty"`).
+    - `scenario` (`"empty"`, `"obstacles"`, `"random"` or a `Scenario`; default `"empty"`).
     - `obstacles` (list, default `None`): replaces the scenario's obstacles (`Box`,
       `Circle`, `("box", cx, cy, w, h)` or `("circle", cx, cy, r)`).
     - `actions` (list of `(v, omega)`, default `DEFAULT_ACTIONS`).
@@ -327,6 +210,8 @@ class RobotNavEnv(gym.Env):
     - `map_size` (odd int, default 11), `map_resolution` (m per cell, default 0.25).
     - `render_mode` (`None` or `"rgb_array"`), `render_size` (pixels of the longer image side,
       default 480), `render_local_map` (bool, default `False`: shade the local-map window).
+    - `layouts` (default `"train"`), `layout_seed` (default `None`), `layout_every` (default
+      1): the generated worlds of `scenario="random"` (above).
 
     Besides `render()`, `render_background()`, `render_frame(...)` and
     `render_trajectory(poses, ...)` draw figures (available whatever the `render_mode`).
@@ -335,7 +220,7 @@ class RobotNavEnv(gym.Env):
 
     - v0: initial version; winnable sampling, named action sets, progress reward, time
       penalty, robot frame (all optional except the winnability check, which only removes
-      pairs no policy can win).
+      pairs no policy can win); generated worlds (`scenario="random"`).
 
     ## Example
 
@@ -377,30 +262,29 @@ class RobotNavEnv(gym.Env):
         render_mode: str | None = None,
         render_size: int = 480,
         render_local_map: bool = False,
+        layouts="train",
+        layout_seed: int | None = None,
+        layout_every: int = 1,
     ):
         super().__init__()
-        self.mode = _as_mode(mode)
-        sc = get_scenario(scenario)
-        if obstacles is not None:
-            if isinstance(obstacles, str | bytes | dict):
-                raise ValueError(f"obstacles must be a list of obstacle specs, got {obstacles!r}")
-            sc = sc.with_obstacles(obstacles)
+        self.mode = as_mode(mode)
+        sc = self._world(scenario, obstacles, layouts, layout_seed, layout_every)
         self.scenario: Scenario = sc
         self.world_size = (sc.width, sc.height)
-        self.actions = _validate_actions(actions)
+        self.actions = validate_actions(actions)
 
-        self.map_size = _check_int(map_size, "map_size", "an odd int >= 1", odd=True)
-        self.map_resolution = self._positive(map_resolution, "map_resolution")
-        self.goal_radius = self._positive(goal_radius, "goal_radius")
-        self.min_start_goal_distance = _check_real(
+        self.map_size = check_int(map_size, "map_size", "an odd int >= 1", odd=True)
+        self.map_resolution = check_positive(map_resolution, "map_resolution")
+        self.goal_radius = check_positive(goal_radius, "goal_radius")
+        self.min_start_goal_distance = check_real(
             min_start_goal_distance, "min_start_goal_distance", low=0.0
         )
-        self.distance_scale = _check_real(distance_scale, "distance_scale")
-        self.collision_reward = _check_real(collision_reward, "collision_reward")
-        self.goal_reward = _check_real(goal_reward, "goal_reward")
-        self.progress_scale = _check_real(progress_scale, "progress_scale")
-        self.time_penalty = _check_real(time_penalty, "time_penalty")
-        self.random_start_goal = _check_bool(random_start_goal, "random_start_goal")
+        self.distance_scale = check_real(distance_scale, "distance_scale")
+        self.collision_reward = check_real(collision_reward, "collision_reward")
+        self.goal_reward = check_real(goal_reward, "goal_reward")
+        self.progress_scale = check_real(progress_scale, "progress_scale")
+        self.time_penalty = check_real(time_penalty, "time_penalty")
+        self.random_start_goal = check_bool(random_start_goal, "random_start_goal")
         diagonal = math.hypot(*self.world_size)
         if self.random_start_goal and self.min_start_goal_distance >= diagonal:
             raise ValueError(
@@ -408,7 +292,7 @@ class RobotNavEnv(gym.Env):
                 f"of this {self.world_size[0]:g} x {self.world_size[1]:g} m world is that far "
                 f"apart (its diagonal is {diagonal:.1f} m); use a smaller distance"
             )
-        self.check_winnable = _check_bool(check_winnable, "check_winnable")
+        self.check_winnable = check_bool(check_winnable, "check_winnable")
         if frame not in FRAMES:
             raise ValueError(f"frame must be one of {list(FRAMES)}, got {frame!r}")
         self.frame = frame
@@ -419,13 +303,13 @@ class RobotNavEnv(gym.Env):
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.render_size = _check_int(render_size, "render_size", "an int >= 16", low=16)
-        self.render_local_map = _check_bool(render_local_map, "render_local_map")
+        self.render_size = check_int(render_size, "render_size", "an int >= 16", low=16)
+        self.render_local_map = check_bool(render_local_map, "render_local_map")
 
-        # Defaults: validated now so a bad constructor argument fails early.
-        self.default_start = self._check_start(sc.start if start is None else start, "start")
-        self.default_goal = self._check_goal(sc.goal if goal is None else goal, "goal")
-        self._check_pair(self.default_start, self.default_goal)
+        self.default_start = self._default(start, sc.start, "start")
+        self.default_goal = self._default(goal, sc.goal, "goal")
+        if not self.random_start_goal:  # every reset uses the pair: a bad one fails here
+            self._check_pair(self.default_start, self.default_goal)
 
         # --- spaces ---
         pose_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
@@ -458,43 +342,52 @@ class RobotNavEnv(gym.Env):
         self._set_pose(*self.default_start)
 
     # ------------------------------------------------------------------ validation helpers
-    @staticmethod
-    def _positive(value, what: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise ValueError(f"{what} must be a positive number, got {value!r}")
-        out = float(value)
-        if not math.isfinite(out) or out <= 0:
-            raise ValueError(f"{what} must be a positive number, got {value!r}")
-        return out
+    def _world(self, scenario, obstacles, layouts, layout_seed, layout_every) -> Scenario:
+        """The first world: a built-in or given scenario (``obstacles`` replacing its own), or
+        for ``"random"`` the first layout of a :class:`~robotnav_env.layouts.LayoutSchedule`."""
+        self._layouts = None
+        self.layout_seed = None
+        if isinstance(scenario, str) and scenario == "random":
+            if obstacles is not None:
+                raise ValueError("obstacles cannot be given with scenario='random'")
+            self._layouts = LayoutSchedule(layouts, layout_seed, layout_every)
+            self.layout_seed = self._layouts.current
+            return generate_layout(self.layout_seed)
+        if (layouts, layout_seed, layout_every) != ("train", None, 1):
+            raise ValueError("layouts, layout_seed and layout_every need scenario='random'")
+        sc = get_scenario(scenario)
+        if obstacles is not None:
+            if isinstance(obstacles, str | bytes | dict):
+                raise ValueError(f"obstacles must be a list of obstacle specs, got {obstacles!r}")
+            sc = sc.with_obstacles(obstacles)
+        return sc
 
-    def _check_point(self, value, n: int, what: str) -> tuple[float, ...]:
-        form = "(x, y, theta)" if n == 3 else "(x, y)"
-        if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != n:
-            raise ValueError(f"{what} must be {form}, got {value!r}")
-        vals = []
-        for v in value:
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-                raise ValueError(f"{what} must be {form} of finite numbers, got {value!r}")
-            vals.append(float(v))
-        x, y = vals[0], vals[1]
-        w, h = self.world_size
-        if not (0.0 < x < w and 0.0 < y < h):
-            raise ValueError(f"{what} {value!r} is outside the world [0, {w:g}] x [0, {h:g}]")
-        need = ROBOT_RADIUS + CLEARANCE_MARGIN
-        clr = float(clearance(self.scenario, x, y))
-        if clr < need:
-            raise ValueError(
-                f"{what} {value!r} is inside or too close to an obstacle or wall: clearance "
-                f"{clr:.3f} m < {need:g} m (ROBOT_RADIUS + CLEARANCE_MARGIN)"
-            )
-        return tuple(vals)
+    def _use_layout(self, seed: int) -> None:
+        """Switch a ``scenario="random"`` env to layout ``seed`` (rebuilding its physics)."""
+        if seed != self.layout_seed:
+            self.scenario = generate_layout(seed, *self.world_size)
+            self.layout_seed = seed
+            self._build_space()
+            self._build_map_geometry()
+            self._bg_cache = None
+
+    def _default(self, given, own, what: str) -> tuple[float, ...]:
+        """The default start or goal (``what``): ``given``, else the scenario's ``own``.
+
+        Checked where it is used: a given one now (a bad argument fails early), the scenario's
+        now when every reset uses it, else (``random_start_goal``) by a reset that does.
+        """
+        if given is None and self.random_start_goal:
+            return own
+        check = self._check_start if what == "start" else self._check_goal
+        return check(own if given is None else given, what)
 
     def _check_start(self, value, what: str = "start") -> tuple[float, float, float]:
-        x, y, th = self._check_point(value, 3, what)
+        x, y, th = check_point(self.scenario, value, 3, what)
         return (x, y, th)
 
     def _check_goal(self, value, what: str = "goal") -> tuple[float, float]:
-        x, y = self._check_point(value, 2, what)
+        x, y = check_point(self.scenario, value, 2, what)
         return (x, y)
 
     def _check_pair(self, start, goal, allow_unwinnable: bool = False) -> None:
@@ -573,18 +466,6 @@ class RobotNavEnv(gym.Env):
             circle = hasattr(o, "radius")
             extra = (o.cx, o.cy, o.radius**2) if circle else (0.0, 0.0, 0.0)
             self._map_obstacles.append((*o.bounds, circle, *extra))
-        boxes = [o for o in self.scenario.obstacles if not hasattr(o, "radius")]
-        circles = [o for o in self.scenario.obstacles if hasattr(o, "radius")]
-        if boxes:
-            b = np.array([o.bounds for o in boxes], dtype=np.float64)  # (K, 4)
-            self._box_lo_x, self._box_lo_y = b[:, 0:1], b[:, 1:2]
-            self._box_hi_x, self._box_hi_y = b[:, 2:3], b[:, 3:4]
-        self._has_boxes = bool(boxes)
-        if circles:
-            cc = np.array([(o.cx, o.cy, o.radius) for o in circles], dtype=np.float64)
-            self._circ_x, self._circ_y = cc[:, 0:1], cc[:, 1:2]
-            self._circ_r2 = (cc[:, 2] ** 2)[:, None, None]
-        self._has_circles = bool(circles)
 
     # ------------------------------------------------------------------ state helpers
     def _set_pose(self, x: float, y: float, theta: float) -> None:
@@ -617,7 +498,7 @@ class RobotNavEnv(gym.Env):
     def pose(self) -> tuple[float, float, float]:
         """Robot pose ``(x, y, theta)``, theta wrapped to ``[-pi, pi)``."""
         x, y = self._body.position
-        return (float(x), float(y), _wrap_angle(self._body.angle))
+        return (float(x), float(y), wrap_angle(self._body.angle))
 
     @property
     def goal(self) -> tuple[float, float]:
@@ -722,7 +603,7 @@ class RobotNavEnv(gym.Env):
             uy = min(1.0, max(-1.0, dy / d))
         else:
             ux = uy = 0.0
-        th = min(1.0, max(-1.0, _wrap_angle(self._body.angle) / math.pi))
+        th = min(1.0, max(-1.0, wrap_angle(self._body.angle) / math.pi))
         return np.array((ux, uy, th), dtype=np.float32)
 
     def _get_obs(self):
@@ -736,77 +617,48 @@ class RobotNavEnv(gym.Env):
 
     def _get_info(self) -> dict:
         x, y, th = self.pose
-        return {
+        info = {
             "distance": math.hypot(self._goal[0] - x, self._goal[1] - y),
             "is_success": self._success,
             "collision": self._collided,
             "pose": (x, y, th),
             "goal": self._goal,
         }
-
-    def _sample_point(self) -> tuple[float, float] | None:
-        """A uniform point with enough clearance (None after 64 misses)."""
-        w, h = self.world_size
-        need = ROBOT_RADIUS + CLEARANCE_MARGIN
-        uniform = self.np_random.uniform
-        for _ in range(64):
-            x, y = uniform(need, w - need), uniform(need, h - need)
-            if point_clearance(self.scenario, x, y) >= need:
-                return (float(x), float(y))
-        return None
+        if self._layouts is not None:
+            info["layout_seed"] = self.layout_seed
+        return info
 
     def _sample_start_goal(self, start, goal, check: bool = True):
-        """Sample the missing start and/or goal; with ``check_winnable``, only winnable pairs.
-
-        The start position, heading and goal are drawn uniformly (position and goal in the
-        free space, heading in ``[-pi, pi)``); a heading from which every action sequence
-        collides is redrawn (up to 16 times, then the position too), and so is a goal that
-        is not winnable from the start.
-        """
-        fixed_start, fixed_goal = start, goal
+        """Sample the missing start and/or goal (:func:`robotnav_env.winnable.sample_start_goal`
+        with ``self.np_random``); with ``check_winnable``, only winnable pairs."""
         far = max(self.min_start_goal_distance, self.goal_radius)
-        for _ in range(200):
-            start, goal = fixed_start, fixed_goal
-            if start is None:
-                p = self._sample_point()
-                if p is None:
-                    continue
-                for _ in range(16):
-                    theta = float(self.np_random.uniform(-math.pi, math.pi))
-                    if not check or start_survives(
-                        self.scenario, (p[0], p[1], theta), self.actions
-                    ):
-                        start = (p[0], p[1], theta)
-                        break
-                if start is None:
-                    continue
-            if goal is None:
-                p = self._sample_point()
-                if p is None or math.hypot(p[0] - start[0], p[1] - start[1]) < far:
-                    continue
-                goal = p
-            if check and not same_component(self.scenario, start, goal):
-                continue  # (the start's survival was checked when it was drawn or given)
-            return start, goal
-        raise RuntimeError(
-            "could not sample a free, winnable start/goal pair; lower min_start_goal_distance "
-            f"(= {self.min_start_goal_distance} m), remove obstacles or change the actions"
-        )
+        pair = sample_start_goal(self.scenario, self.np_random, self.actions, far, start, goal,
+                                 check)  # fmt: skip
+        if pair is None:
+            raise RuntimeError(
+                "could not sample a free, winnable start/goal pair; lower "
+                f"min_start_goal_distance (= {self.min_start_goal_distance} m), remove "
+                "obstacles or change the actions"
+            )
+        return pair
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = {} if options is None else dict(options)
         valid = {"start", "goal", "random", "allow_unwinnable"}
+        valid |= {"layout_seed"} if self._layouts is not None else set()
         unknown = set(options) - valid
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: {sorted(valid)}")
-        allow = _check_bool(options.get("allow_unwinnable", False), "options['allow_unwinnable']")
+        if self._layouts is not None:
+            self._use_layout(self._layouts.pick(self.np_random, options.get("layout_seed")))
+        allow = check_bool(options.get("allow_unwinnable", False), "options['allow_unwinnable']")
         start = options.get("start")
         goal = options.get("goal")
         start = None if start is None else self._check_start(start)
         goal = None if goal is None else self._check_goal(goal)
-        if _check_bool(options.get("random", self.random_start_goal), "options['random']"):
+        if check_bool(options.get("random", self.random_start_goal), "options['random']"):
             check = self.check_winnable and not allow
             survives = start is None or start_survives(self.scenario, start, self.actions)
             if check and not survives:
@@ -814,8 +666,8 @@ class RobotNavEnv(gym.Env):
             start, goal = self._sample_start_goal(start, goal, check)
             self._check_pair(start, goal, allow_unwinnable=True)  # checked while sampling
         else:
-            start = self.default_start if start is None else start
-            goal = self.default_goal if goal is None else goal
+            start = self._check_start(self.default_start) if start is None else start
+            goal = self._check_goal(self.default_goal) if goal is None else goal
             self._check_pair(start, goal, allow)
         self._goal = goal
         self._set_pose(*start)

@@ -12,7 +12,7 @@ import math
 import cv2
 import numpy as np
 
-from .env import ROBOT_RADIUS
+from .params import ROBOT_RADIUS
 
 FLOOR = (245, 245, 240)
 OBSTACLE = (90, 90, 95)

@@ -217,13 +217,16 @@ def list_scenarios() -> list[str]:
 def get_scenario(name) -> Scenario:
     """Return the built-in scenario ``name`` (or ``name`` itself if it is a :class:`Scenario`).
 
-    >>> get_scenario("nope")
+    >>> get_scenario("nope")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: unknown scenario 'nope'; valid scenarios: ['empty', 'obstacles']
+    ValueError: unknown scenario 'nope'; valid scenarios: ['empty', 'obstacles'] (and, in the ...
     """
     if isinstance(name, Scenario):
         return name
     if isinstance(name, str) and name in SCENARIOS:
         return SCENARIOS[name]
-    raise ValueError(f"unknown scenario {name!r}; valid scenarios: {list_scenarios()}")
+    raise ValueError(
+        f"unknown scenario {name!r}; valid scenarios: {list_scenarios()} (and, in the env, "
+        "'random': generated layouts)"
+    )

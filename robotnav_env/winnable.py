@@ -21,7 +21,7 @@ the real env to the goal.
 
 >>> from robotnav_env.scenarios import get_scenario
 >>> sc = get_scenario("empty")
->>> from robotnav_env.env import DEFAULT_ACTIONS, ROTATE_ACTIONS
+>>> from robotnav_env.params import DEFAULT_ACTIONS, ROTATE_ACTIONS
 >>> winnable(sc, (0.35, 5.0, 3.1416), (8.0, 5.0), DEFAULT_ACTIONS, 0.4)[0]  # faces the wall
 False
 >>> winnable(sc, (0.35, 5.0, 3.1416), (8.0, 5.0), ROTATE_ACTIONS, 0.4)[0]  # can turn on the spot
@@ -32,10 +32,10 @@ from __future__ import annotations
 
 import functools
 import math
-from collections import deque
 
 import numpy as np
 
+from .params import CLEARANCE_MARGIN, DT, ROBOT_RADIUS
 from .scenarios import Scenario, clearance
 
 __all__ = [
@@ -43,7 +43,11 @@ __all__ = [
     "WIN_MARGIN",
     "can_rotate",
     "component_labels",
+    "label_runs",
     "point_clearance",
+    "point_clearance_to",
+    "sample_point",
+    "sample_start_goal",
     "start_survives",
     "same_component",
     "winnable",
@@ -54,8 +58,6 @@ WIN_MARGIN = 0.02
 STRAIGHT_STEPS = (0, 2, 4, 6, 8, 10, 15, 20)
 """Straight steps tried before circling (the robot may first have to leave a corner)."""
 _GRID = 0.05  # m, cell of the free-space flood fill
-_ROBOT_RADIUS = 0.25  # kept equal to env.ROBOT_RADIUS (checked by a test)
-_DT = 0.1
 
 
 def point_clearance(scenario: Scenario, x: float, y: float) -> float:
@@ -110,7 +112,7 @@ def start_survives(scenario: Scenario, start, actions, margin: float = WIN_MARGI
     if can_rotate(actions):
         return True
     x, y, th = start
-    need = _ROBOT_RADIUS + margin
+    need = ROBOT_RADIUS + margin
     turns = [v / w for v, w in actions if v != 0.0 and w != 0.0]  # signed radii
     if not turns:
         return False
@@ -126,7 +128,7 @@ def start_survives(scenario: Scenario, start, actions, margin: float = WIN_MARGI
     for v in [v for v, w in actions if w == 0.0 and v != 0.0]:
         done = 0.0
         for k in STRAIGHT_STEPS[1:]:
-            dist = v * k * _DT
+            dist = v * k * DT
             px, py = x + done * c, y + done * s
             if not _segment_clear(scenario, px, py, th, dist - done, need):
                 break  # blocked: longer straight runs are blocked too
@@ -139,7 +141,7 @@ def start_survives(scenario: Scenario, start, actions, margin: float = WIN_MARGI
 def _direct_shot(scenario, start, goal, goal_radius, actions, margin) -> bool:
     """True if driving straight ahead enters the goal disc before any collision."""
     x, y, th = start
-    need = _ROBOT_RADIUS + margin
+    need = ROBOT_RADIUS + margin
     c, s = math.cos(th), math.sin(th)
     gx, gy = goal[0] - x, goal[1] - y
     for v in [v for v, w in actions if w == 0.0 and v != 0.0]:
@@ -150,7 +152,7 @@ def _direct_shot(scenario, start, goal, goal_radius, actions, margin) -> bool:
         if along <= 0.0 or across >= inner:
             continue
         # first step end inside the disc, if the straight run gets there without contact
-        step = abs(v) * _DT
+        step = abs(v) * DT
         k = math.ceil(max(along - math.sqrt(inner**2 - across**2), step) / step)
         if math.hypot(along - k * step, across) < inner and _segment_clear(
             scenario, x, y, th, sign * k * step, need
@@ -159,34 +161,62 @@ def _direct_shot(scenario, start, goal, goal_radius, actions, margin) -> bool:
     return False
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=64)
 def component_labels(scenario: Scenario, margin: float = WIN_MARGIN) -> np.ndarray:
-    """Connected components (4-neighbour flood fill) of the free cells of a 5 cm grid.
+    """Connected components (4-neighbour) of the free cells of a 5 cm grid.
 
     A cell is free when its centre has clearance ``>= ROBOT_RADIUS + margin``. Returns an int32
-    ``(ny, nx)`` array: -1 for blocked cells, else the component label. Row ``i`` is centred at
-    ``y = (i + 0.5) * 0.05``, column ``j`` at ``x = (j + 0.5) * 0.05``.
+    ``(ny, nx)`` array: -1 for blocked cells, else the component label, numbered in the raster
+    order of each component's first cell. Row ``i`` is centred at ``y = (i + 0.5) * 0.05``,
+    column ``j`` at ``x = (j + 0.5) * 0.05``. The free cells of each row form runs; runs of
+    neighbouring rows that share a column are joined (union-find), a few ms per world.
     """
     nx = int(math.ceil(scenario.width / _GRID))
     ny = int(math.ceil(scenario.height / _GRID))
     xs = (np.arange(nx) + 0.5) * _GRID
     ys = (np.arange(ny) + 0.5) * _GRID
     gx, gy = np.meshgrid(xs, ys)
-    free = clearance(scenario, gx, gy) >= _ROBOT_RADIUS + margin
+    free = clearance(scenario, gx, gy) >= ROBOT_RADIUS + margin
+    return label_runs(free)
+
+
+def label_runs(free: np.ndarray) -> np.ndarray:
+    """4-neighbour component labels of a boolean grid (-1 where False), numbered in the raster
+    order of each component's first cell."""
+    ny, nx = free.shape
+    parent: list[int] = []
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    edges = np.diff(np.pad(free, ((0, 0), (1, 1))).astype(np.int8), axis=1)
+    runs: list[tuple[int, int, int, int]] = []  # (row, first column, end column, run id)
+    prev: list[tuple[int, int, int, int]] = []
+    for i in range(ny):
+        cur = []
+        p = 0
+        ends = np.flatnonzero(edges[i] == -1).tolist()
+        for j0, j1 in zip(np.flatnonzero(edges[i] == 1).tolist(), ends, strict=True):
+            rid = len(parent)
+            parent.append(rid)
+            while p < len(prev) and prev[p][2] <= j0:
+                p += 1  # ends left of this run: no later run of this row touches it either
+            q = p
+            while q < len(prev) and prev[q][1] < j1:  # shares a column with this run
+                a, b = find(rid), find(prev[q][3])
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+                q += 1
+            cur.append((i, j0, j1, rid))
+        runs += cur
+        prev = cur
     labels = np.full((ny, nx), -1, dtype=np.int32)
-    current = 0
-    for i0, j0 in zip(*np.nonzero(free), strict=True):
-        if labels[i0, j0] >= 0:
-            continue
-        labels[i0, j0] = current
-        queue = deque([(i0, j0)])
-        while queue:
-            i, j = queue.popleft()
-            for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
-                if 0 <= a < ny and 0 <= b < nx and free[a, b] and labels[a, b] < 0:
-                    labels[a, b] = current
-                    queue.append((a, b))
-        current += 1
+    number: dict[int, int] = {}
+    for i, j0, j1, rid in runs:
+        labels[i, j0:j1] = number.setdefault(find(rid), len(number))
     return labels
 
 
@@ -224,3 +254,58 @@ def winnable(scenario: Scenario, start, goal, actions, goal_radius: float) -> tu
     if not same_component(scenario, start, goal):
         return False, "the goal is not connected to the start through the free space"
     return True, ""
+
+
+def sample_point(scenario: Scenario, rng: np.random.Generator) -> tuple[float, float] | None:
+    """A uniform point with clearance ``>= ROBOT_RADIUS + CLEARANCE_MARGIN`` (None after 64
+    misses)."""
+    w, h = scenario.width, scenario.height
+    need = ROBOT_RADIUS + CLEARANCE_MARGIN
+    uniform = rng.uniform
+    for _ in range(64):
+        x, y = uniform(need, w - need), uniform(need, h - need)
+        if point_clearance(scenario, x, y) >= need:
+            return (float(x), float(y))
+    return None
+
+
+def sample_start_goal(
+    scenario: Scenario,
+    rng: np.random.Generator,
+    actions,
+    far: float,
+    start=None,
+    goal=None,
+    check: bool = True,
+):
+    """Sample the missing start and/or goal (at least ``far`` apart); with ``check``, only
+    winnable pairs. None when 200 tries find none.
+
+    The start position, heading and goal are drawn uniformly (position and goal in the free
+    space, heading in ``[-pi, pi)``); a heading from which every action sequence collides is
+    redrawn (up to 16 times, then the position too), and so is a goal that is not connected
+    to the start.
+    """
+    fixed_start, fixed_goal = start, goal
+    for _ in range(200):
+        start, goal = fixed_start, fixed_goal
+        if start is None:
+            p = sample_point(scenario, rng)
+            if p is None:
+                continue
+            for _ in range(16):
+                theta = float(rng.uniform(-math.pi, math.pi))
+                if not check or start_survives(scenario, (p[0], p[1], theta), actions):
+                    start = (p[0], p[1], theta)
+                    break
+            if start is None:
+                continue
+        if goal is None:
+            p = sample_point(scenario, rng)
+            if p is None or math.hypot(p[0] - start[0], p[1] - start[1]) < far:
+                continue
+            goal = p
+        if check and not same_component(scenario, start, goal):
+            continue  # (the start's survival was checked when it was drawn or given)
+        return start, goal
+    return None

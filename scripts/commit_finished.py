@@ -78,14 +78,20 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dqnlib.campaign import parse_spec, run_state  # noqa: E402
-from dqnlib.runs import atomic_torch_save, safe_load, truncate_rows  # noqa: E402
+from dqnlib.runs import (  # noqa: E402
+    atomic_torch_save,
+    atomic_write_text,
+    refuse_link,
+    safe_load,
+    truncate_rows,
+)
 from scripts.report_pages_full import LIMIT as PAGE_LIMIT  # noqa: E402  (the brief's 15 pages)
 
 FILES = ("config.json", "episodes.csv", "validation.csv", "model.pt")
 SLIM_ABOVE = 1_000_000
 """Bytes: a model.pt larger than this keeps only the ``--keep`` policies."""
-REPORT_INPUTS = ("report/report.typ", "report/build_report.py", "experiments", "bench/results",
-                 "dqnlib")  # fmt: skip
+REPORT_INPUTS = ("report/report.typ", "report/build_report.py", "report/reportgen",
+                 "experiments", "bench/results", "dqnlib")  # fmt: skip
 """What ``build_report.py --committed`` reads from the work tree besides results/ (which it
 reads as git's index holds it): a results commit waits while one of them differs from HEAD,
 since its report would show that uncommitted edit."""
@@ -108,7 +114,7 @@ def drop_weights(run_dir: Path, why: str) -> Path:
     """Delete ``run_dir/model.pt``, first writing ``model_removed.json``: its bytes, sha256 and
     policies, and ``why``. Returns that file. A run whose model.pt is gone already keeps the
     record it has (a second call changes nothing)."""
-    record, model = run_dir / REMOVED, run_dir / "model.pt"
+    record, model = refuse_link(run_dir / REMOVED), refuse_link(run_dir / "model.pt")
     if not model.exists():
         if record.exists():
             return record
@@ -121,9 +127,7 @@ def drop_weights(run_dir: Path, why: str) -> Path:
         "policies": sorted(safe_load(model)["weights"]),
         "why": why,
     }
-    tmp = record.with_name(f".{REMOVED}.tmp")
-    tmp.write_text(json.dumps(info, indent=2) + "\n")
-    tmp.replace(record)
+    atomic_write_text(record, json.dumps(info, indent=2) + "\n")  # never through a link
     model.unlink()
     return record
 

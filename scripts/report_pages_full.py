@@ -28,6 +28,9 @@ COPY = ("dqnlib", "robotnav_env", "report", "experiments", "results", "bench", "
 FLAGS = {"dqn": (False, False), "double": (True, False), "dueling": (False, True),
          "double_dueling": (True, True)}  # fmt: skip
 SKIP = shutil.ignore_patterns("checkpoint.pt", "replay*", ".lock", "__pycache__", "*.pyc")
+"""What a copied run (or data folder) leaves behind: its training state."""
+CODE_SKIP = shutil.ignore_patterns("__pycache__", "*.pyc")
+"""What a copied package leaves behind (its modules may be named replay*)."""
 
 
 def finished(d: Path, evals: str = "eval_100.json") -> bool:
@@ -90,13 +93,16 @@ def main(argv=None) -> int:
         for name in COPY:
             src, dst = ROOT / name, work / name
             if src.is_dir():
-                shutil.copytree(src, dst, ignore=SKIP, dirs_exist_ok=True)
+                skip = CODE_SKIP if name in ("dqnlib", "robotnav_env") else SKIP
+                shutil.copytree(src, dst, ignore=skip, dirs_exist_ok=True)
             elif src.exists():
                 shutil.copy2(src, dst)
         n = fill(work, random.Random(0))
-        code = ("import sys; sys.path.insert(0, 'report'); import build_report as b; "
-                "from pypdf import PdfReader; "
-                "print(len(PdfReader(b.compile_pdf(data=b.build_data())).pages))")  # fmt: skip
+        code = ("import sys; sys.path.insert(0, 'report'); "
+                "from reportgen.build import build_data, compile_pdf; "
+                "from reportgen.context import Context; from pypdf import PdfReader; "
+                "ctx = Context(); "
+                "print(len(PdfReader(compile_pdf(ctx, data=build_data(ctx))).pages))")  # fmt: skip
         out = subprocess.run([sys.executable, "-c", code], cwd=work, capture_output=True,
                              text=True)  # fmt: skip
         if out.returncode != 0:

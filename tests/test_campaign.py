@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -221,6 +222,7 @@ def _rows(path, keys=("episode", "steps", "return", "length", "epsilon", "mean_l
 def test_save_replay_resumes_an_interrupted_run_exactly_and_cleans_up(tmp_path, monkeypatch):
     import gymnasium as gym
 
+    import dqnlib.campaign.runner
     import dqnlib.envs
 
     class CtrlC(gym.Wrapper):  # Ctrl-C (or SIGTERM, which the CLI turns into it) at step 250
@@ -242,7 +244,8 @@ def test_save_replay_resumes_an_interrupted_run_exactly_and_cleans_up(tmp_path, 
         return CtrlC(env) if len(built) == 2 else env
 
     c = parse_spec(write(tmp_path), results=tmp_path / "cut")
-    monkeypatch.setattr(dqnlib.envs, "make_env", first_env_interrupts)
+    for module in (dqnlib.envs, dqnlib.campaign.runner):  # check_envs' build, then training's
+        monkeypatch.setattr(module, "make_env", first_env_interrupts)
     logs: list[str] = []
     assert run_campaign(c, log=logs.append, save_replay=True) == 1
     d = c.root / c.runs[0].name
@@ -251,7 +254,8 @@ def test_save_replay_resumes_an_interrupted_run_exactly_and_cleans_up(tmp_path, 
     assert any(f"kept the checkpoint of step {ck['step']} with its replay" in m for m in logs)
     meta = load_json(d / "config.json")
     assert meta["completed"] is False and meta["steps_done"] == ck["step"]
-    monkeypatch.setattr(dqnlib.envs, "make_env", make_env)
+    for module in (dqnlib.envs, dqnlib.campaign.runner):
+        monkeypatch.setattr(module, "make_env", make_env)
     assert run_campaign(c, log=logs.append, save_replay=True) == 0
     assert any("replay restored" in m for m in logs)
     for r in c.runs:  # as if never interrupted, and no replay left once trained
@@ -337,7 +341,7 @@ def test_jobs_a_child_that_fails_stops_new_starts(tmp_path, monkeypatch, code):
     # returns 1 and says why. Children are faked: this tests the scheduling only.
     import time
 
-    import dqnlib.campaign as campaign_mod
+    import dqnlib.campaign.runner as campaign_mod
 
     started = []
 
@@ -383,7 +387,7 @@ def test_a_run_another_process_just_took_is_skipped_not_fatal(tmp_path):
 def test_a_run_being_evaluated_by_another_worker_is_skipped(tmp_path, monkeypatch):
     """The test evaluation holds the run dir's lock: a second worker that sees the run in the
     'evaluate' state a moment before skips it instead of evaluating it twice."""
-    import dqnlib.campaign as C
+    import dqnlib.campaign.runner as C
     from dqnlib.runs import lock_run_dir, run_dir_is_locked, unlock_run_dir
 
     spec = tmp_path / "c.toml"
@@ -431,6 +435,17 @@ def test_spec_values_of_the_wrong_type_fail_at_parse_naming_the_key(tmp_path, te
     when its run started, or not at all (a run folder outside the campaign's, a NaN test)."""
     with pytest.raises(ValueError, match=match):
         parse_spec(write(tmp_path, text), results=tmp_path / "results")
+
+
+@pytest.mark.parametrize("mode", ["/../../escaped", "..", "", "a-b"])
+def test_a_mode_name_that_is_not_a_path_part_fails_at_parse(tmp_path, mode):
+    """A mode names its runs' folders (<method>-<mode>-s<seed>): one with a separator or '..'
+    would put a run outside the campaign's dir, one with '-' would not parse back."""
+    text = MIN + f'[modes."{mode}"]\n'
+    spec = write(tmp_path, text)
+    start = re.escape(f"{spec}: mode={mode!r} is not allowed: ")
+    with pytest.raises(ValueError, match="^" + start):
+        parse_spec(spec, results=tmp_path / "results")
 
 
 def test_a_bad_env_setting_fails_before_any_run_trains(tmp_path):

@@ -426,3 +426,99 @@ def test_report_overflow_counts_the_rebuilt_pdfs_pages(tmp_path, commit_finished
         w.write(tmp_path / "report" / "report.pdf")
         got = commit_finished.report_overflow()
         assert got is None if want is None else got.startswith(want)
+
+
+TWO_SPEC = TINY_SPEC.replace("seeds = [0]", "seeds = [0, 1]")
+
+
+def _run_files(run_dir: Path, meta: dict, steps: list[int], evaluated: bool) -> None:
+    """A run dir as training and its evaluation leave it, with the local files that are never
+    committed (checkpoint, replay, lock) and a user's note beside them."""
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.json").write_text(json.dumps(meta))
+    rows = "".join(f"{i},{s},{s},1.0,{s},0.1,1.0,0.5,0\r\n" for i, s in enumerate(steps))
+    (run_dir / "episodes.csv").write_text(
+        "episode,steps,frames,return,length,epsilon,wall_time,mean_loss,early_stop\r\n" + rows,
+        newline="",
+    )
+    (run_dir / "validation.csv").write_text(
+        "steps,frames,mean\r\n" + "".join(f"{s},{s},1.0\r\n" for s in steps), newline=""
+    )
+    (run_dir / "model.pt").write_bytes(b"small weights")  # under SLIM_ABOVE: as it is
+    if evaluated:
+        (run_dir / "eval.json").write_text('{"mean": 1.0}')  # written before records existed
+    for name in ("checkpoint.pt", "replay-1-ab.pt", ".lock", "notes.txt"):
+        (run_dir / name).write_bytes(b"local")
+    (run_dir / "replay_chunks").mkdir()
+    (run_dir / "replay_chunks" / "c.npy").write_bytes(b"local")
+
+
+def test_once_commits_finished_and_stopped_runs_in_a_scratch_clone(
+    tmp_path, commit_finished, monkeypatch, capsys
+):
+    """In a clone of a scratch repository, with the real run states: a finished run goes in
+    with exactly its small files and the frozen spec (checkpoint, replay, lock and a user's
+    note stay out and on disk); a second pass commits nothing; ``--partial`` commits a stopped
+    run with its logs cut to its checkpoint step. Nothing is pushed to the origin."""
+    import subprocess
+
+    origin = tmp_path / "origin"
+    g0 = _scratch_git(origin)
+    (origin / "experiments").mkdir()
+    (origin / "experiments" / "tiny.toml").write_text(TWO_SPEC)
+    (origin / ".gitignore").write_text(
+        "results/**/checkpoint.pt\nresults/**/replay*.pt\nresults/**/replay_chunks/\n"
+        "results/**/.lock\n"
+    )
+    g0("add", "-A")
+    g0("commit", "-qm", "spec")
+    origin_head = g0("rev-parse", "HEAD")
+    repo = tmp_path / "clone"
+    subprocess.run(["git", "clone", "-q", str(origin), str(repo)], check=True)
+
+    def g(*args):
+        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True,
+                              check=True).stdout  # fmt: skip
+
+    g("config", "user.email", "t@t")
+    g("config", "user.name", "t")
+    root = repo / "results" / "carracing" / "tiny"
+    finished, stopped = root / "dqn-discrete-s0", root / "dqn-discrete-s1"
+    _run_files(finished, {"completed": True, "steps_done": 400, "frames_done": 400,
+                          "total_steps": 400}, [100, 200, 400], evaluated=True)  # fmt: skip
+    _run_files(stopped, {"completed": False, "steps_done": 200, "frames_done": 200,
+                         "stop_reason": "interrupted", "total_steps": 400},
+               [100, 200, 300], evaluated=False)  # fmt: skip
+    (root / "spec.toml").write_text(TWO_SPEC)  # as the campaign's prepare() writes it
+    local = {p: p.read_bytes() for d in (finished, stopped) for p in d.rglob("*") if p.is_file()}
+    monkeypatch.setattr(commit_finished, "ROOT", repo)
+    monkeypatch.setattr(commit_finished, "rebuild_report", lambda: None)
+    monkeypatch.setattr(commit_finished, "report_overflow", lambda: None)
+
+    assert commit_finished.once("experiments/tiny.toml", ["best"]) == ["dqn-discrete-s0"]
+    rel = "results/carracing/tiny/dqn-discrete-s0"
+    small = ("config.json", "episodes.csv", "eval.json", "model.pt", "validation.csv")
+    assert sorted(g("show", "--name-only", "--format=", "HEAD").split()) == [
+        *(f"{rel}/{f}" for f in small), "results/carracing/tiny/spec.toml"]  # fmt: skip
+    assert "tiny/dqn-discrete-s0 (completed)" in g("log", "-1", "--format=%s")
+    assert g("diff", "--cached", "--name-only") == ""
+    assert {p: p.read_bytes() for p in local} == local  # every local file kept as it was
+    assert commit_finished.once("experiments/tiny.toml", ["best"]) == []  # committed already
+
+    assert commit_finished.once("experiments/tiny.toml", ["best"], partial=True) == [
+        "dqn-discrete-s1"
+    ]
+    rel = "results/carracing/tiny/dqn-discrete-s1"
+    assert "dqn-discrete-s1 at 200 of 400 steps (interrupted)" in g("log", "-1", "--format=%s")
+    assert [ln.split(",")[1] for ln in g("show", f"HEAD:{rel}/episodes.csv").splitlines()[1:]] == [
+        "100", "200"]  # fmt: skip
+    assert g("show", f"HEAD:{rel}/validation.csv").splitlines()[1:] == [
+        "100,100,1.0",
+        "200,200,1.0",
+    ]
+    local_only = ("checkpoint.pt", ".lock", "notes.txt", "c.npy", "ab.pt")
+    assert not [f for f in g("ls-files").split() if f.endswith(local_only)]
+    # the cut logs are what went in; the user's note stays untracked
+    assert g("status", "--porcelain", "--", rel) == f"?? {rel}/notes.txt\n"
+    assert g0("rev-parse", "HEAD") == origin_head  # nothing pushed
+    capsys.readouterr()

@@ -131,13 +131,13 @@ def test_7_small_model_file_describing_a_huge_net_allocates_nothing(tmp_path, mo
     tiny = runs.half_state(build_qnet((4,), 2, (), (4,), False))
     save_model(path, (4,), 2, small(hidden=(1_000_000_000,)), {"best": tiny, "final": tiny})
     assert path.stat().st_size < 10_000
-    real_build = runs.build_qnet
+    real_build = config_module.build_qnet
 
     def build_only_on_meta(*args, **kwargs):  # a real build would allocate ~16 GB
         assert torch.get_default_device().type == "meta", "built a real net for a huge config"
         return real_build(*args, **kwargs)
 
-    monkeypatch.setattr(runs, "build_qnet", build_only_on_meta)
+    monkeypatch.setattr(config_module, "build_qnet", build_only_on_meta)
     with pytest.raises(CheckpointError) as e:
         load_policy(path)
     assert str(path) in str(e.value) and "parameters" in str(e.value)
@@ -250,7 +250,7 @@ def test_9_threads_must_be_positive(tmp_path, capsys):
 
 
 def test_9_full_disk_at_a_checkpoint_names_the_file(tmp_path, monkeypatch, capsys):
-    real_replace = runs.os.replace
+    real_replace = os.replace
     writes = []
 
     def disk_full_at_second_checkpoint(src, dst):
@@ -260,7 +260,7 @@ def test_9_full_disk_at_a_checkpoint_names_the_file(tmp_path, monkeypatch, capsy
                 raise OSError(errno.ENOSPC, "No space left on device")
         return real_replace(src, dst)
 
-    monkeypatch.setattr(runs.os, "replace", disk_full_at_second_checkpoint)
+    monkeypatch.setattr(os, "replace", disk_full_at_second_checkpoint)
     run_dir = tmp_path / "run"
     args = ["train", "--env", "CartPole-v1", "--method", "dqn", "--steps", 600]
     args += [x for s in CLI_SETS for x in ("--set", s)]
@@ -519,10 +519,10 @@ def test_3_stale_temp_files_are_removed_on_start(tmp_path):
     stale = [".replay.pt.abc123.tmp", ".checkpoint.pt.x1.tmp", ".model.pt.q.tmp"]
     for name in stale:
         (run_dir / name).write_bytes(b"half a file")
-    (run_dir / ".eval.json.z.tmp").write_bytes(b"{")  # eval's, not the trainer's: kept
+    (run_dir / ".eval.json.z.tmp").write_bytes(b"{")  # a killed eval's: eval holds the lock too
     api_train(run_dir, 100, overwrite=True)
     names = {p.name for p in run_dir.iterdir()}
-    assert not names & set(stale) and ".eval.json.z.tmp" in names
+    assert not names & {*stale, ".eval.json.z.tmp"}
 
 
 # --- 5. a used dir is never silently overwritten ------------------------------------------------
@@ -757,3 +757,367 @@ def test_a_run_killed_mid_way_without_its_checkpoint_goes_back_to_model_pts_step
     meta = json.loads((run_dir / "config.json").read_text())
     assert meta["resumes"][-1] == {"step": at["steps"], "replay": "refilled",
                                    "from": "model.pt", "frames": at["frames"]}  # fmt: skip
+
+
+# --- run directories nothing can trick: links, names that escape, stale evaluations, torn logs ---
+#
+# test_rundir_<n>_...: case n of the probe of run directories. A run directory is a closed world:
+# nothing outside it is written, removed or locked through a link, every bad file is a one-line
+# error naming it, and a resume loses no logged row.
+
+
+def own_files(d: Path) -> dict[str, bytes]:
+    """Every regular file under ``d`` (links not followed, the lock file aside) and its bytes."""
+    out = {}
+    for top, _dirs, files in os.walk(d):
+        for name in files:
+            p = Path(top) / name
+            if name != ".lock" and not p.is_symlink():
+                out[str(p.relative_to(d))] = p.read_bytes()
+    return out
+
+
+def outside_files(tmp_path: Path) -> tuple[Path, dict[str, bytes]]:
+    """A folder beside the run with files no run may touch, and their bytes."""
+    out = tmp_path / "outside"
+    out.mkdir()
+    (out / "thesis.txt").write_text("years of work\n")
+    (out / "data.npy").write_bytes(b"precious")
+    return out, own_files(out)
+
+
+def stopped_run(run_dir: Path, **kw) -> Path:
+    """A run stopped before its budget (max_episodes=8) whose checkpoint names a saved replay."""
+    api_train(run_dir, 1_000, save_replay=True, checkpoint_every=100, max_episodes=8, **kw)
+    assert safe_load(run_dir / "checkpoint.pt")["replay_file"]
+    return run_dir
+
+
+RESUME = ("train", "--resume", "--steps", 2_000, "--no-progress")
+TINY_SPEC = 'name = "tiny"\nenv = "CartPole-v1"\nsteps = 200\nmethods = ["dqn"]\nseeds = [4]\n'
+TINY_SPEC += "checkpoint_every = 100\n[dqn]\nhidden = [16]\nlearning_starts = 64\nbatch_size = 16\n"
+
+
+def tiny_campaign(tmp_path: Path):
+    from dqnlib.campaign import parse_spec
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY_SPEC)
+    return parse_spec(spec, results=tmp_path / "results")
+
+
+def test_rundir_1_a_replay_chunks_symlink_deletes_nothing_outside(tmp_path, capsys):
+    from dqnlib.campaign import remove_replays
+
+    run_dir = stopped_run(tmp_path / "run")
+    outside, before = outside_files(tmp_path)
+    shutil.rmtree(run_dir / "replay_chunks", ignore_errors=True)
+    (run_dir / "replay_chunks").symlink_to(outside, target_is_directory=True)
+    held = own_files(run_dir)
+    rc, err = cli_err(capsys, *RESUME, "--run-dir", run_dir)
+    line = one_line_error(err)
+    assert rc == 2 and str(run_dir / "replay_chunks") in line and "symbolic link" in line
+    assert own_files(outside) == before and own_files(run_dir) == held  # nothing changed
+    with pytest.raises(ValueError, match="replay_chunks.*symbolic link"):
+        remove_replays(run_dir)  # the campaign's clean-up of a finished run refuses it too
+    assert own_files(outside) == before
+    api_train(run_dir, 100, overwrite=True)  # --overwrite removes the link, not its target
+    assert own_files(outside) == before and not (run_dir / "replay_chunks").is_symlink()
+
+
+@pytest.mark.parametrize("name", ["episodes.csv", "checkpoint.pt", "config.json", "model.pt"])
+def test_rundir_1_no_file_of_a_run_is_used_through_a_link(tmp_path, capsys, name):
+    run_dir = stopped_run(tmp_path / "run")
+    outside, _ = outside_files(tmp_path)
+    shutil.move(run_dir / name, outside / name)
+    (run_dir / name).symlink_to(outside / name)
+    before, held = own_files(outside), own_files(run_dir)
+    rc, err = cli_err(capsys, *RESUME, "--run-dir", run_dir)
+    line = one_line_error(err)
+    assert rc == 2 and str(run_dir / name) in line and "symbolic link" in line
+    assert own_files(outside) == before and own_files(run_dir) == held
+
+
+def test_rundir_2_a_run_dir_that_resolves_outside_its_campaign_is_refused(tmp_path):
+    from dqnlib.campaign import run_one, summary
+
+    c = tiny_campaign(tmp_path)
+    (run,) = c.runs
+    outside, before = outside_files(tmp_path)
+    c.root.mkdir(parents=True)
+    (c.root / run.name).symlink_to(outside, target_is_directory=True)
+    with pytest.raises(ValueError, match=f"{run.name}.*outside"):
+        run_one(c, run, log=lambda *_: None)
+    with pytest.raises(ValueError, match="outside"):
+        summary(c)  # --status does not list it as a run of the campaign
+    assert own_files(outside) == before
+
+
+def test_rundir_3_a_lock_symlink_leaves_its_target_alone(tmp_path, capsys):
+    run_dir = stopped_run(tmp_path / "run")
+    outside, _ = outside_files(tmp_path)
+    fresh = ("train", "--env", "CartPole-v1", "--steps", 100, "--overwrite", "--no-progress")
+    for target in (outside / "thesis.txt", outside / "new.txt"):  # a file, and a dangling link
+        (run_dir / ".lock").unlink()
+        (run_dir / ".lock").symlink_to(target)
+        before = own_files(outside)
+        for args in (RESUME, fresh, ("eval", "--no-progress")):
+            rc, err = cli_err(capsys, *args, "--run-dir", run_dir)
+            line = one_line_error(err)
+            assert rc == 2 and str(run_dir / ".lock") in line and "symbolic link" in line
+        with pytest.raises(ValueError, match="symbolic link"):
+            runs.run_dir_is_locked(run_dir)
+        assert own_files(outside) == before and not (outside / "new.txt").exists()
+
+
+def test_rundir_4_eval_refuses_a_run_a_trainer_holds(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    proc = spawn_train(run_dir, 600, "--checkpoint-every", 100, pause="atomic-write:model.pt",
+                       pause_at=2)  # fmt: skip
+    assert (run_dir / "model.pt").exists()  # the first checkpoint's
+    rc, err = cli_err(capsys, "eval", "--run-dir", run_dir, "--no-progress")
+    line = one_line_error(err)
+    assert rc == 2 and f"pid {proc.pid}" in line and str(run_dir) in line
+    assert not list(run_dir.glob("eval*.json"))
+    kill(proc)
+
+
+def test_rundir_4_eval_json_records_its_policy_and_a_stale_one_is_redone(tmp_path, capsys):
+    from dqnlib.campaign import run_one, run_state
+
+    c = tiny_campaign(tmp_path)
+    (run,) = c.runs
+    assert run_one(c, run, log=lambda *_: None) == "done"
+    d = c.run_dir(run)
+    blob = safe_load(d / "model.pt")
+    rec = json.loads((d / "eval.json").read_text())["evaluated"]
+    assert rec["step"] == blob["final_at"]["step"] == 200 and set(rec["sha256"]) == {"best"}
+    assert run_state(c, run)[0] == "done"
+    rc = cli.main(["eval", "--run-dir", str(d), "--which", "final", "--out", "ev_final.json",
+                   "--no-progress"])  # fmt: skip
+    assert rc == 0
+    capsys.readouterr()
+    cli_rec = json.loads((d / "ev_final.json").read_text())["evaluated"]
+    assert set(cli_rec["sha256"]) == {"final"} and cli_rec["step"] == 200
+    # model.pt now holds another 'best' (a later policy): the evaluation is stale, redone
+    w = blob["weights"]["best"]
+    k = next(iter(w))
+    w[k] = w[k] + 1
+    torch.save(blob, d / "model.pt")
+    state, detail = run_state(c, run)
+    assert state == "evaluate" and "eval.json" in detail and "stale" in detail
+    logs: list[str] = []
+    assert run_one(c, run, log=logs.append) == "done"
+    assert any("test evaluation" in m for m in logs)
+    new = json.loads((d / "eval.json").read_text())
+    assert new["evaluated"]["sha256"] != rec["sha256"] and run_state(c, run)[0] == "done"
+    del new["evaluated"]  # an evaluation written before the record existed: taken as matching
+    (d / "eval.json").write_text(json.dumps(new))
+    assert run_state(c, run)[0] == "done"
+
+
+@pytest.mark.parametrize("cut", ["emptied", "header only", "missing", "torn", "renumbered"])
+def test_rundir_5_a_short_or_torn_episode_log_is_refused_with_its_rows(tmp_path, capsys, cut):
+    run_dir = stopped_run(tmp_path / "run")  # 8 episodes in the log and the checkpoint
+    path = run_dir / "episodes.csv"
+    lines = path.read_bytes().split(b"\r\n")
+    if cut == "emptied":
+        path.write_bytes(b"")
+    elif cut == "header only":
+        path.write_bytes(lines[0] + b"\r\n")
+    elif cut == "missing":
+        path.unlink()
+    elif cut == "torn":  # rows of episodes 0-2 whole, 3 cut short, 4-7 gone
+        path.write_bytes(b"\r\n".join(lines[:4]) + b"\r\n" + lines[4][:4])
+    else:  # a row lost in the middle (episode 5's)
+        path.write_bytes(b"\r\n".join(lines[:6] + lines[7:]))
+    before = own_files(run_dir)
+    rc, err = cli_err(capsys, *RESUME, "--run-dir", run_dir)
+    line = one_line_error(err)
+    missing = {"torn": "3-7", "renumbered": "5-7"}.get(cut, "0-7")
+    assert rc == 2 and str(path) in line and f"episodes {missing}" in line, line
+    assert own_files(run_dir) == before
+
+
+def test_rundir_6_a_lost_replay_file_is_an_error_unless_an_inexact_resume_is_allowed(
+    tmp_path, capsys
+):
+    run_dir = stopped_run(tmp_path / "run")
+    name = safe_load(run_dir / "checkpoint.pt")["replay_file"]
+    (run_dir / name).unlink()
+    before = own_files(run_dir)
+    rc, err = cli_err(capsys, *RESUME, "--save-replay", "--run-dir", run_dir)
+    line = one_line_error(err)
+    assert rc == 2 and str(run_dir / name) in line and "--allow-inexact-resume" in line
+    assert own_files(run_dir) == before
+    args = (*RESUME, "--save-replay", "--allow-inexact-resume", "--run-dir", run_dir)
+    assert cli.main([str(a) for a in args]) == 0
+    assert "refilling" in capsys.readouterr().out
+    meta = json.loads((run_dir / "config.json").read_text())
+    assert meta["completed"] and meta["resumes"][-1]["replay"] == "refilled"
+
+
+def test_rundir_6_a_finished_runs_removed_replay_refills_without_the_flag(tmp_path):
+    """The campaign removes a finished run's replay; a larger budget later refills it."""
+    run_dir = stopped_run(tmp_path / "run")
+    meta = json.loads((run_dir / "config.json").read_text())
+    meta["completed"] = True  # as a run that ended at its budget on an episode's end
+    (run_dir / "config.json").write_text(json.dumps(meta))
+    for p in run_dir.glob("replay*.pt"):
+        p.unlink()
+    logs: list[str] = []
+    api_train(run_dir, 1_500, logs, resume=True, save_replay=True, checkpoint_every=100)
+    assert any("refilling" in m for m in logs)
+
+
+def test_rundir_7_an_empty_replay_chunk_is_a_one_line_error(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(runs.replay_state, "CHUNK_BYTES", 4096)
+    run_dir = stopped_run(tmp_path / "run")
+    chunk = sorted((run_dir / "replay_chunks").iterdir())[0]
+    chunk.write_bytes(b"")
+    before = own_files(run_dir)
+    rc, err = cli_err(capsys, *RESUME, "--run-dir", run_dir)
+    line = one_line_error(err)
+    assert rc == 2 and chunk.name in line
+    assert own_files(run_dir) == before
+
+
+def test_rundir_7_a_replay_larger_than_memory_is_refused_before_allocating(tmp_path, capsys):
+    rc, err = cli_err(capsys, "train", "--env", "CartPole-v1", "--steps", 10, "--set",
+                      "buffer_size=100000000000", "--run-dir", tmp_path / "r",
+                      "--no-progress")  # fmt: skip
+    line = one_line_error(err)
+    assert rc == 2 and "buffer_size" in line and "TiB" in line and "memory" in line
+    assert not (tmp_path / "r").exists()
+
+
+def test_rundir_7_a_replay_file_claiming_a_huge_array_is_refused(tmp_path):
+    for shape, dtype in (([10**12, 4], "<f4"), ([-3], "<f4"), (["x"], "<f4"), ([4], "|O")):
+        tree = {"obs": {"__chunks__": ["a.npy"], "dtype": dtype, "shape": shape}, "pos": 0}
+        runs.atomic_torch_save(runs.to_torch_tree(tree), tmp_path / "replay-1.pt")
+        with pytest.raises(CheckpointError, match="replay-1.pt.*'obs'") as e:
+            runs.load_replay_state(tmp_path, "replay-1.pt")
+        assert "\n" not in str(e.value)
+
+
+def _validated_run(run_dir: Path):
+    from dqnlib.evaluate import Validation
+
+    val = Validation(lambda: gym.make("CartPole-v1"), [11], every=50, gamma=0.99)
+    stopped_run(run_dir, validation=val)
+    runs.append_episodes(run_dir / "episodes.csv", [{"episode": 8, "steps": 999}])  # ran ahead
+    return val
+
+
+@pytest.mark.parametrize("name", ["episodes.csv", "validation.csv"])
+@pytest.mark.parametrize("garbage", [bytes(range(256)) * 3, b"hello,world\r\nfoo,bar\r\n"])
+def test_rundir_8_a_garbage_log_is_refused_naming_it_and_nothing_is_cut(tmp_path, name, garbage):
+    run_dir = tmp_path / "run"
+    val = _validated_run(run_dir)
+    (run_dir / name).write_bytes(garbage)
+    before = own_files(run_dir)
+    with pytest.raises(ValueError) as e:
+        api_train(run_dir, 2_000, resume=True, save_replay=True, validation=val)
+    assert str(run_dir / name) in str(e.value) and "\n" not in str(e.value)
+    assert own_files(run_dir) == before  # the other log is not cut before this one loads
+
+
+def test_rundir_8_a_full_disk_on_the_log_append_names_the_file(tmp_path, monkeypatch, capsys):
+    real_fsync = os.fsync
+
+    def full_disk(fd):
+        if os.readlink(f"/proc/self/fd/{fd}").endswith("/episodes.csv"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", full_disk)
+    run_dir = tmp_path / "run"
+    args = ["train", "--env", "CartPole-v1", "--method", "dqn", "--steps", 200]
+    args += [x for s in CLI_SETS for x in ("--set", s)]
+    rc, err = cli_err(capsys, *args, "--run-dir", run_dir, "--no-progress")
+    line = one_line_error(err)
+    assert rc == 2 and str(run_dir / "episodes.csv") in line and "No space left" in line
+
+
+def test_rundir_8_a_dangling_log_symlink_under_overwrite_writes_nothing_through_it(
+    tmp_path, capsys
+):
+    run_dir = fake_run(tmp_path / "run")
+    outside, before = outside_files(tmp_path)
+    (run_dir / "episodes.csv").symlink_to(outside / "log.csv")  # dangling
+    args = ["train", "--env", "CartPole-v1", "--method", "dqn", "--steps", 100]
+    args += [x for s in CLI_SETS for x in ("--set", s)]
+    rc, err = cli_err(capsys, *args, "--run-dir", run_dir, "--overwrite", "--no-progress")
+    assert rc == 0, err
+    assert own_files(outside) == before and not (outside / "log.csv").exists()
+    assert not (run_dir / "episodes.csv").is_symlink() and read_episodes(run_dir)
+
+
+def test_rundir_9_plot_of_an_empty_log_fails_with_a_message(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "episodes.csv").write_text(",".join(runs.EPISODE_FIELDS) + "\r\n")
+    rc, err = cli_err(capsys, "plot", "--run-dir", run_dir, "--out", tmp_path / "c.png")
+    line = one_line_error(err)
+    assert rc == 2 and str(run_dir / "episodes.csv") in line and "no episodes" in line
+    assert not (tmp_path / "c.png").exists()
+
+
+def test_rundir_9_stale_eval_temp_files_are_removed_with_the_others(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    stale = [".eval.json.z.tmp", ".eval_100.json.k2.tmp", ".checkpoint.pt.x1.tmp"]
+    for name in stale:
+        (run_dir / name).write_bytes(b"{")
+    (run_dir / "notes.tmp").write_text("mine")  # not a file of the run's: kept
+    api_train(run_dir, 100, overwrite=True)
+    names = {p.name for p in run_dir.iterdir()}
+    assert not names & set(stale) and "notes.tmp" in names
+
+
+def test_rundir_9_a_pickled_chunk_is_refused_without_numpys_advice(tmp_path, monkeypatch):
+    from dqnlib.replay import ReplayBuffer
+
+    monkeypatch.setattr(runs.replay_state, "CHUNK_BYTES", 256)
+    buf = ReplayBuffer(100, (4,), seed=0)
+    for t in range(50):
+        buf.add([t] * 4, 0, 1.0, [t + 1] * 4, False, False)
+    runs.save_replay_state(buf.state_dict(copy=False), tmp_path, "replay-1.pt")
+    victim = sorted((tmp_path / "replay_chunks").iterdir())[0]
+    np.save(victim, np.array([SystemPayload(tmp_path / "pwned")], dtype=object), allow_pickle=True)
+    with pytest.raises(CheckpointError) as e:
+        runs.load_replay_state(tmp_path, "replay-1.pt")
+    assert victim.name in str(e.value) and "allow_pickle" not in str(e.value)
+    assert not (tmp_path / "pwned").exists()
+
+
+def test_rundir_9_resume_of_a_dir_without_config_json_says_how_to_start_afresh(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "episodes.csv").write_text("episode,steps\r\n0,10\r\n")  # killed that early
+    rc, err = cli_err(capsys, *RESUME, "--run-dir", run_dir)
+    line = one_line_error(err)
+    assert rc == 2 and str(run_dir / "config.json") in line and "--overwrite" in line
+
+
+def test_rundir_9_train_run_deletes_eval_files_only_under_the_run_lock(tmp_path):
+    from dqnlib.campaign import train_run
+
+    c = tiny_campaign(tmp_path)
+    (run,) = c.runs
+    d = c.run_dir(run)
+    d.mkdir(parents=True)
+    (d / "eval.json").write_text('{"mean": 1.0}')  # another worker's, being written now
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import time; from dqnlib.runs import lock_run_dir; "
+         f"lock_run_dir({str(d)!r}); print('held', flush=True); time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(RunLockedError):
+            train_run(c, run, log=lambda *_: None)
+        assert (d / "eval.json").exists()
+    finally:
+        holder.kill()
+        holder.wait()

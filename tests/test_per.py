@@ -15,7 +15,14 @@ from tiny_envs import pixels_env
 
 from dqnlib.agent import DQNAgent
 from dqnlib.config import DQNConfig, preset
-from dqnlib.replay import Batch, FrameReplayBuffer, PrioritizedReplay, ReplayBuffer, SumTree
+from dqnlib.replay import (
+    Batch,
+    FrameReplayBuffer,
+    PrioritizedReplay,
+    Replay,
+    ReplayBuffer,
+    SumTree,
+)
 from dqnlib.train import make_replay, train
 
 # --- the sum tree ------------------------------------------------------------------------------
@@ -122,6 +129,33 @@ def test_transitions_a_frame_buffer_drops_get_priority_zero():
     assert buf.tree.total == pytest.approx(len(valid))
     for _ in range(50):
         assert set(buf.sample(8).indices.tolist()) <= valid
+
+
+def test_a_prioritized_replay_implements_the_replay_protocol():
+    buf = filled(n=4)
+    assert isinstance(buf, Replay)
+    assert (buf.capacity, buf.pos, buf.full, len(buf)) == (4, 0, True, 4)
+    frames = PrioritizedReplay(FrameReplayBuffer(8, (1,), stack=1), alpha=1.0)
+    assert isinstance(frames, Replay) and (frames.capacity, frames.pos) == (8, 0)
+
+
+def test_after_update_gives_the_batch_its_td_errors_as_priorities():
+    buf, twin = filled(alpha=0.5), filled(alpha=0.5)
+    batch = buf.sample(4)
+    assert batch.indices.tolist() == twin.sample(4).indices.tolist()
+    td = torch.tensor([1.0, -2.0, 3.0, 4.0])
+    buf.after_update(batch, td)  # the agent's td_errors tensor
+    twin.update_priorities(batch.indices, td.numpy())
+    assert np.array_equal(buf.tree.tree, twin.tree.tree)
+    assert buf.max_priority == twin.max_priority == pytest.approx(2.0)
+
+
+def test_a_full_vector_ring_moves_only_the_overwritten_slots_priority():
+    buf = filled(alpha=1.0, n=4)
+    buf.update_priorities(np.arange(4), np.array([1.0, 2.0, 3.0, 4.0]))
+    before = buf.tree.values().copy()
+    buf.add([9.0], 0, 0.0, [9.0], False, False)  # overwrites slot 0 with the largest, 4
+    assert buf.tree.values().tolist() == [pytest.approx(4.0), *before[1:].tolist()]
 
 
 def test_a_state_round_trip_draws_the_same_and_a_uniform_state_is_refused():

@@ -1,5 +1,6 @@
 """The Ray Tune engine on a local Ray instance: the same run dirs as the local engine, and a
-rerun skips what is done. Needs ``ray[tune]`` (CI installs it: this test must not skip)."""
+rerun skips what is done. Needs ``ray[tune]`` (the ``sweep`` extra): skipped without it, except
+where the ``CI`` variable is set (``.ci/run`` sets it), where a missing ray is an error."""
 
 from __future__ import annotations
 
@@ -7,7 +8,11 @@ import json
 import os
 
 import pytest
-import ray
+
+if os.environ.get("CI"):
+    import ray  # CI installs the sweep extra: this test must run there, never skip
+else:
+    ray = pytest.importorskip("ray", reason="needs ray[tune]: pip install -e '.[sweep]'")
 
 from dqnlib.__main__ import build_parser
 from dqnlib.campaign import parse_spec, run_state

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 from gymnasium.wrappers import FrameStackObservation, TimeLimit
 
-from dqnlib.replay import Batch, FrameReplayBuffer, ReplayBuffer
+from dqnlib.replay import Batch, FrameReplayBuffer, Replay, ReplayBuffer
 
 # ---------------------------------------------------------------------------
 # 1. Vector buffer
@@ -567,3 +569,46 @@ def test_channels_first_checks_chaining_and_needs_colour_frames():
         cf.add(np.stack([f[2], f[0]]), 0, 0.0, np.stack([f[0], f[1]]), False, False)
     with pytest.raises(ValueError, match=r"channels_first needs \(H, W, C\) frames"):
         FrameReplayBuffer(capacity=8, frame_shape=(84, 84), stack=4, channels_first=True)
+
+
+# ---------------------------------------------------------------------------
+# The Replay protocol
+# ---------------------------------------------------------------------------
+
+
+def _uniform(kind: str):
+    if kind == "vector":
+        buf = ReplayBuffer(5, (3,), seed=7)
+        for t in range(8):
+            buf.add(*_vec_transition(t))
+        return buf
+    buf = FrameReplayBuffer(20, FRAME, 4, seed=7)
+    _run_episodes(buf, check_every_add=False)
+    return buf
+
+
+def _same_state(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(
+        np.array_equal(a[k], b[k]) if isinstance(a[k], np.ndarray) else a[k] == b[k] for k in a
+    )
+
+
+@pytest.mark.parametrize("kind", ["vector", "frames"])
+def test_uniform_buffers_implement_the_replay_protocol(kind):
+    buf = _uniform(kind)
+    assert isinstance(buf, Replay)
+    assert (buf.capacity, buf.full) == ((5, True) if kind == "vector" else (20, True))
+    assert not isinstance(object(), Replay)
+
+
+@pytest.mark.parametrize("kind", ["vector", "frames"])
+def test_a_uniform_buffers_set_step_and_after_update_change_nothing(kind):
+    buf = _uniform(kind)
+    twin = copy.deepcopy(buf)
+    batch = buf.sample(4)
+    _assert_batches_equal(batch, twin.sample(4))  # both rngs at the same place
+    buf.set_step(10_000)
+    assert buf.after_update(batch, torch.full((4,), 5.0)) is None
+    buf.after_update(batch, None)  # what the agent leaves after a uniform batch
+    assert _same_state(buf.state_dict(), twin.state_dict())
+    _assert_batches_equal(buf.sample(4), twin.sample(4))  # and the draws go on alike

@@ -37,7 +37,7 @@ def filled(n: int, start: int = 0, buf: FrameReplayBuffer | None = None) -> Fram
 
 
 def test_a_chunked_replay_loads_back_to_the_same_buffer(tmp_path, monkeypatch):
-    monkeypatch.setattr(runs, "CHUNK_BYTES", 640)  # 10 frames of 64 bytes per chunk
+    monkeypatch.setattr(runs.replay_state, "CHUNK_BYTES", 640)  # 10 frames of 64 bytes per chunk
     a = filled(137)
     save_replay_state(a.state_dict(copy=False), tmp_path, "replay-1.pt")
     chunks = replay_chunks_of(tmp_path / "replay-1.pt")
@@ -54,7 +54,7 @@ def test_a_chunked_replay_loads_back_to_the_same_buffer(tmp_path, monkeypatch):
 
 
 def test_a_second_save_writes_only_the_chunks_whose_rows_changed(tmp_path, monkeypatch):
-    monkeypatch.setattr(runs, "CHUNK_BYTES", 640)
+    monkeypatch.setattr(runs.replay_state, "CHUNK_BYTES", 640)
     buf = filled(137)
     before = buf.frames.copy()
     save_replay_state(buf.state_dict(copy=False), tmp_path, "replay-1.pt")
@@ -77,7 +77,7 @@ def test_a_run_resumed_from_chunks_goes_on_exactly_as_from_a_whole_replay(tmp_pa
     cfg = small(**PIXEL_CFG)
     finals = {}
     for name, chunk_bytes in (("whole", 1 << 40), ("chunked", 64)):
-        monkeypatch.setattr(runs, "CHUNK_BYTES", chunk_bytes)
+        monkeypatch.setattr(runs.replay_state, "CHUNK_BYTES", chunk_bytes)
         d = tmp_path / name
         run(d, 28, cfg, env=pixels_env(), save_replay=True)
         ck = safe_load(d / "checkpoint.pt")
@@ -97,7 +97,7 @@ def test_a_run_resumed_from_chunks_goes_on_exactly_as_from_a_whole_replay(tmp_pa
 
 
 def test_a_damaged_chunk_is_refused_with_the_file_named(tmp_path, monkeypatch):
-    monkeypatch.setattr(runs, "CHUNK_BYTES", 640)
+    monkeypatch.setattr(runs.replay_state, "CHUNK_BYTES", 640)
     save_replay_state(filled(60).state_dict(copy=False), tmp_path, "replay-1.pt")
     victim = sorted((tmp_path / REPLAY_CHUNKS).iterdir())[0]
     arr = np.load(victim)

@@ -4,8 +4,12 @@ README's results table is current, and the sentences that compare numbers follow
 from __future__ import annotations
 
 import doctest
+import importlib
+import pkgutil
 import re
+import shutil
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +19,45 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "report"))
 
 import build_report  # noqa: E402
+import reportgen  # noqa: E402
+from reportgen.bench import bench_data  # noqa: E402
+from reportgen.build import build_data, compile_pdf, figure_files, main, pending_text  # noqa: E402
+from reportgen.context import Context  # noqa: E402
+from reportgen.figures import fig_levers900, levers900_curves  # noqa: E402
+from reportgen.goals import ADOPTED, CAMPAIGNS, FILES  # noqa: E402
+from reportgen.laps import lap_analysis_txt  # noqa: E402
+from reportgen.levers import lever_runs_txt, r900_data, rgb_lever_txt  # noqa: E402
+from reportgen.methods import (  # noqa: E402
+    campaign_table,
+    method_pairs,
+    q_gap_sentences,
+    randomized_data,
+    randomized_pairs,
+)
+from reportgen.part2 import part2_data, rn_configs, rn_goal_sentence, rn_pooled  # noqa: E402
+from reportgen.pilot import mode_scale_sentence  # noqa: E402
+from reportgen.readme import (  # noqa: E402
+    readme_cells,
+    readme_goals,
+    readme_table,
+    readme_with_table,
+    run_times_text,
+)
+from reportgen.runs import (  # noqa: E402
+    METHOD_NAMES,
+    Run,
+    budget_txt,
+    control_of,
+    discover,
+    eval_groups,
+    group_cells,
+    is_study,
+    seeds_budget_txt,
+)
+from reportgen.stats import boot_means, compare, estimate  # noqa: E402
+from reportgen.study import study_spec_data, training_length_text  # noqa: E402
+from reportgen.text import fmt, load  # noqa: E402
+from reportgen.towards900 import goal900_sentences, goal900_verdict, spec_seeds  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -32,11 +75,8 @@ def report_copy(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def data(report_copy):
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(build_report, "REPORT", report_copy)
-        mp.setattr(build_report, "FIG", report_copy / "figures")
-        before = {f: f.stat().st_mtime_ns for f in (ROOT / "report" / "figures").glob("*")}
-        built = build_report.build_data()
+    before = {f: f.stat().st_mtime_ns for f in (ROOT / "report" / "figures").glob("*")}
+    built = build_data(Context(report=report_copy))  # its figures into the copy
     after = {f: f.stat().st_mtime_ns for f in (ROOT / "report" / "figures").glob("*")}
     assert after == before, "build_data wrote into the work tree's report/figures"
     return built
@@ -60,13 +100,12 @@ def car_run(d: Path, meta: dict, evals: dict | None = None, text: dict | None = 
     return d
 
 
-def test_pdf_builds_within_15_pages_with_its_figures(data, report_copy, tmp_path, monkeypatch):
+def test_pdf_builds_within_15_pages_with_its_figures(data, report_copy, tmp_path):
     pypdf = pytest.importorskip("pypdf")
-    monkeypatch.setattr(build_report, "REPORT", report_copy)
-    pdf = build_report.compile_pdf(tmp_path / "report.pdf", data=data)
+    pdf = compile_pdf(Context(report=report_copy), tmp_path / "report.pdf", data=data)
     reader = pypdf.PdfReader(pdf)
     assert 1 <= len(reader.pages) <= 15, len(reader.pages)
-    files = build_report.figure_files(data)
+    files = figure_files(data)
     assert files, "the report references no figure"
     for f in files:
         assert (report_copy / f).is_file(), f
@@ -79,37 +118,35 @@ def test_pdf_builds_within_15_pages_with_its_figures(data, report_copy, tmp_path
 
 
 def test_readme_results_table_is_current():
-    text = (ROOT / "README.md").read_text()
+    ctx = Context()
+    text = ctx.readme.read_text()
     # A run training right now in this checkout (checkpoint.pt, budget not reached: never the
     # case in a clean clone, which has no checkpoints) changes its row every episode.
     live = [
         r.name
         for part in ("carracing", "robotnav")
-        for r in build_report.discover(part)
+        for r in discover(ctx, part)
         if (r.path / "checkpoint.pt").is_file() and not r.completed
     ]
 
     def settled(t: str) -> list[str]:
         return [line for line in t.splitlines() if not any(f"`{n}`" in line for n in live)]
 
-    if settled(build_report.readme_with_table(text)) == settled(text):
+    if settled(readme_with_table(ctx, text)) == settled(text):
         return
     # Runs not yet in git (another session's work in this checkout): the committed README is
     # right if it matches the committed runs (a clean clone has no others).
-    build_report.set_committed(True)
-    try:
-        assert build_report.readme_with_table(text) == text, (
-            "README results table is stale: run python report/build_report.py --committed"
-        )
-    finally:
-        build_report.set_committed(False)
+    assert readme_with_table(ctx.committed(), text) == text, (
+        "README results table is stale: run python report/build_report.py --committed"
+    )
 
 
 def test_runs_that_stopped_early_are_labelled(data):
     # Part I: one row per cell (its seeds); it says "stopped at" iff one of them stopped early.
     rows = data["p1"]["runs"]["rows"]
-    runs = [r for r in build_report.discover("carracing") if not build_report.is_study(r)]
-    cells = build_report.group_cells(runs)
+    ctx = Context()  # the runs the build read
+    runs = [r for r in discover(ctx, "carracing") if not is_study(r)]
+    cells = group_cells(runs)
     assert len(rows) == len(cells)
     for row, members in zip(rows, cells.values(), strict=True):
         if len(members) == 1:
@@ -126,32 +163,40 @@ def test_runs_that_stopped_early_are_labelled(data):
             assert row[0].endswith(" (stopped early)") == stopped, (key, row[0])
     # Part II: one row per configuration (its seeds); it says "stopped at" iff a seed did.
     rows = data["p2"]["runs"]["rows"]
-    configs = build_report.rn_configs(build_report.discover("robotnav"))
+    configs = rn_configs(discover(ctx, "robotnav"))
     assert [r[0] for r in rows] == list(configs)
     for row, members in zip(rows, configs.values(), strict=True):
         assert ("stopped at" in " ".join(row)) == any(not m.completed for m in members), row[0]
 
 
 def test_compare_picks_the_verb_from_the_interval():
-    hi = build_report.compare("A", [[100, 110, 120] * 10], "B", [[0, 10, 20] * 10], "here")
-    lo = build_report.compare("B", [[0, 10, 20] * 10], "A", [[100, 110, 120] * 10], "here")
-    tie = build_report.compare("A", [[0, 100] * 3], "B", [[10, 90] * 3], "here")
+    hi = compare("A", [[100, 110, 120] * 10], "B", [[0, 10, 20] * 10], "here")
+    lo = compare("B", [[0, 10, 20] * 10], "A", [[100, 110, 120] * 10], "here")
+    tie = compare("A", [[0, 100] * 3], "B", [[10, 90] * 3], "here")
     assert "higher" in hi and "lower" in lo and "cannot be told apart" in tie
     assert "CI" in hi and "n = 1 seed × 30 tracks" in hi
 
 
 def test_bootstrap_is_reproducible_and_pools_seeds():
-    a = build_report.estimate([[1.0, 2.0, 3.0], [10.0, 11.0]])
-    assert a == build_report.estimate([[1.0, 2.0, 3.0], [10.0, 11.0]])
+    a = estimate([[1.0, 2.0, 3.0], [10.0, 11.0]])
+    assert a == estimate([[1.0, 2.0, 3.0], [10.0, 11.0]])
     assert a[0] == pytest.approx((2.0 + 10.5) / 2)
     assert a[1] < a[0] < a[2]
 
 
 def test_doctests_of_the_generator():
-    assert doctest.testmod(build_report).failed == 0
+    mods = [importlib.import_module(f"reportgen.{m.name}")
+            for m in pkgutil.iter_modules(reportgen.__path__) if m.name != "__main__"]  # fmt: skip
+    results = [doctest.testmod(m) for m in [reportgen, *mods]]
+    assert sum(r.failed for r in results) == 0
+    assert sum(r.attempted for r in results) > 0
 
 
-def test_env_changes_file_becomes_a_table(monkeypatch, tmp_path):
+def test_the_entry_point_runs_the_packages_build():
+    assert build_report.main is main and build_report.Context is Context
+
+
+def test_env_changes_file_becomes_a_table(tmp_path):
     import json
 
     part = tmp_path / "robotnav"
@@ -159,8 +204,8 @@ def test_env_changes_file_becomes_a_table(monkeypatch, tmp_path):
     (part / "env_changes.json").write_text(
         json.dumps([{"change": "turn in place", "why": "w", "before": "1 %", "after": "2 %"}])
     )
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    d = build_report.part2_data()
+    ctx = Context(results=tmp_path)
+    d = part2_data(ctx)
     assert d["changes"]["rows"] == [["turn in place", "w", "1 %", "2 %"]]
     assert d["runs"]["rows"] == []  # no runs there: the sections say so, nothing breaks
 
@@ -182,7 +227,7 @@ def _robot_run(root, name, scenario, mode, seed, successes, n=500, campaign="par
     (d / "eval.json").write_text(json.dumps(ev))
 
 
-def test_part2_goal_sentences_follow_the_pooled_interval(monkeypatch, tmp_path):
+def test_part2_goal_sentences_follow_the_pooled_interval(tmp_path):
     # Borders only: 1497 of 1500 pooled, Wilson 95 % [0.9942, 0.9993]: above 99 % entirely.
     # Obstacles: 3 x 470 of 500 = 94 %, below the 95 % goal.
     for seed, k in enumerate((498, 499, 500)):
@@ -190,8 +235,8 @@ def test_part2_goal_sentences_follow_the_pooled_interval(monkeypatch, tmp_path):
     for seed in range(3):
         _robot_run(tmp_path, f"o-obstacles_map-s{seed}", "obstacles", "PoseAndLocalMapInline",
                    seed, 470)  # fmt: skip
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    d = build_report.part2_data()
+    ctx = Context(results=tmp_path)
+    d = part2_data(ctx)
     empty = next(t for t in d["summary"] if "e-empty" in t)  # the goal sentences close it
     obst = next(t for t in d["summary"] if "o-obstacles" in t)
     assert empty not in d["text"] and obst not in d["text"]  # and are not repeated before
@@ -201,14 +246,14 @@ def test_part2_goal_sentences_follow_the_pooled_interval(monkeypatch, tmp_path):
     assert "per seed" not in empty and "collisions" not in empty
     assert "94.0 %" in obst and "the goal of 95 % is not met" in obst
     # the body's full form of the same configuration gives the per-seed rates
-    configs = build_report.rn_configs(build_report.discover("robotnav"))
+    configs = rn_configs(discover(ctx, "robotnav"))
     cfg = next(c for c in configs if "e-empty" in c)
-    full = build_report.rn_goal_sentence(cfg, configs[cfg], build_report.rn_pooled(configs[cfg]))
+    full = rn_goal_sentence(cfg, configs[cfg], rn_pooled(configs[cfg]))
     assert "per seed 99.6 %, 99.8 %, 100.0 %" in full and "whole interval above" in full
     assert d["summary"] == [empty, obst]
 
 
-def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatch, tmp_path):
+def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(tmp_path):
     # part2: 3 x 470 of 500 = 94.0 %; part2_long: seeds 0, 1 at 490 of 500 = 98.0 % (Wilson 95 %
     # for 980 of 1000: [96.9 %, 98.7 %]), against part2's seeds 0 and 1 only (940 of 1000).
     cfg = ("obstacles", "PoseAndLocalMapInline")
@@ -216,8 +261,8 @@ def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatc
         _robot_run(tmp_path, f"o-obstacles_map-s{seed}", *cfg, seed, 470)
     for seed in range(2):
         _robot_run(tmp_path, f"o-obstacles_map-s{seed}", *cfg, seed, 490, campaign="part2_long")
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    d = build_report.part2_data()
+    ctx = Context(results=tmp_path)
+    d = part2_data(ctx)
     (row,) = [r for r in d["compare"]["rows"] if r[0].startswith("part2_long/")]
     assert row[1] == "part2/o-obstacles_map" and row[2] == "same seeds (2)"
     assert row[3:6] == ["1000 / 1000", "98.0 %", "94.0 %"] and row[6].startswith("+4.0 [")
@@ -232,7 +277,7 @@ def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(monkeypatc
     assert "(only 2 seed(s); the goal asks for 3)" in long
 
 
-def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(monkeypatch, tmp_path):
+def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(tmp_path):
 
     # One finished seed of part1's DQN cell: 50 static returns 0..49 and 50 random 50..99.
     # Mean 49.5; IQM = mean of the middle half (25..74) = 49.5 as well. A second cell whose
@@ -247,9 +292,9 @@ def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(monkeypatch, tm
 
     run("dqn-discrete-s0", list(range(100)), False)
     run("double-discrete-s0", [0.0] * 75 + [1000.0] * 25, True)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    cells = build_report.group_cells(build_report.discover("carracing"))
-    rows = build_report.campaign_table(cells)["rows"]
+    ctx = Context(results=tmp_path)
+    cells = group_cells(discover(ctx, "carracing"))
+    rows = campaign_table(cells)["rows"]
     assert [r[1] for r in rows] == ["DQN", "Double DQN"]
     assert (
         rows[0][4] == "1 of 1" and rows[0][5].startswith("50 [") and rows[0][6].startswith("50 [")
@@ -257,7 +302,7 @@ def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(monkeypatch, tm
     assert rows[1][5].startswith("250 [") and rows[1][6].startswith("0 [") and rows[1][7] == "–"
 
 
-def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(monkeypatch, tmp_path):
+def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(tmp_path):
 
     # Two seeds of one campaign cell (static 100 / 300, random 0 / 20: means 200 and 10) and a
     # study with two values of one factor, seed 0 each (static all 500 / all 700). The study's
@@ -274,14 +319,14 @@ def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(monkeypa
     run("part1", "double_dueling-discrete-s1", [300.0] * 50, [20.0] * 50)
     run("part1_study", "gamma=0.9-double_dueling-discrete-s0", [500.0] * 50, [5.0] * 50)
     run("part1_study", "gamma=0.95-double_dueling-discrete-s0", [700.0] * 50, [7.0] * 50)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    cells = build_report.readme_cells(build_report.discover("carracing"))
+    ctx = Context(results=tmp_path)
+    cells = readme_cells(discover(ctx, "carracing"))
     assert list(cells) == [
         "part1/double_dueling-discrete",
         "part1_study/gamma=0.9-double_dueling-discrete",
         "part1_study/gamma=0.95-double_dueling-discrete",
     ]
-    rows = [line for line in build_report.readme_table().splitlines() if line.startswith("| I ")]
+    rows = [line for line in readme_table(ctx).splitlines() if line.startswith("| I ")]
     assert len(rows) == 3
     assert "(2 of 2 seeds done)" in rows[0]
     both = "200 [100, 300] standard; 10 [0, 20] random colours (100 + 100 tracks, 2 seeds)"
@@ -290,7 +335,7 @@ def test_readme_rows_keep_study_values_apart_and_split_the_test_colours(monkeypa
     assert "700 [700, 700] standard" in rows[2]
 
 
-def test_a_readme_row_names_the_seeds_its_spec_closed(monkeypatch, tmp_path):
+def test_a_readme_row_names_the_seeds_its_spec_closed(tmp_path):
     # a campaign of 3 planned seeds: seed 0 closed at 5 of 10 steps, seed 1 complete, seed 2
     # not started; the row counts 1 of 3 done and names seed 0 as closed
     camp = tmp_path / "carracing" / "camp"
@@ -303,15 +348,15 @@ def test_a_readme_row_names_the_seeds_its_spec_closed(monkeypatch, tmp_path):
             'seeds = [0, 1, 2]\n[modes.discrete]\ncontinuous = false\n'
             '[closed]\n"double-discrete-s0" = "lost"\n')  # fmt: skip
     (camp / "spec.toml").write_text(spec)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    (row,) = [ln for ln in build_report.readme_table().splitlines() if ln.startswith("| I ")]
+    ctx = Context(results=tmp_path)
+    (row,) = [ln for ln in readme_table(ctx).splitlines() if ln.startswith("| I ")]
     assert "`camp/double-discrete-s*` (1 of 3 seeds done, seed 0 closed before the budget)" in row
     (camp / "spec.toml").write_text(spec.split("[closed]")[0])
-    (row,) = [ln for ln in build_report.readme_table().splitlines() if ln.startswith("| I ")]
+    (row,) = [ln for ln in readme_table(ctx).splitlines() if ln.startswith("| I ")]
     assert "(1 of 3 seeds done)" in row
 
 
-def test_q_bias_pairs_count_only_runs_that_finished_their_budget(monkeypatch, tmp_path):
+def test_q_bias_pairs_count_only_runs_that_finished_their_budget(tmp_path):
 
     # One campaign, discrete mode: DQN's Q(s0) sits 50 above the discounted return at its last
     # 3 validations, Double DQN's 50 below, both complete: one pair, DQN above. Dueling DQN also
@@ -327,18 +372,16 @@ def test_q_bias_pairs_count_only_runs_that_finished_their_budget(monkeypatch, tm
     run("dqn-discrete-s0", False, False, 50.0)
     run("double-discrete-s0", True, False, -50.0)
     run("dueling-discrete-s0", False, True, -50.0, completed=False)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    cells = build_report.group_cells(build_report.discover("carracing"))
-    assert len(build_report.method_pairs(cells)) == 3
-    (text,) = build_report.q_gap_sentences(cells)
+    ctx = Context(results=tmp_path)
+    cells = group_cells(discover(ctx, "carracing"))
+    assert len(method_pairs(cells)) == 3
+    (text,) = q_gap_sentences(cells)
     assert "Of the 1 equal-terms pairs" in text and "1 differ in this bias" in text
     assert "DQN above Double DQN (discrete, standard colours)" in text
     assert "Dueling" not in text.split("@tab:methods", 1)[1]
 
 
-def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
-    monkeypatch, tmp_path
-):
+def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(tmp_path):
     # No 900 run is committed (an empty results tree) but one run that uses dropout and an lr
     # schedule: those two levers say so, the others that no run uses them.
     meta = {"env": {"name": "carracing", "continuous": False}, "seed": 0, "total_steps": 10,
@@ -352,12 +395,14 @@ def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
     evals = {"eval.json": {"policy": "best"}, "eval_200.json": {"policy": "best"}}
     car_run(tmp_path / "carracing" / "part1_900" / "randomized-double-continuous-s0", closed,
             evals)  # fmt: skip
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    monkeypatch.setattr(build_report, "REPORT", tmp_path)
-    monkeypatch.setattr(build_report, "FIG", tmp_path / "figures")
-    monkeypatch.setattr(build_report, "R900_LEVERS_SPEC", tmp_path / "no_levers.toml")
-    counts = build_report.study_spec_data()["counts"]  # the study's runs: none done here
-    out = build_report.r900_data(build_report.discover("carracing"), ["The goal sentence."], counts)
+    # the recipe's, the RGB recipe's and the study's specs, no levers spec
+    experiments = tmp_path / "experiments"
+    experiments.mkdir()
+    for name in ("part1_900", "part1_900_rgb", "part1_study"):
+        shutil.copy2(ROOT / "experiments" / f"{name}.toml", experiments)
+    ctx = Context(results=tmp_path, report=tmp_path, experiments=experiments)
+    counts = study_spec_data(ctx)["counts"]  # the study's runs: none done here
+    out = r900_data(ctx, discover(ctx, "carracing"), ["The goal sentence."], counts)
     intro = out["text"][0]
     assert "Double DQN in continuous mode through `race8` for 750,000 agent steps" in intro
     assert "(3,000,000 env frames at action repeat 4)" in intro
@@ -378,7 +423,7 @@ def test_the_900_section_reads_the_recipe_and_each_levers_status_from_the_runs(
     assert all("`" not in cell for row in out["levers"]["rows"] for cell in row)
 
 
-def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
+def test_the_900_goal_sentence_reads_the_runs(tmp_path):
     import json
 
     # Seeds 0 and 1 of the 900 recipe: 100 static returns each, all 950 / all 880 (pooled mean
@@ -406,9 +451,9 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     run("double_dueling-continuous-s0", [950.0] * 100, [500.0] * 100)
     run("double_dueling-continuous-s1", [880.0] * 100, [500.0] * 100)
     run("randomized-double_dueling-continuous-s0", [900.0] * 100, [820.0] * 100, True)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    cells = build_report.group_cells(build_report.discover("carracing"))
-    static, rand = build_report.goal900_sentences(cells)
+    ctx = Context(results=tmp_path)
+    cells = group_cells(discover(ctx, "carracing"))
+    static, rand = goal900_sentences(ctx, cells)
     assert "static-colour goal (900" in static and "915 [880, 950]" in static
     assert "per seed 950, 880" in static and "not settled" in static
     assert "only 2 of its 3 seeds" in static and "n = 2 seeds × 100 tracks" in static
@@ -430,30 +475,30 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
     meta = json.loads((d0 / "config.json").read_text())
     resume = {"step": 7, "replay": "refilled", "from": "model.pt"}
     (d0 / "config.json").write_text(json.dumps(meta | {"resumes": [resume]}))
-    cells = build_report.group_cells(build_report.discover("carracing"))
-    rand = build_report.goal900_sentences(cells)[1]
+    cells = group_cells(discover(ctx, "carracing"))
+    rand = goal900_sentences(ctx, cells)[1]
     assert "820 [820, 820]" in rand and "per seed 820" in rand and ": above it so far" in rand
     assert "; seed 0 resumed at 7 (from its committed float16 weights: optimizer new" in rand
     assert "; seed 1, stopped at 10 of 40 steps, is left out (it scores 600 [600, 600]" in rand
     # the conclusion's form: the same verdict, its caveats left to the section it points to
-    short = build_report.goal900_sentences(cells, scale=False)[1]
+    short = goal900_sentences(ctx, cells, scale=False)[1]
     head = rand.split("; seed 0 resumed")[0].replace("; per seed 820", "")
     assert short.startswith(head) and short.endswith(". (@sec-900)")
     assert "per seed" not in short
     assert "resumed" not in short and "left out" not in short
     # the README's headline: the conclusion's two verdicts, a bullet each, above its table
-    goals = build_report.readme_goals()
-    static_short = build_report.goal900_sentences(cells, scale=False)[0]
+    goals = readme_goals(ctx)
+    static_short = goal900_sentences(ctx, cells, scale=False)[0]
     assert f"\n- {short.removesuffix(' (@sec-900)')}\n" in goals
     assert f"\n- {static_short.removesuffix(' (@sec-900)')}\n" in goals
-    assert "@sec" not in goals and build_report.readme_table().startswith(goals)
+    assert "@sec" not in goals and readme_table(ctx).startswith(goals)
 
     # The random-colour run stopped before its budget: its score is given as that, no verdict.
     d = tmp_path / "carracing" / "part1_900" / "randomized-double_dueling-continuous-s0"
     meta = json.loads((d / "config.json").read_text())
     (d / "config.json").write_text(json.dumps(meta | {"completed": False, "total_steps": 40}))
-    cells = build_report.group_cells(build_report.discover("carracing"))
-    rand = build_report.goal900_sentences(cells)[1]
+    cells = group_cells(discover(ctx, "carracing"))
+    rand = goal900_sentences(ctx, cells)[1]
     assert "no run of `part1_900` trained with random colours has completed its budget" in rand
     assert "stopped at 10 of 40 steps, scores 820 [820, 820] on them (n = 1 seed" in rand
     assert "not the goal's measurement" in rand and "met" not in rand
@@ -462,9 +507,9 @@ def test_the_900_goal_sentence_reads_the_runs(monkeypatch, tmp_path):
 def test_a_goal_verdict_at_the_edge_gives_the_low_end_to_one_decimal():
     """An interval whose low end rounds to the goal: 'met, narrowly' at or above it, else the
     straddle, each with the low end that the rounding hides."""
-    verdict = build_report.goal900_verdict
+    verdict = goal900_verdict
     g = [[900.0] * 99 + [960.0]] * 3  # a resample's mean is 900 + 0.6 x (draws of the 960)
-    est = build_report.estimate(g)
+    est = estimate(g)
     # all three seeds draw no 960 with probability 0.366^3 = 0.049 > 0.025: the low end is 900
     assert est[1] == 900.0
     text = verdict("static", "X", g, est, 3)
@@ -483,15 +528,15 @@ def test_one_set_of_returns_has_one_interval_wherever_it_is_quoted():
     draws anew."""
     rng = np.random.default_rng(0)
     g = [list(rng.normal(900, 30, 100)) for _ in range(5)]
-    a = build_report.estimate(g)
-    assert a == build_report.estimate(g[::-1]) == build_report.estimate([list(x) for x in g])
-    assert a != build_report.estimate([g[0][1:]] + g[1:])  # other data, other draws
-    d = build_report.boot_means(g)
-    assert (d == build_report.boot_means(g[::-1])).all()
-    assert not (d == build_report.boot_means(g, "salt")).all()
+    a = estimate(g)
+    assert a == estimate(g[::-1]) == estimate([list(x) for x in g])
+    assert a != estimate([g[0][1:]] + g[1:])  # other data, other draws
+    d = boot_means(g)
+    assert (d == boot_means(g[::-1])).all()
+    assert not (d == boot_means(g, "salt")).all()
 
 
-def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypatch, tmp_path):
+def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(tmp_path):
     """An adopted lever's runs replace part1_900's in the static goal sentence once one is
     complete and tested, part1_900's score named after it; its stopped tested seed is left
     out; with 3 complete seeds whose interval is above 900 the goal is met."""
@@ -508,14 +553,15 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
 
     run("part1_900", "double-continuous-s0", [880.0] * 100)
     run("part1_900", "double-continuous-s1", [880.0] * 100)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    monkeypatch.setattr(build_report, "LAP_ANALYSIS", "none.json")
-    adopted = {"static": ("levers", "skip=1-double-continuous-s", "`skip`", "lap_skip.json",
-                          "its seed 0's validation and test scores")}  # fmt: skip
+    ctx = Context(results=tmp_path)  # its lap analysis of the 900 recipe: none
+    adopted = {"static": {"campaign": "levers", "prefix": "skip=1-double-continuous-s",
+                          "lever": "`skip`", "lap_analysis": "lap_skip.json",
+                          "basis": "its seed 0's validation and test scores",
+                          "more_seeds": ADOPTED["static"]["more_seeds"]}}  # fmt: skip
 
     def static_sentence() -> str:
-        cells = build_report.group_cells(build_report.discover("carracing"))
-        return build_report.goal900_sentences(cells, adopted=adopted)[0]
+        cells = group_cells(discover(ctx, "carracing"))
+        return goal900_sentences(ctx, cells, adopted=adopted)[0]
 
     # no run of the adopted recipe yet: part1_900's sentence
     assert "`part1_900` trained without random colours scores 880 [880, 880]" in static_sentence()
@@ -525,8 +571,8 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     # ... and after it the adopted recipe's stopped, tested seed (10 of 40 steps), labelled so
     assert ("; the adopted `skip` recipe (`levers`), no seed complete yet, scores as stopped: "
             "seed 1 (stopped at 25%) 990 [990, 990] (n = 100 tracks).") in text  # fmt: skip
-    cells = build_report.group_cells(build_report.discover("carracing"))
-    short = build_report.goal900_sentences(cells, scale=False, adopted=adopted)[0]
+    cells = group_cells(discover(ctx, "carracing"))
+    short = goal900_sentences(ctx, cells, scale=False, adopted=adopted)[0]
     assert "seed 1 (stopped at 25%) 990 [990, 990]" in short and "per seed" not in short
 
     # one complete tested seed (20 of its 100 episodes end early), a lap analysis of it
@@ -546,8 +592,8 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
             "tile, 2 left tiles behind, 0 never came round in time.") in text  # fmt: skip
     assert "no seed complete yet" not in text
     # the conclusion's form: the recipe by its lever, its score and verdict, no caveats
-    cells = build_report.group_cells(build_report.discover("carracing"))
-    short = build_report.goal900_sentences(cells, scale=False, adopted=adopted)[0]
+    cells = group_cells(discover(ctx, "carracing"))
+    short = goal900_sentences(ctx, cells, scale=False, adopted=adopted)[0]
     assert short == ("Issue 13's static-colour goal (900 on 100 unseen static-colour tracks): the "
                      "`skip` recipe (`levers`) scores 950 [950, 950] (n = 1 seed × 100 tracks): "
                      "above it so far; only 1 of its 3 seeds is done. (@sec-900)")  # fmt: skip
@@ -573,19 +619,19 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
         '[[vary]]\nfactor = "skip"\nlabels = ["1"]\n'
         "env_settings = { tile_skip_stop = [true] }\nseeds = [0, 1, 2, 3, 4]\n"
     )
-    monkeypatch.setattr(build_report, "EXPERIMENTS", tmp_path / "experiments")
-    assert build_report.spec_seeds(spec, "skip=1-double-continuous-s") == 5
-    assert build_report.spec_seeds(spec, "double-continuous-s") == 5
-    assert build_report.spec_seeds(tmp_path / "none.toml", "skip=1-double-continuous-s") == 0
+    ctx = replace(ctx, experiments=tmp_path / "experiments")
+    assert spec_seeds(ctx, spec, "skip=1-double-continuous-s") == 5
+    assert spec_seeds(ctx, spec, "double-continuous-s") == 5
+    assert spec_seeds(ctx, tmp_path / "none.toml", "skip=1-double-continuous-s") == 0
     # a closed seed (stopped for good) can never complete: it does not count, its stand-in does
     closed = tmp_path / "closed.toml"
     closed.write_text(
         spec.read_text().replace('name = "levers"', 'name = "closedcamp"')
         + '[closed]\n"double-continuous-s0" = "checkpoint lost"\n'
     )
-    assert build_report.spec_seeds(closed, "double-continuous-s") == 4
-    assert build_report.spec_seeds(closed, "double-continuous-s", closed=True) == 5
-    assert build_report.spec_seeds(closed, "skip=1-double-continuous-s") == 5
+    assert spec_seeds(ctx, closed, "double-continuous-s") == 4
+    assert spec_seeds(ctx, closed, "double-continuous-s", closed=True) == 5
+    assert spec_seeds(ctx, closed, "skip=1-double-continuous-s") == 5
     text = static_sentence()
     assert "(n = 3 seeds × 100 tracks; per seed 950, 990, 930): above it so far" in text
     assert "; only 3 of its 5 planned seeds are done" in text and ": met" not in text
@@ -600,7 +646,7 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(monkeypat
     assert "planned seeds" not in text
 
 
-def test_rgb_runs_are_their_own_cell_and_say_so(monkeypatch, tmp_path):
+def test_rgb_runs_are_their_own_cell_and_say_so(tmp_path):
     """Two runs of one campaign, method and mode, both with random colours, one from gray
     frames and one from RGB (grayscale false): two cells, the RGB one labelled."""
     for name, gray in (("a-s0", None), ("b-s0", False)):
@@ -610,8 +656,8 @@ def test_rgb_runs_are_their_own_cell_and_say_so(monkeypatch, tmp_path):
         meta = {"env": env, "dqn": {"double": True, "dueling": False}, "seed": 0,
                 "total_steps": 10, "completed": True}  # fmt: skip
         car_run(tmp_path / "carracing" / "camp" / name, meta)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    cells = build_report.group_cells(build_report.discover("carracing"))
+    ctx = Context(results=tmp_path)
+    cells = group_cells(discover(ctx, "carracing"))
     assert sorted(cells) == [
         "Double DQN, continuous (race8), random colours [camp]",
         "Double DQN, continuous (race8), random colours, RGB frames [camp]",
@@ -648,7 +694,7 @@ def tinystudy_run(root: Path, name: str, value: float) -> None:
             text={"validation.csv": "steps,mean\n0,0\n10,100\n"})  # fmt: skip
 
 
-def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
+def test_study_section_reads_the_spec_and_its_runs(tmp_path):
 
     # Baseline seeds: all 500 / all 600 (mean 550); gamma=0.9: all 100 / all 200 (lower, its
     # CI over seeds [100, 200] lies below the baseline's [500, 600]); gamma=0.95: one seed of
@@ -664,11 +710,7 @@ def test_study_section_reads_the_spec_and_its_runs(monkeypatch, tmp_path):
     run("gamma=0.9-double_dueling-discrete-s0", 100.0)
     run("gamma=0.9-double_dueling-discrete-s1", 200.0)
     run("gamma=0.95-double_dueling-discrete-s0", 560.0)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    monkeypatch.setattr(build_report, "STUDY_SPEC", spec)
-    monkeypatch.setattr(build_report, "REPORT", tmp_path)
-    monkeypatch.setattr(build_report, "FIG", tmp_path / "figures")
-    d = build_report.study_spec_data()
+    d = study_spec_data(Context(results=tmp_path, report=tmp_path), spec)
     rows = d["table"]["rows"]
     assert rows[0][:4] == ["(baseline)", "all at the baseline's value", "2", "550 [500, 600]"]
     assert rows[1][:4] == ["gamma", "0.9", "2 of 2", "150 [100, 200]"]
@@ -698,20 +740,20 @@ def test_training_length_is_read_off_the_baseline_validation_curves(tmp_path):
     gap = tmp_path / "gap"
     gap.mkdir()
     (gap / "validation.csv").write_text("steps,mean\n20,0\n40,0\n80,0\n100,0\n")
-    text = build_report.training_length_text([*dirs, gap], 100, 20, 5)
+    text = training_length_text([*dirs, gap], 100, 20, 5)
     assert "(2 seeds, 5 validation tracks each time" in text
     assert "is 50 at 20, 150 at 40, 250 at 60, 350 at 80, 500 at 100 agent steps" in text
     assert "(60 to 100 steps) it changed by +200, +300 per seed (mean +250)" in text
 
 
-def test_conclusion_says_which_planned_runs_are_still_to_come(monkeypatch, tmp_path):
+def test_conclusion_says_which_planned_runs_are_still_to_come(tmp_path):
     """A spec of 2 runs with one trained and evaluated: '1 of 2 runs done'; both done: none."""
     import json
 
     spec = tmp_path / "tiny.toml"
     spec.write_text('name = "tiny"\nenv = "CartPole-v1"\nsteps = 10\nmethods = ["dqn"]\n'
                     "seeds = [0, 1]\n[modes.plain]\n")  # fmt: skip
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path / "results")
+    ctx = Context(results=tmp_path / "results")
 
     def finish(seed):
         d = tmp_path / "results" / "CartPole-v1" / "tiny" / f"dqn-plain-s{seed}"
@@ -720,57 +762,56 @@ def test_conclusion_says_which_planned_runs_are_still_to_come(monkeypatch, tmp_p
         (d / "eval.json").write_text("{}")
 
     finish(0)
-    assert build_report.pending_text([spec]) == (
-        "Runs still to come: `tiny.toml`: 1 of 2 runs done."
-    )
+    assert pending_text(ctx, [spec]) == "Runs still to come: `tiny.toml`: 1 of 2 runs done."
     finish(1)
-    assert build_report.pending_text([spec]).startswith("Every run that the campaign specs")
+    assert pending_text(ctx, [spec]).startswith("Every run that the campaign specs")
 
 
 def test_budget_text_labels_inexact_resumes():
-    root = build_report.RESULTS / "carracing"
+    root = Context().results / "carracing"
     eps = [{"steps": 1000, "frames": 4000, "length": 50, "return": 1.0}]
 
     def run(**meta):
-        return build_report.Run(root / "x", "carracing", {"total_steps": 1000, **meta}, eps)
+        return Run(root / "x", "carracing", {"total_steps": 1000, **meta}, eps)
 
-    assert build_report.budget_txt(run(completed=True)) == "1,000 (complete)"
+    assert budget_txt(run(completed=True)) == "1,000 (complete)"
     exact = run(completed=True, resumes=[{"step": 300, "replay": "restored"}])
-    assert build_report.budget_txt(exact) == "1,000 (complete)"  # an exact resume: no label
+    assert budget_txt(exact) == "1,000 (complete)"  # an exact resume: no label
     both = run(completed=True, resumes=[{"step": 300, "replay": "restored"},
                                         {"step": 8915, "replay": "refilled"},
                                         {"step": 0, "replay": "restart"}])  # fmt: skip
-    assert build_report.budget_txt(both) == (
+    assert budget_txt(both) == (
         "1,000 (complete; resumed at 8,915 (replay refilled), at 0 (restarted from 0))"
     )
     cloned = run(completed=True, resumes=[{"step": 600, "replay": "refilled", "from": "model.pt",
                                            "frames": 2400}])  # fmt: skip
-    assert build_report.budget_txt(cloned) == (
+    assert budget_txt(cloned) == (
         "1,000 (complete; resumed at 600 (from its committed float16 weights: optimizer new, "
         "replay refilled))"
     )
     stopped = run(total_steps=4000, completed=False, resumes=[{"step": 500, "replay": "refilled"}])
-    assert build_report.budget_txt(stopped) == (
+    assert budget_txt(stopped) == (
         "1,000 of 4,000: stopped at 25% (resumed at 500 (replay refilled))"
     )
     # a snapshot commit_finished took while the run trained on says so, not "stopped"
     snap = run(total_steps=4000, completed=False, stop_reason=build_report_snapshot_reason())
-    assert build_report.budget_txt(snap) == "1,000 of 4,000: at 25%, training on (a snapshot)"
+    assert budget_txt(snap) == "1,000 of 4,000: at 25%, training on (a snapshot)"
     # a cell of seeds: the completed seed's inexact resume is named, the exact one is not
     seeds = [run(completed=True, seed=0, resumes=[{"step": 33275, "replay": "refilled"}]),
              run(completed=True, seed=1, resumes=[{"step": 300, "replay": "restored"}]),
              run(total_steps=4000, completed=False, seed=2)]  # fmt: skip
-    assert build_report.seeds_budget_txt(seeds) == (
+    assert seeds_budget_txt(seeds) == (
         "2 of 3 complete; seed 0: resumed at 33,275 (replay refilled); "
         "seed 2: 1,000 of 4,000: stopped at 25%"
     )
 
 
 def test_mode_scale_sentence_quotes_the_pilot_and_the_best_cell_of_each_mode():
-    runs = [r for r in build_report.discover("carracing") if not build_report.is_study(r)]
-    cells = build_report.group_cells(runs)
-    text = build_report.mode_scale_sentence(cells)
-    pilot = build_report.load(build_report.RESULTS / "carracing" / "action_set_pilot.json")
+    ctx = Context()
+    runs = [r for r in discover(ctx, "carracing") if not is_study(r)]
+    cells = group_cells(runs)
+    text = mode_scale_sentence(ctx, cells)
+    pilot = load(ctx.results / "carracing" / "action_set_pilot.json")
     if pilot is None or not text:
         pytest.skip("no pilot or no completed part1 run in this checkout")
     shared = pilot["summary"]["shared"]
@@ -780,8 +821,8 @@ def test_mode_scale_sentence_quotes_the_pilot_and_the_best_cell_of_each_mode():
     for members in cells.values():
         r = members[0]
         if r.campaign == "part1" and not r.env.get("continuous") and not r.env.get("randomize"):
-            groups = build_report.eval_groups([m for m in members if m.completed], "large",
-                                              "best", "static")  # fmt: skip
+            done = [m for m in members if m.completed]
+            groups = eval_groups(done, "large", "best", "static")
             if groups:
                 means.append(sum(sum(g) / len(g) for g in groups) / len(groups))
     assert f" score {round(max(means)):,} [" in text.split("the best learned cells")[1]
@@ -799,7 +840,7 @@ def test_the_report_fits_the_page_limit_once_every_planned_run_is_in():
     assert "limit 15" in out.stdout
 
 
-def test_committed_mode_reads_the_runs_as_git_has_them(tmp_path, monkeypatch):
+def test_committed_mode_reads_the_runs_as_git_has_them(tmp_path):
     """--committed: a run dir's committed (or staged) files, never the work tree's newer ones
     (a committed partial run training on here), and no file git does not track."""
     import subprocess
@@ -815,16 +856,13 @@ def test_committed_mode_reads_the_runs_as_git_has_them(tmp_path, monkeypatch):
     git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "run")
     (run / "config.json").write_text('{"steps_done": 900}')  # training on, not committed
     (run / "episodes.csv").write_text("episode\n")  # not in git
-    for name in ("ROOT", "SNAPSHOT", "RESULTS", "COMMITTED_ONLY"):
-        monkeypatch.setattr(build_report, name, getattr(build_report, name))
-    build_report.ROOT = tmp_path
-    build_report.SNAPSHOT = tmp_path / "build" / "committed"
-    build_report.set_committed(True)
-    got = build_report.RESULTS / "carracing" / "r"
+    plain = Context(root=tmp_path)
+    committed = plain.committed()
+    assert committed.snapshot == tmp_path / "build" / "committed" and committed.committed_only
+    got = committed.results / "carracing" / "r"
     assert got != run and (got / "config.json").read_text() == '{"steps_done": 100}'
     assert not (got / "episodes.csv").exists()
-    build_report.set_committed(False)
-    assert build_report.RESULTS == tmp_path / "results" and not build_report.COMMITTED_ONLY
+    assert plain.results == tmp_path / "results" and not plain.committed_only
 
 
 def test_random_colour_table_rows_follow_the_eval_files():
@@ -832,10 +870,10 @@ def test_random_colour_table_rows_follow_the_eval_files():
     of the eval file's returns of that kind, and the verdict follows the CI's sign."""
     import json
 
-    runs = [r for r in build_report.discover("carracing") if not build_report.is_study(r)]
-    cells = build_report.group_cells(runs)
-    table = build_report.randomized_data(cells)["table"]
-    pairs = build_report.randomized_pairs(cells)
+    runs = [r for r in discover(Context(), "carracing") if not is_study(r)]
+    cells = group_cells(runs)
+    table = randomized_data(cells)["table"]
+    pairs = randomized_pairs(cells)
     if table is None:
         pytest.skip("no random-colour training with a standard-colour twin in this checkout")
 
@@ -851,7 +889,7 @@ def test_random_colour_table_rows_follow_the_eval_files():
     checked = 0
     for rnd, std, _ in pairs:
         ra, rb = cells[rnd][0], cells[std][0]
-        name = (f"{build_report.METHOD_NAMES[ra.method]}, {build_report.control_of(ra)} "
+        name = (f"{METHOD_NAMES[ra.method]}, {control_of(ra)} "
                 f"[{ra.campaign or '–'} / {rb.campaign or '–'}]")  # fmt: skip
         for row in table["rows"]:
             if row[0] != name or row[1] != "larger test set":
@@ -860,7 +898,7 @@ def test_random_colour_table_rows_follow_the_eval_files():
             a, b = mean_of(cells[rnd], kind), mean_of(cells[std], kind)
             if a is None or b is None:  # that pair's larger test set is not eval_100.json
                 continue
-            assert row[4] == build_report.fmt(a) and row[5] == build_report.fmt(b)
+            assert row[4] == fmt(a) and row[5] == fmt(b)
             lo, hi = (float(x.replace("−", "-")) for x in row[6].split("[")[1][:-1].split(", "))
             assert row[7] == ("random higher" if lo > 0 else "random lower" if hi < 0
                               else "not told apart")  # fmt: skip
@@ -868,7 +906,7 @@ def test_random_colour_table_rows_follow_the_eval_files():
     assert checked, "no row was checked against its eval files"
 
 
-def test_bench_table_puts_the_systems_side_by_side_per_renderer_and_threads(monkeypatch, tmp_path):
+def test_bench_table_puts_the_systems_side_by_side_per_renderer_and_threads(tmp_path):
     """One row per (renderer, threads), same-track and other runs pooled, each system's run
     count, median and range; a system without runs in a row shows dashes."""
     import json
@@ -880,8 +918,7 @@ def test_bench_table_puts_the_systems_side_by_side_per_renderer_and_threads(monk
     recs.append({"system": "sb3", "renderer": "fast", "threads": 1, "frames_per_s": 120.0})
     recs.append({"system": "dqnlib", "renderer": "stock", "threads": 2, "frames_per_s": 50.5})
     (res / "train_throughput_x.json").write_text(json.dumps({"records": [{"args": {}}, *recs]}))
-    monkeypatch.setattr(build_report, "ROOT", tmp_path)
-    d = build_report.bench_data()
+    d = bench_data(Context(root=tmp_path))
     assert d["header"] == ["renderer", "threads", "dqnlib: runs", "median env frames/s", "range",
                            "sb3: runs", "median env frames/s", "range"]  # fmt: skip
     assert d["rows"] == [
@@ -910,7 +947,7 @@ def test_readme_run_times_come_from_the_timing_records():
         },  # fmt: skip
         rec | {"job": "tests", "wall_s": 10.0, "returncode": 1, "other_cores": 0.0},  # failed
     ]
-    text = build_report.run_times_text(records)
+    text = run_times_text(records)
     assert "`python scripts/run_notebooks.py`" in text
     assert "1 min 20 s on an idle machine (CPU time 1 min 15 s; 2026-12-19, commit abcdef1)" in text
     assert "; 6 min 40 s while other processes kept 1.9 of the 2 cores busy" in text
@@ -921,14 +958,14 @@ def test_readme_run_times_come_from_the_timing_records():
     # older idle timing names its own
     busy = rec | {"job": "tests", "wall_s": 2760.0, "cpu_s": 450.0, "other_cores": 1.8,
                   "passed": 452, "pytest_s": 1600.0, "commit": "0123456789ab"}  # fmt: skip
-    text = build_report.run_times_text(records + [busy])
+    text = run_times_text(records + [busy])
     assert ", 452 tests incl." in text and ", 450 tests incl." not in text
     assert "7 min 10 s with the setup (450 tests, 2026-12-19, commit abcdef1)" in text
     assert (
         "the whole run 46 min while other processes kept 1.8 of the 2 cores busy "
         "(2026-12-19, commit 0123456)." in text
     )
-    empty = build_report.run_times_text([])
+    empty = run_times_text([])
     assert empty.count("not timed yet.") == 2
 
 
@@ -948,7 +985,7 @@ def test_readme_commands_bench_reads_pytests_summary_line():
     ]
 
 
-def test_study_text_counts_the_comparisons_that_exclude_0_by_chance(monkeypatch, tmp_path):
+def test_study_text_counts_the_comparisons_that_exclude_0_by_chance(tmp_path):
     """Two values compared with the baseline (gamma 0.9: lower, CI below; gamma 0.95: seeds
     540 and 560 against 500 and 600, CI around 0): 2 comparisons at 95 % each, so about
     2 / 20 = 0.1 would exclude 0 by chance, and the one lower value is a lead."""
@@ -961,11 +998,8 @@ def test_study_text_counts_the_comparisons_that_exclude_0_by_chance(monkeypatch,
                         ("gamma=0.95-", 540.0), ("gamma=0.95-", 560.0)]:  # fmt: skip
         seed = int(value // 100) % 2 if name != "gamma=0.95-" else int(value == 560.0)
         run(f"{name}double_dueling-discrete-s{seed}", value)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    monkeypatch.setattr(build_report, "STUDY_SPEC", tmp_path / "tinystudy.toml")
-    monkeypatch.setattr(build_report, "REPORT", tmp_path)
-    monkeypatch.setattr(build_report, "FIG", tmp_path / "figures")
-    text = build_report.study_spec_data()["text"]
+    ctx = Context(results=tmp_path, report=tmp_path)
+    text = study_spec_data(ctx, tmp_path / "tinystudy.toml")["text"]
     assert "gamma = 0.9 scores lower than the baseline" in text[1]
     assert text[2] == ("These are 2 comparisons with the baseline, each at 95 %: about 0.1 of "
                        "them would exclude 0 by chance alone, so the one above is a lead "
@@ -1008,9 +1042,7 @@ lr_decay_steps = [10]
 """
 
 
-def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_rest(
-    monkeypatch, tmp_path
-):
+def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_rest(tmp_path):
     """The recipe's two seeds score 500 and 600 on every static test track; dropout=0.1's two
     seeds, 800 and 700 on each, pooled: higher (750 vs 550; the difference's CI, resampling
     both sides' seeds, lies in [100, 300]). n_step=3 stopped at 4 of its 10 steps, untested:
@@ -1043,11 +1075,10 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
     lost = {"step": 3, "replay": "refilled", "from": "model.pt"}  # its checkpoint was gone
     run("tinylevers", "batch_size=16-double-continuous-s0", None, resumes=[lost])
     run("tinylevers", "batch_size=16-double-continuous-s1", None, steps=4)  # named by its seed
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    monkeypatch.setattr(build_report, "R900_LEVERS_SPEC", spec)
-    base = [r for r in build_report.discover("carracing") if r.campaign == "tinybase"]
+    ctx = Context(results=tmp_path)
+    base = [r for r in discover(ctx, "carracing") if r.campaign == "tinybase"]
     assert len(base) == 2
-    levers = build_report.lever_runs_txt(base)
+    levers = lever_runs_txt(ctx, base, spec)
     assert set(levers) == {"dropout", "n_step", "batch_size", "lr_decay"}
     drop = levers["dropout"]  # its two seeds pooled in one comparison, s1's resume named
     assert drop.startswith(
@@ -1072,7 +1103,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
         "`tinylevers`: `lr_decay=small-double-continuous-s0`, `-s1` planned, not started"
     )
     # lever runs are never pooled with the main runs of their method and mode
-    assert all(build_report.is_study(r) for r in build_report.discover("carracing")
+    assert all(is_study(r) for r in discover(ctx, "carracing")
                if r.campaign == "tinylevers")  # fmt: skip
 
 
@@ -1083,7 +1114,7 @@ def build_report_snapshot_reason() -> str:
     return SNAPSHOT_REASON
 
 
-def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(monkeypatch, tmp_path):
+def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(tmp_path):
     import json
 
     # The recipe's two completed static seeds validate at frames 100 and 200 (means 0 and
@@ -1100,12 +1131,12 @@ def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(monkey
     run("part1_900", "double-continuous-s1", [(100, 100), (200, 300)])
     run("part1_900", "randomized-double-continuous-s0", [(100, 900), (200, 900)], randomize=True)
     run("part1_900", "double-continuous-s2", [(100, 900)], completed=False, steps=10)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    assert build_report.levers900_curves(build_report.discover("carracing")) is None  # no lever
+    ctx = Context(results=tmp_path)
+    assert levers900_curves(discover(ctx, "carracing")) is None  # no lever
     # episodes.csv's last row (ONE_EPISODE: 10 steps) of a 20-step budget: stopped at 50 %
     run("part1_900_levers", "tile_skip=true-double-continuous-s0", [(100, 50), (200, 400)],
         completed=False, steps=10)  # fmt: skip
-    data = build_report.levers900_curves(build_report.discover("carracing"))
+    data = levers900_curves(discover(ctx, "carracing"))
     rec = data["recipe"]
     assert rec["n"] == 2 and rec["x"][0] == 100 and rec["x"][-1] == 200
     assert (rec["mean"][-1], rec["min"][-1], rec["max"][-1]) == (200, 100, 300)
@@ -1116,16 +1147,14 @@ def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(monkey
     cfg = tmp_path / "carracing/part1_900_levers/tile_skip=true-double-continuous-s0/config.json"
     meta = json.loads(cfg.read_text())
     cfg.write_text(json.dumps({**meta, "stop_reason": build_report_snapshot_reason()}))
-    (lever,) = build_report.levers900_curves(build_report.discover("carracing"))["levers"]
+    (lever,) = levers900_curves(discover(ctx, "carracing"))["levers"]
     assert lever["label"] == "tile_skip=true-s0 (snapshot at 50%)" and lever["stopped"]
-    monkeypatch.setattr(build_report, "FIG", tmp_path / "fig")
-    assert build_report.fig_levers900(build_report.discover("carracing")) is not None
+    fig_ctx = replace(ctx, figures=tmp_path / "fig")
+    assert fig_levers900(fig_ctx, discover(ctx, "carracing")) is not None
     assert (tmp_path / "fig" / "report_carracing_levers.png").is_file()
 
 
-def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
-    monkeypatch, tmp_path
-):
+def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(tmp_path):
     """The lever table's RGB row: a stopped, tested RGB seed against part1_900's complete
     random-colour seed on the random-colour test tracks (labelled a stopped run's), the seeds
     not started, and the low-contrast split read from colour_contrast_900.json."""
@@ -1143,16 +1172,16 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
 
     run("part1_900", "randomized-double-continuous-s1", [700.0] * 100, True)
     run("part1_900_rgb", "double-continuous-s0", [800.0] * 100, False, gray=False)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    car = build_report.discover("carracing")
-    text = build_report.rgb_lever_txt(car)
+    ctx = Context(results=tmp_path)
+    car = discover(ctx, "carracing")
+    text = rgb_lever_txt(ctx, car)
     head = ("`part1_900_rgb`: `double-continuous-s0` (stopped at 25%, 1 inexact resume, "
             "tested as it stopped) scores higher than the gray recipe on the 100 random-colour "
             "test tracks: 800 vs 700 (difference 100")  # fmt: skip
     assert text.startswith(head)
     from dqnlib.campaign import parse_spec
 
-    runs = parse_spec(build_report.R900_RGB_SPEC, results=tmp_path).runs  # the spec's plan
+    runs = parse_spec(ctx.spec(CAMPAIGNS["rgb"]), results=tmp_path).runs  # the spec's plan
     rest = [f"`{r.name}`" for r in runs if r.name.startswith("double-") and r.seed != 0]
     assert len(rest) >= 2 and text.endswith(f"; {', '.join(rest)} planned, not started")
     assert "gray levels" not in text  # no contrast file yet
@@ -1162,7 +1191,7 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
                    "part1_900/randomized-double-continuous-s1": {"mean_low_contrast": 260.0,
                                                                  "mean_rest": 810.0}}}  # fmt: skip
     (tmp_path / "carracing" / "colour_contrast_900.json").write_text(json.dumps(cc))
-    text = build_report.rgb_lever_txt(car)
+    text = rgb_lever_txt(ctx, car)
     assert (
         "; on the 20 tracks whose road lies within 12 gray levels of the field "
         "(`experiments/colour_contrast.py`) 690 vs 260, on the other 80 828 vs 810;"
@@ -1172,13 +1201,11 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
     # it is compared with the RGB recipe's completed seed on the random-colour tracks
     run("part1_900_rgb", "double-continuous-s1", [850.0] * 100, True, gray=False)
     run("part1_900_rgb", "tile_skip=true-double-continuous-s0", [900.0] * 100, True, gray=False)
-    car = build_report.discover("carracing")
-    assert "tile_skip" not in build_report.rgb_lever_txt(car)
+    car = discover(ctx, "carracing")
+    assert "tile_skip" not in rgb_lever_txt(ctx, car)
     base = [r for r in car if r.campaign == "part1_900_rgb" and r.completed]
     base = [r for r in base if r.path.name == "double-continuous-s1"]
-    levers = build_report.lever_runs_txt(
-        base, build_report.R900_RGB_SPEC, "randomized", "the RGB recipe"
-    )
+    levers = lever_runs_txt(ctx, base, ctx.spec(CAMPAIGNS["rgb"]), "randomized", "the RGB recipe")
     assert set(levers) == {"tile_skip"}
     assert levers["tile_skip"].startswith(
         "`part1_900_rgb`: `tile_skip=true-double-continuous-s0` scores higher than the RGB "
@@ -1189,7 +1216,7 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
     )
 
 
-def test_the_lap_analysis_sentence_counts_the_replayed_episodes(monkeypatch, tmp_path):
+def test_the_lap_analysis_sentence_counts_the_replayed_episodes(tmp_path):
     """The recipe's lap analysis: 4 replayed episodes (2 finished, 1 left tiles, 1 slow), 3 of
     whose resets leave tile 0 visited; the brief form (the adopted recipe's replay follows it)
     gives the counts alone, the full form the first-pass details too."""
@@ -1205,21 +1232,20 @@ def test_the_lap_analysis_sentence_counts_the_replayed_episodes(monkeypatch, tmp
                      {"run": "camp/a-s1", "episodes": eps[2:], "eval_200_mean": 900.0,
                       "returns_equal_to_eval_200": 2}]}  # fmt: skip
     (tmp_path / "carracing").mkdir()
-    (tmp_path / "carracing" / "lap.json").write_text(json.dumps(data))
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    monkeypatch.setattr(build_report, "LAP_ANALYSIS", "lap.json")
-    brief = build_report.lap_analysis_txt(brief=True)
+    (tmp_path / "carracing" / FILES["lap_analysis"]).write_text(json.dumps(data))
+    ctx = Context(results=tmp_path)
+    brief = lap_analysis_txt(ctx, brief=True)
     assert ("replays the 4 static test episodes of `camp`: 2 finished with every tile, 1 left "
             "tiles behind, 1 never came round in time; 3 of the 4 resets leave tile 0 visited"
             ) in brief  # fmt: skip
     assert "first pass" not in brief and "equal to" not in brief
-    full = build_report.lap_analysis_txt()
+    full = lap_analysis_txt(ctx)
     assert "(every return equal to its test's)" in full
     assert "1 came round having left tiles behind (median 90 % of the tiles at the first" in full
     assert "3 of the 4 resets leave tile 0 visited" in full
 
 
-def test_the_random_colour_goal_names_the_adopted_recipes_lap_replay(monkeypatch, tmp_path):
+def test_the_random_colour_goal_names_the_adopted_recipes_lap_replay(tmp_path):
     """The random-colour goal sentence: part1_900's complete randomized seed scores, the
     adopted RGB recipe's seed 0 stopped at 25 % and tested; its lap replay (2 random-colour
     episodes: 1 finished, 1 left tiles) is named with the stop labelled."""
@@ -1237,11 +1263,11 @@ def test_the_random_colour_goal_names_the_adopted_recipes_lap_replay(monkeypatch
 
     run("part1_900", "randomized-double-continuous-s1", [700.0] * 100, True)
     run("part1_900_rgb", "double-continuous-s0", [800.0] * 100, False, gray=False)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    ctx = Context(results=tmp_path)
 
     def sentence() -> str:
-        cells = build_report.group_cells(build_report.discover("carracing"))
-        return build_report.goal900_sentences(cells)[0]
+        cells = group_cells(discover(ctx, "carracing"))
+        return goal900_sentences(ctx, cells)[0]
 
     assert "seed 0 (stopped at 25%) 800 [800, 800] (n = 100 tracks)" in sentence()
     assert "lap_analysis.py" not in sentence()  # no replay file yet
@@ -1255,7 +1281,7 @@ def test_the_random_colour_goal_names_the_adopted_recipes_lap_replay(monkeypatch
     )
 
 
-def test_the_random_colour_paragraph_names_only_the_pairs_not_on_equal_terms(monkeypatch, tmp_path):
+def test_the_random_colour_paragraph_names_only_the_pairs_not_on_equal_terms(tmp_path):
     import json
 
     def run(name, randomize, completed=True):
@@ -1267,11 +1293,11 @@ def test_the_random_colour_paragraph_names_only_the_pairs_not_on_equal_terms(mon
 
     run("dqn-discrete-s0", False)
     run("randomized-dqn-discrete-s0", True)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
+    ctx = Context(results=tmp_path)
 
     def paragraph() -> str:
-        cells = build_report.group_cells(build_report.discover("carracing"))
-        return build_report.randomized_data(cells)["text"][0]
+        cells = group_cells(discover(ctx, "carracing"))
+        return randomized_data(cells)["text"][0]
 
     assert paragraph() == (
         "@tab:random compares the random-colour training cell with its standard-colour twin, "
@@ -1285,9 +1311,7 @@ def test_the_random_colour_paragraph_names_only_the_pairs_not_on_equal_terms(mon
     )
 
 
-def test_random_colour_conclusion_counts_the_verdicts_and_names_the_largest_gain(
-    monkeypatch, tmp_path
-):
+def test_random_colour_conclusion_counts_the_verdicts_and_names_the_largest_gain(tmp_path):
     """The conclusion's one sentence on random-colour training: per test colour, how many
     pairs on equal terms got each verdict on the larger test set, and the pair with the largest
     difference on random-colour tracks with its means and CI (constant returns: CI = the
@@ -1309,9 +1333,9 @@ def test_random_colour_conclusion_counts_the_verdicts_and_names_the_largest_gain
     run("double-continuous-s0", dbl, cont, 600.0, 200.0)
     run("rand-dqn-discrete-s0", dq, {"continuous": False, "randomize": True}, 0.0, 900.0, False)
     run("dqn-discrete-s0", dq, {"continuous": False}, 0.0, 0.0)
-    monkeypatch.setattr(build_report, "RESULTS", tmp_path)
-    cells = build_report.group_cells(build_report.discover("carracing"))
-    (summary,) = build_report.randomized_data(cells)["summary"]
+    ctx = Context(results=tmp_path)
+    cells = group_cells(discover(ctx, "carracing"))
+    (summary,) = randomized_data(cells)["summary"]
     head = "Training with random colours against the same recipe on standard colours (2 pairs"
     assert summary.startswith(head + " on equal terms, larger test set")
     assert "on random-colour tracks higher in 2 of 2 (largest difference: Double Dueling DQN, " \
@@ -1323,7 +1347,7 @@ def test_random_colour_conclusion_counts_the_verdicts_and_names_the_largest_gain
     ]
     # one pair on equal terms: its verdict and numbers per test colour, no counts
     del cells[next(c for c in cells if "continuous" in c and "random" in c)]
-    (one,) = build_report.randomized_data(cells)["summary"]
+    (one,) = randomized_data(cells)["summary"]
     assert "(1 pair on equal terms, larger test set" in one
     pair = "Double Dueling DQN, discrete, camp / camp"
     rand = f"on random-colour tracks higher ({pair}: 600 vs 100, 500 [500, 500])"

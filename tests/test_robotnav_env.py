@@ -361,6 +361,21 @@ def test_bad_constructor_values_raise():
         env.step(3)
 
 
+def test_default_pose_is_checked_only_where_it_is_used():
+    covers_goal = [Box(8.5, 8.5, 1.0, 1.0)]  # the scenario's default goal lies inside it
+    with pytest.raises(ValueError, match=r"goal .*too close"):
+        gym.make("RobotNav-v0", obstacles=covers_goal)  # every reset would use it
+    env = gym.make("RobotNav-v0", obstacles=covers_goal, random_start_goal=True)
+    need = ROBOT_RADIUS + robotnav_env.CLEARANCE_MARGIN
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        assert robotnav_env.clearance(env.unwrapped.scenario, *info["goal"]) >= need
+    with pytest.raises(ValueError, match=r"goal .*too close"):
+        env.reset(options={"random": False})  # the default goal is used here
+    _, info = env.reset(options={"random": False, "goal": (5.0, 8.0)})
+    assert info["goal"] == (5.0, 8.0)
+
+
 # ---------------------------------------------------------------------------
 # Rendering
 # ---------------------------------------------------------------------------

@@ -22,7 +22,6 @@ import torch
 from tiny_envs import pixels_env
 
 from dqnlib import __main__ as cli
-from dqnlib import runs
 from dqnlib.agent import DQNAgent, linear_epsilon
 from dqnlib.config import preset
 from dqnlib.networks import MLPQNet
@@ -87,7 +86,7 @@ def test_atomic_write_keeps_old_file_if_replace_fails(tmp_path, monkeypatch):
     def crash(*_args):
         raise OSError("simulated crash before the rename")
 
-    monkeypatch.setattr(runs.os, "replace", crash)
+    monkeypatch.setattr(os, "replace", crash)
     with pytest.raises(OSError, match="simulated crash"):
         atomic_torch_save({"step": 2, "w": torch.zeros(3)}, target)
     monkeypatch.undo()
@@ -120,7 +119,7 @@ def test_atomic_write_survives_crash_mid_write(tmp_path, monkeypatch, error):
         def __exit__(self, *exc):
             self.f.close()
 
-    monkeypatch.setattr(runs.os, "fdopen", HalfWriter)
+    monkeypatch.setattr(os, "fdopen", HalfWriter)
     with pytest.raises(type(error)):
         atomic_write_bytes(target, b"new contents " * 1000)
     monkeypatch.undo()
@@ -640,3 +639,32 @@ def test_save_json_keeps_the_data_and_puts_each_list_on_one_line(tmp_path):
     assert text.splitlines()[7] == '      "seeds": [1000000000, 1000000001, 1000000002],'
     assert '"poses": [[[0.1, 0.2], [0.3, 0.4]], [[1.0, 2.0]]],' in text
     assert text.endswith("}\n") and len(text) < len(json.dumps(ev, indent=2))
+
+
+@pytest.mark.parametrize("per_kind", [5, 50])
+def test_cli_eval_of_carracing_writes_the_file_the_campaign_reads(tmp_path, monkeypatch, per_kind):
+    """`eval --episodes N` on a CarRacing run evaluates N tracks per colour kind, 2N in all,
+    and saves them where the campaign looks for N per kind (eval.json for 5, eval_100.json
+    for 50), so a run evaluated from the CLI reaches the report."""
+    from dqnlib import campaign, carracing, envs
+    from dqnlib import runs as runs_pkg
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text(
+        json.dumps({"dqn": {}, "env": {"name": "carracing", "frame_stack": 4}})
+    )
+    asked = {}
+
+    def fake_eval(policy, cfg, n_per_kind, progress):
+        asked["n_per_kind"] = n_per_kind
+        return {"mean": 1.0, "std": 0.0, "returns": [1.0] * (2 * n_per_kind)}
+
+    monkeypatch.setattr(envs, "env_spaces", lambda cfg: ((4, 96, 96), 5))
+    monkeypatch.setattr(runs_pkg, "load_policy", lambda *a, **k: object())
+    monkeypatch.setattr(carracing, "evaluate_carracing", fake_eval)
+    args = ["eval", "--run-dir", str(run_dir), "--no-progress", "--episodes", str(per_kind)]
+    assert cli.main(args) == 0
+    assert asked["n_per_kind"] == per_kind
+    written = [p.name for p in run_dir.glob("eval*.json")]
+    assert written == [campaign.eval_file(per_kind)]
