@@ -129,10 +129,11 @@ def cmd_train(a: argparse.Namespace) -> int:
         env_config = {"name": a.env or "carracing", **parse_sets(a.env_set, "--env-set")}
     _set_threads(a.threads, a.stock_kernels)
     _sigterm_as_interrupt()
-    env = make_env(env_config)
-    check_spaces(env, env_config)
+    n_envs = a.n_envs or (saved.get("n_envs", 1) if a.resume else 1)
+    envs = [make_env(env_config) for _ in range(n_envs)]
+    check_spaces(envs[0], env_config)
     res = train(
-        env,
+        envs if n_envs > 1 else envs[0],
         config,
         a.steps,
         run_dir,
@@ -144,7 +145,7 @@ def cmd_train(a: argparse.Namespace) -> int:
         checkpoint_every=a.checkpoint_every,
         save_replay=a.save_replay,
         progress=not a.no_progress,
-        overlap=a.overlap,
+        overlap=True if a.overlap else None,  # None: workers for several envs, not for one
         allow_inexact_resume=a.allow_inexact_resume,
     )
     rets = res.returns()
@@ -331,6 +332,14 @@ def _add_train(sub) -> None:
         help="step the env in a worker process while the learner updates (same results; pays "
         "where env and learner get a physical core each, not on a 2-vCPU box)",
     )
+    t.add_argument(
+        "--n-envs",
+        type=positive_int,
+        default=None,
+        help="envs stepped side by side, each in its own worker process, one batched forward "
+        "pass acting for all, updates per env step as with one (default 1; --resume: the "
+        "run's own). The results depend on it",
+    )
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--stock-kernels", action="store_true", help=STOCK_KERNELS_HELP)
     t.set_defaults(func=cmd_train, out=None)
@@ -375,7 +384,8 @@ def _add_campaign(sub) -> None:
                    help="runs at a time, each in its own process (default 1; with 1 torch "
                    "thread and no --overlap a training uses one core: on 2 real cores two "
                    "runs at once go nearly 2x in all, on 2 vCPUs that share a physical core "
-                   "less; bench/recipe_throughput.py --pair measures it)")  # fmt: skip
+                   "less; bench/recipe_throughput.py --pair measures it; a spec's n_envs "
+                   "combines with it: each run then steps n_envs worker processes)")  # fmt: skip
     c.add_argument("--results", default="results", help="root of the results tree")
     c.add_argument("--threads", type=positive_int, default=1, help="torch threads per run")
     c.add_argument("--progress", action="store_true", help="tqdm bar per run")

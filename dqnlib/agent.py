@@ -132,6 +132,29 @@ class DQNAgent:
             x = torch.as_tensor(np.asarray(obs), device=self.device).unsqueeze(0)
             return int(self.online(x)[0].argmax())
 
+    def act_batch(self, obs: Sequence[np.ndarray], epsilon: float) -> list[int]:
+        """Epsilon-greedy actions of several envs' observations: each env draws its own coin
+        (and random action), in env order, as :meth:`act` does; the greedy ones share one
+        batched forward pass.
+
+        >>> agent = DQNAgent((4,), 2, DQNConfig(hidden=(8,)))
+        >>> [a in (0, 1) for a in agent.act_batch([np.zeros(4, np.float32)] * 3, 0.5)]
+        [True, True, True]
+        """
+        actions: list[int | None] = []
+        for _ in obs:
+            explore = self.rng.random() < epsilon
+            actions.append(int(self.rng.integers(self.n_actions)) if explore else None)
+        greedy = [i for i, a in enumerate(actions) if a is None]
+        if greedy:
+            with torch.inference_mode(), self._autocast():
+                x = torch.as_tensor(np.stack([np.asarray(obs[i]) for i in greedy]),
+                                    device=self.device)  # fmt: skip
+                best = self.online(x).argmax(dim=1).tolist()
+            for i, a in zip(greedy, best, strict=True):
+                actions[i] = int(a)
+        return actions  # type: ignore[return-value]
+
     def update(self, batch) -> float:
         """One gradient step on a replay batch; returns the loss value. A prioritized batch
         (``batch.weights`` set) weights each sample's loss and leaves its ``|y - Q(s, a)|`` in

@@ -30,11 +30,49 @@ def normalize(nb):
     for cell in nb.cells:
         for key in VOLATILE_CELL_METADATA:
             cell.metadata.pop(key, None)
+        if cell.get("outputs"):
+            cell.outputs = merge_streams(cell.outputs)
     info = nb.metadata.get("language_info")
     if isinstance(info, dict):
         info.pop("version", None)
     nb.metadata.pop("widgets", None)  # ipywidgets state: per-run model ids
     return nb
+
+
+def merge_streams(outputs: list) -> list:
+    """Adjacent stream outputs of the same stream joined into one (a new list).
+
+    The kernel sends stdout in chunks on a timer, so one ``print`` can arrive as one output or
+    as two (its text, then its newline) depending on the machine's load; joined, the saved
+    notebook is the same either way (Jupyter shows adjacent streams as one block anyway).
+
+    >>> import nbformat
+    >>> out = [nbformat.v4.new_output("stream", name="stdout", text="a"),
+    ...        nbformat.v4.new_output("stream", name="stdout", text="\\n"),
+    ...        nbformat.v4.new_output("display_data", data={"text/plain": "x"}),
+    ...        nbformat.v4.new_output("stream", name="stdout", text="b\\n")]
+    >>> [o.get("text") for o in merge_streams(out)]
+    ['a\\n', None, 'b\\n']
+    """
+
+    def text(out) -> str:
+        return "".join(out["text"]) if isinstance(out["text"], list) else out["text"]
+
+    merged: list = []
+    for out in outputs:
+        prev = merged[-1] if merged else None
+        if (
+            out.get("output_type") == "stream"
+            and prev is not None
+            and prev.get("output_type") == "stream"
+            and prev.get("name") == out.get("name")
+        ):
+            joined = type(prev)(prev)  # a copy: the caller's outputs stay as they were
+            joined["text"] = text(prev) + text(out)
+            merged[-1] = joined
+        else:
+            merged.append(out)
+    return merged
 
 
 def write_if_changed(nb, path: str | Path) -> bool:

@@ -33,11 +33,13 @@ from .envs import make_env
 from .evaluate import eval_seeds
 from .robotnav_eval import evaluate_rates
 
-WORLD_KEYS = ("scenario", "obstacles", "layouts", "layout_seed", "layout_every")
+WORLD_KEYS = ("scenario", "obstacles", "layouts", "layout_seed", "layout_every", "layout_gaps")
 """Env settings that choose the world; :func:`world_config` replaces them."""
 NARROW_GAP = 0.6
 """m: a failure is in a *narrow gap* when two walls or obstacles that do not touch each other
 are both nearer than this to the robot's centre (the passage is at most ~1.2 m wide)."""
+PATH_EVERY = 3
+"""Every how many steps a drawn episode path keeps a position (30 cm apart at 1 m/s)."""
 FAILURE_TAGS = ("goal_behind_obstacle", "narrow_gap", "dead_end")
 """The named hard cases a failed held-out episode is tagged with (see :func:`failure_tags`)."""
 
@@ -124,22 +126,33 @@ def interval(draws: np.ndarray, centre: float) -> dict[str, float]:
     return {"mean": round(float(centre), 4), "ci": [round(float(lo), 4), round(float(hi), 4)]}
 
 
+def thin_path(poses: Sequence[Sequence[float]], every: int = PATH_EVERY) -> list[list[float]]:
+    """Every ``every``-th position of an episode (and its last), to 1 cm: enough to draw it.
+
+    >>> thin_path([(0.0, 0.0, 1.0), (0.1, 0.0, 1.0), (0.2, 0.0, 1.0)], every=2)
+    [[0.0, 0.0], [0.2, 0.0]]
+    """
+    keep = list(poses[::every]) + ([poses[-1]] if (len(poses) - 1) % every else [])
+    return [[round(float(p[0]), 2), round(float(p[1]), 2)] for p in keep]
+
+
 def _episodes(policy, cfg: dict, seeds: list[int], world: str, keep: int) -> dict[str, Any]:
-    """:func:`evaluate_rates` on one world, with the failures tagged and their poses (and
-    those of the first ``keep`` episodes) kept to draw."""
+    """:func:`evaluate_rates` on one world, with the failures tagged and their paths (and
+    those of the first ``keep`` episodes) kept to draw (:func:`thin_path`)."""
     res = evaluate_rates(policy, cfg, seeds, keep_poses=True)
     sc = make_env(cfg).unwrapped.scenario
     poses = res.pop("poses")
+    del res["seeds"]  # the same pair seeds on every world: the file lists them once
     res["failures"] = [
         {"world": world, "pair": i, "outcome": o, "start": res["starts"][i],
          "goal": res["goals"][i], "steps": res["lengths"][i],
          "tags": failure_tags(sc, res["starts"][i], res["goals"][i], poses[i][-1]),
-         "poses": [[round(v, 3) for v in p[:2]] for p in poses[i]]}
+         "poses": thin_path(poses[i])}
         for i, o in enumerate(res["outcomes"]) if o != "success"
     ]  # fmt: skip
     res["examples"] = [
         {"pair": i, "outcome": res["outcomes"][i], "goal": res["goals"][i],
-         "poses": [[round(v, 3) for v in p[:2]] for p in poses[i]]}
+         "poses": thin_path(poses[i])}
         for i in range(min(keep, len(poses)))
     ]  # fmt: skip
     return res
@@ -170,7 +183,7 @@ def evaluate_worlds(
     obs_shape, n_actions = env_spaces(world_config(env_config))
     policy = load_policy(run_dir, which, device=device, obs_shape=obs_shape, n_actions=n_actions)
     per_layout = {
-        str(s): _episodes(policy, world_config(env_config, s), eval_seeds(pairs), f"layout {s}", 2)
+        str(s): _episodes(policy, world_config(env_config, s), eval_seeds(pairs), f"layout {s}", 1)
         for s in layouts
     }
     brief = _episodes(policy, world_config(env_config), eval_seeds(brief_pairs), "brief", 0)
@@ -301,10 +314,14 @@ GROUPS = {
     "generated layouts, 150k": "results/robotnav/part2_random/double_dueling-random_map-s{}",
     "brief's world, 400k": "results/robotnav/part2_long/double_dueling-obstacles_map-s{}",
     "generated layouts, 400k": "results/robotnav/part2_random_long/double_dueling-random_map-s{}",
+    "narrow-gap layouts, 400k": (
+        "results/robotnav/part2_random_narrow/double_dueling-random_map-s{}"
+    ),
 }
 """The runs compared by :func:`main` (seeds 0-2 each): trained on the brief's world only
 (experiments/part2.toml, part2_long.toml) or on generated layouts (part2_random.toml,
-part2_random_long.toml)."""
+part2_random_long.toml, part2_random_narrow.toml); the test layouts are the default
+("wide") style for every group."""
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -211,7 +211,8 @@ class RobotNavEnv(gym.Env):
     - `render_mode` (`None` or `"rgb_array"`), `render_size` (pixels of the longer image side,
       default 480), `render_local_map` (bool, default `False`: shade the local-map window).
     - `layouts` (default `"train"`), `layout_seed` (default `None`), `layout_every` (default
-      1): the generated worlds of `scenario="random"` (above).
+      1), `layout_gaps` (`"wide"`, default, or `"narrow"`: slits and 0.7 m passages as in the
+      brief's world): the generated worlds of `scenario="random"` (above).
 
     Besides `render()`, `render_background()`, `render_frame(...)` and
     `render_trajectory(poses, ...)` draw figures (available whatever the `render_mode`).
@@ -265,10 +266,11 @@ class RobotNavEnv(gym.Env):
         layouts="train",
         layout_seed: int | None = None,
         layout_every: int = 1,
+        layout_gaps: str = "wide",
     ):
         super().__init__()
         self.mode = as_mode(mode)
-        sc = self._world(scenario, obstacles, layouts, layout_seed, layout_every)
+        sc = self._world(scenario, obstacles, (layouts, layout_seed, layout_every, layout_gaps))
         self.scenario: Scenario = sc
         self.world_size = (sc.width, sc.height)
         self.actions = validate_actions(actions)
@@ -342,19 +344,23 @@ class RobotNavEnv(gym.Env):
         self._set_pose(*self.default_start)
 
     # ------------------------------------------------------------------ validation helpers
-    def _world(self, scenario, obstacles, layouts, layout_seed, layout_every) -> Scenario:
+    def _world(self, scenario, obstacles, layout_args) -> Scenario:
         """The first world: a built-in or given scenario (``obstacles`` replacing its own), or
-        for ``"random"`` the first layout of a :class:`~robotnav_env.layouts.LayoutSchedule`."""
+        for ``"random"`` the first layout of a :class:`~robotnav_env.layouts.LayoutSchedule`
+        (``layout_args``: layouts, layout_seed, layout_every, layout_gaps)."""
         self._layouts = None
         self.layout_seed = None
+        self.layout_gaps = layout_args[3]
         if isinstance(scenario, str) and scenario == "random":
             if obstacles is not None:
                 raise ValueError("obstacles cannot be given with scenario='random'")
-            self._layouts = LayoutSchedule(layouts, layout_seed, layout_every)
+            self._layouts = LayoutSchedule(*layout_args[:3])
             self.layout_seed = self._layouts.current
-            return generate_layout(self.layout_seed)
-        if (layouts, layout_seed, layout_every) != ("train", None, 1):
-            raise ValueError("layouts, layout_seed and layout_every need scenario='random'")
+            return generate_layout(self.layout_seed, gaps=self.layout_gaps)
+        if layout_args != ("train", None, 1, "wide"):
+            raise ValueError(
+                "layouts, layout_seed, layout_every, layout_gaps need scenario='random'"
+            )
         sc = get_scenario(scenario)
         if obstacles is not None:
             if isinstance(obstacles, str | bytes | dict):
@@ -365,7 +371,7 @@ class RobotNavEnv(gym.Env):
     def _use_layout(self, seed: int) -> None:
         """Switch a ``scenario="random"`` env to layout ``seed`` (rebuilding its physics)."""
         if seed != self.layout_seed:
-            self.scenario = generate_layout(seed, *self.world_size)
+            self.scenario = generate_layout(seed, *self.world_size, gaps=self.layout_gaps)
             self.layout_seed = seed
             self._build_space()
             self._build_map_geometry()

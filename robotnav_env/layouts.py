@@ -21,6 +21,11 @@ ends and closed pockets; start/goal pairs are only drawn in one connected free r
 with the brief's three actions, so with the ``"rotate"`` and ``"creep"`` sets too), so
 ``random_start_goal=False`` works on every layout.
 
+That is the default ``gaps="wide"`` style. ``gaps="narrow"`` (:data:`GAP_STYLES`) is closer to
+the brief's world, which has a 0.5 m slit between its circle and its central box and a 0.7 m
+passage: gaps of up to the robot's 0.5 m diameter (closed: the robot cannot pass) are kept, and
+passages must be at least 0.7 m wide.
+
 Seed ranges (disjoint, so a test world is never a training world):
 
 - training: :data:`TRAIN_LAYOUTS` = ``range(0, 1_000_000)``, drawn uniformly;
@@ -42,11 +47,12 @@ import numbers
 
 import numpy as np
 
-from .params import DEFAULT_ACTIONS, GOAL_RADIUS, check_int
+from .params import DEFAULT_ACTIONS, GOAL_RADIUS, ROBOT_RADIUS, check_int
 from .scenarios import Box, Circle, Obstacle, Scenario
 from .winnable import point_clearance_to, winnable
 
 __all__ = [
+    "GAP_STYLES",
     "KEEP_CLEAR",
     "LAYOUT_SETS",
     "MIN_PASSAGE",
@@ -69,6 +75,8 @@ VALIDATION_LAYOUTS = tuple(range(1_000_000, 1_000_010))
 """The 10 fixed validation layouts (choosing the best policy during training)."""
 TEST_LAYOUTS = tuple(range(2_000_000, 2_000_020))
 """The 20 fixed held-out test layouts (never used for training or choosing)."""
+GAP_STYLES = {"wide": (MIN_PASSAGE, 0.0), "narrow": (0.7, 2 * ROBOT_RADIUS)}
+"""``layout_gaps=`` styles: (narrowest passage, widest closed slit) in metres."""
 LAYOUT_SETS = {"train": TRAIN_LAYOUTS, "validation": VALIDATION_LAYOUTS, "test": TEST_LAYOUTS}
 """Named layout sets accepted by ``layouts=``."""
 
@@ -116,37 +124,46 @@ def _draw(kind: str, rng: np.random.Generator, w: float, h: float) -> Obstacle:
     )
 
 
-def _snap(o: Obstacle, w: float, h: float, passage: float) -> Obstacle:
-    """``o`` moved onto each wall it is closer to than ``passage`` (without touching)."""
+def _snap(o: Obstacle, w: float, h: float, passage: float, slit: float) -> Obstacle:
+    """``o`` moved onto each wall it is closer to than ``passage`` (but more than ``slit``)."""
     left, bottom, right, top = wall_gaps(o, w, h)
     hw, hh = (o.radius, o.radius) if isinstance(o, Circle) else (o.width / 2, o.height / 2)
-    cx = hw if 0.0 < left < passage else (w - hw if 0.0 < right < passage else o.cx)
-    cy = hh if 0.0 < bottom < passage else (h - hh if 0.0 < top < passage else o.cy)
+    cx = hw if slit < left < passage else (w - hw if slit < right < passage else o.cx)
+    cy = hh if slit < bottom < passage else (h - hh if slit < top < passage else o.cy)
     if isinstance(o, Circle):
         return Circle(cx, cy, o.radius)
     return Box(cx, cy, o.width, o.height)
 
 
-def _fits(o: Obstacle, placed: list[Obstacle], w: float, h: float, passage: float) -> bool:
-    """True if ``o`` leaves no passage narrower than ``passage`` and keeps the defaults clear."""
-    if any(_TOUCH < g < passage for g in wall_gaps(o, w, h)):
+def _fits(o: Obstacle, placed: list[Obstacle], w: float, h: float, passage: float, slit: float
+          ) -> bool:  # fmt: skip
+    """True if every gap of ``o`` is a closed slit (``<= slit``, or touching) or a passage
+    (``>= passage``), and ``o`` keeps the default start and goal clear."""
+    closed = max(slit, _TOUCH)
+    if any(closed < g < passage for g in wall_gaps(o, w, h)):
         return False
-    if any(_TOUCH < obstacle_gap(o, p) < passage for p in placed):
+    if any(closed < obstacle_gap(o, p) < passage for p in placed):
         return False
     return all(point_clearance_to(o, *pt[:2]) >= KEEP_CLEAR for pt in (_START, _GOAL))
 
 
 @functools.lru_cache(maxsize=256)
 def generate_layout(
-    seed: int, width: float = 10.0, height: float = 10.0, min_passage: float = MIN_PASSAGE
+    seed: int, width: float = 10.0, height: float = 10.0, gaps: str = "wide"
 ) -> Scenario:
     """The world of layout ``seed`` (see the module docstring); the same seed, the same world.
 
-    Each obstacle gets up to 30 placements that keep every passage ``>= min_passage``; a
-    layout whose default start/goal pair is not winnable is drawn again (from the same seed's
-    stream, so the result stays a function of the seed).
+    ``gaps`` (:data:`GAP_STYLES`): ``"wide"``, every gap closed (touching) or a passage of at
+    least :data:`MIN_PASSAGE`; ``"narrow"``, like the brief's world, also slits of up to the
+    robot's diameter (0.5 m, which it cannot pass) and passages from 0.7 m (the brief's
+    narrowest, 0.1 m to spare each side). Each obstacle gets up to 30 placements that keep this
+    rule; a layout whose default start/goal pair is not winnable is drawn again (from the same
+    seed's stream, so the result stays a function of the seed).
     """
     seed = check_int(seed, "layout_seed", "an int >= 0", low=0)
+    if gaps not in GAP_STYLES:
+        raise ValueError(f"layout_gaps must be one of {list(GAP_STYLES)}, got {gaps!r}")
+    min_passage, slit = GAP_STYLES[gaps]
     rng = np.random.default_rng([_STREAM, seed])
     for _ in range(100):
         counts = rng.integers(0, 3), rng.integers(1, 4), rng.integers(1, 4)
@@ -154,11 +171,12 @@ def generate_layout(
         placed: list[Obstacle] = []
         for kind in kinds:
             for _ in range(30):
-                o = _snap(_draw(kind, rng, width, height), width, height, min_passage)
-                if _fits(o, placed, width, height, min_passage):
+                o = _snap(_draw(kind, rng, width, height), width, height, min_passage, slit)
+                if _fits(o, placed, width, height, min_passage, slit):
                     placed.append(o)
                     break
-        sc = Scenario(f"random-{seed}", width, height, tuple(placed), _START, _GOAL)
+        name = f"random-{seed}" if gaps == "wide" else f"random-{gaps}-{seed}"
+        sc = Scenario(name, width, height, tuple(placed), _START, _GOAL)
         if winnable(sc, _START, _GOAL, DEFAULT_ACTIONS, GOAL_RADIUS)[0]:
             return sc
     raise RuntimeError(f"layout seed {seed}: no winnable layout in 100 draws")

@@ -90,7 +90,8 @@ from scripts.report_pages_full import LIMIT as PAGE_LIMIT  # noqa: E402  (the br
 FILES = ("config.json", "episodes.csv", "validation.csv", "model.pt")
 SLIM_ABOVE = 1_000_000
 """Bytes: a model.pt larger than this keeps only the ``--keep`` policies."""
-REPORT_INPUTS = ("report/report.typ", "report/build_report.py", "report/reportgen",
+REPORT_INPUTS = ("report/report.typ", "report/common.typ", "report/part2.typ",
+                 "report/build_report.py", "report/reportgen",
                  "experiments", "bench/results", "dqnlib")  # fmt: skip
 """What ``build_report.py --committed`` reads from the work tree besides results/ (which it
 reads as git's index holds it): a results commit waits while one of them differs from HEAD,
@@ -370,7 +371,7 @@ def report_overflow() -> str | None:
 
 def report_paths() -> list[str]:
     """The README and report files that a rebuild changed."""
-    report = ["README.md", "report/data.json", "report/report.pdf"]
+    report = ["README.md", "results/README.md", "report/data.json", "report/report.pdf"]
     report += [str(p.relative_to(ROOT)) for p in sorted((ROOT / "report/figures").glob("report_*"))]
     return [p for p in report if git("status", "--porcelain", "--", p).stdout.strip()]
 

@@ -1,9 +1,11 @@
-"""Notebook 02 (RobotNav) runs with tiny budgets; robotnav_eval on hand-checked cases."""
+"""Notebook 02 (RobotNav) runs with tiny budgets and shows Part II's best runs; robotnav_eval on
+hand-checked cases."""
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -14,6 +16,8 @@ ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK = ROOT / "notebooks" / "02_robotnav_dqn.ipynb"
 
 FORWARD = 0  # DEFAULT_ACTIONS[0]: straight ahead at 1 m/s
+# Words of a lab log, not of a notebook for a newcomer (markdown cells only: code names files).
+BANNED = re.compile(r"\b[Ii]ssue \d+|\b[Ss]ession \d+|\blevers?\b|\bsnapshots?\b", re.I)
 
 
 def test_forward_into_wall_always_collides():
@@ -99,7 +103,7 @@ def test_notebook_runs_with_tiny_budgets(tmp_path):
 
     results = ROOT / "results" / "robotnav"
     before = _snapshot(results)
-    # One PoseOnly run, the main (local map) run of seed 0 and one lever run on top of it.
+    # One PoseOnly run, the main (local map) run of seed 0 and one variant run on top of it.
     only = [
         "40k-double_dueling-empty_pose-s0",
         "double_dueling-obstacles_map-s0",
@@ -154,9 +158,36 @@ def test_notebook_runs_with_tiny_budgets(tmp_path):
         for o in c.get("outputs", [])
     )
     part2 = parse_spec(ROOT / "experiments" / "part2.toml")
-    levers = parse_spec(ROOT / "experiments" / "part2_levers.toml")
-    n_levers = sum(levers.trains(r) for r in levers.runs)
+    variants = parse_spec(ROOT / "experiments" / "part2_levers.toml")
+    n_variants = sum(variants.trains(r) for r in variants.runs)
     assert f"2 of {len(part2.runs)} headline runs" in text
-    assert f"1 of {n_levers} lever runs" in text
+    assert f"1 of {n_variants} variant runs" in text
+    # Part II's best runs (the longer recipe) are read from results/ in TRAIN mode too
+    assert "| obstacles, local map | part2_long | 400,000 |" in text
     changed = _changes(before, _snapshot(results))
     assert not changed, f"the notebook in TRAIN mode must not touch results/: {changed}"
+
+
+def test_committed_notebook_02_shows_the_best_runs():
+    """The committed outputs (default mode) show part2, part2_select and part2_long, and the
+    video of the best local-map run; the markdown has no lab-log words."""
+    nb = json.loads(NOTEBOOK.read_text())
+    text = "\n".join(
+        "".join(o.get("text", "")) + "".join(o.get("data", {}).get("text/markdown", ""))
+        for c in nb["cells"]
+        if c["cell_type"] == "code"
+        for o in c.get("outputs", [])
+    )
+    for expected in (
+        "headline runs** are trained and tested",
+        "| obstacles, local map | part2_long | 400,000 |",
+        "| borders only, PoseOnly | validation success (200 pairs) |",
+        "the learned policy is below the rule",
+        "results/robotnav/part2_long/",
+    ):
+        assert expected in text, expected
+    for c in nb["cells"]:
+        if c["cell_type"] == "markdown":
+            found = BANNED.search("".join(c["source"]))
+            assert not found, f"lab-log word {found.group(0)!r} in a markdown cell"
+    assert not [o for c in nb["cells"] for o in c.get("outputs", []) if o["output_type"] == "error"]

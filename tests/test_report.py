@@ -34,7 +34,7 @@ from reportgen.methods import (  # noqa: E402
     randomized_data,
     randomized_pairs,
 )
-from reportgen.part2 import part2_data, rn_configs, rn_goal_sentence, rn_pooled  # noqa: E402
+from reportgen.part2 import part2_data, rn_configs, rn_labels  # noqa: E402
 from reportgen.pilot import mode_scale_sentence  # noqa: E402
 from reportgen.readme import (  # noqa: E402
     readme_cells,
@@ -67,8 +67,8 @@ def report_copy(tmp_path_factory):
     import shutil
 
     d = tmp_path_factory.mktemp("report")
-    for name in ("report.typ", "refs.yml"):
-        shutil.copy2(ROOT / "report" / name, d / name)
+    for path in [*(ROOT / "report").glob("*.typ"), ROOT / "report" / "refs.yml"]:
+        shutil.copy2(path, d / path.name)
     shutil.copytree(ROOT / "report" / "figures", d / "figures")
     return d
 
@@ -110,8 +110,8 @@ def test_pdf_builds_within_15_pages_with_its_figures(data, report_copy, tmp_path
     for f in files:
         assert (report_copy / f).is_file(), f
     # every image() in the template goes through data["fig"]; none is a literal path
-    template = (ROOT / "report" / "report.typ").read_text()
-    assert not re.search(r'image\("', template)
+    for path in (ROOT / "report").glob("*.typ"):
+        assert not re.search(r'image\("', path.read_text()), path.name
     text = " ".join(p.extract_text() for p in reader.pages)
     for needle in (r"Table\s+1\b", r"Figure\s+1\b", "References", "Part II", r"\(7\)"):
         assert re.search(needle, text), needle
@@ -164,7 +164,9 @@ def test_runs_that_stopped_early_are_labelled(data):
     # Part II: one row per configuration (its seeds); it says "stopped at" iff a seed did.
     rows = data["p2"]["runs"]["rows"]
     configs = rn_configs(discover(ctx, "robotnav"))
-    assert [r[0] for r in rows] == list(configs)
+    labels = rn_labels(configs)  # the ablation runs are the changes table's, not configurations
+    configs = {c: m for c, m in configs.items() if m[0].campaign != "ablation"}
+    assert [r[0] for r in rows] == [labels[c] for c in configs]
     for row, members in zip(rows, configs.values(), strict=True):
         assert ("stopped at" in " ".join(row)) == any(not m.completed for m in members), row[0]
 
@@ -227,54 +229,7 @@ def _robot_run(root, name, scenario, mode, seed, successes, n=500, campaign="par
     (d / "eval.json").write_text(json.dumps(ev))
 
 
-def test_part2_goal_sentences_follow_the_pooled_interval(tmp_path):
-    # Borders only: 1497 of 1500 pooled, Wilson 95 % [0.9942, 0.9993]: above 99 % entirely.
-    # Obstacles: 3 x 470 of 500 = 94 %, below the 95 % goal.
-    for seed, k in enumerate((498, 499, 500)):
-        _robot_run(tmp_path, f"e-empty_pose-s{seed}", "empty", "PoseOnly", seed, k)
-    for seed in range(3):
-        _robot_run(tmp_path, f"o-obstacles_map-s{seed}", "obstacles", "PoseAndLocalMapInline",
-                   seed, 470)  # fmt: skip
-    ctx = Context(results=tmp_path)
-    d = part2_data(ctx)
-    empty = next(t for t in d["summary"] if "e-empty" in t)  # the goal sentences close it
-    obst = next(t for t in d["summary"] if "o-obstacles" in t)
-    assert empty not in d["text"] and obst not in d["text"]  # and are not repeated before
-    # the conclusion's brief form: pooled rate, Wilson interval, verdict (no per-seed rates)
-    assert "99.8 % of 1500 held-out pairs (Wilson 95 % 99.4 % to 99.9 %)" in empty
-    assert "3 of 3 seeds" in empty and "the goal of 99 % is met" in empty
-    assert "per seed" not in empty and "collisions" not in empty
-    assert "94.0 %" in obst and "the goal of 95 % is not met" in obst
-    # the body's full form of the same configuration gives the per-seed rates
-    configs = rn_configs(discover(ctx, "robotnav"))
-    cfg = next(c for c in configs if "e-empty" in c)
-    full = rn_goal_sentence(cfg, configs[cfg], rn_pooled(configs[cfg]))
-    assert "per seed 99.6 %, 99.8 %, 100.0 %" in full and "whole interval above" in full
-    assert d["summary"] == [empty, obst]
-
-
-def test_a_longer_recipe_is_compared_on_the_same_seeds_and_summarised(tmp_path):
-    # part2: 3 x 470 of 500 = 94.0 %; part2_long: seeds 0, 1 at 490 of 500 = 98.0 % (Wilson 95 %
-    # for 980 of 1000: [96.9 %, 98.7 %]), against part2's seeds 0 and 1 only (940 of 1000).
-    cfg = ("obstacles", "PoseAndLocalMapInline")
-    for seed in range(3):
-        _robot_run(tmp_path, f"o-obstacles_map-s{seed}", *cfg, seed, 470)
-    for seed in range(2):
-        _robot_run(tmp_path, f"o-obstacles_map-s{seed}", *cfg, seed, 490, campaign="part2_long")
-    ctx = Context(results=tmp_path)
-    d = part2_data(ctx)
-    (row,) = [r for r in d["compare"]["rows"] if r[0].startswith("part2_long/")]
-    assert row[1] == "part2/o-obstacles_map" and row[2] == "same seeds (2)"
-    assert row[3:6] == ["1000 / 1000", "98.0 %", "94.0 %"] and row[6].startswith("+4.0 [")
-    assert row[7] == "A more goals"
-    n = len(d["compare"]["rows"])
-    assert any(f"pairs: 1 of {n} differences have a 95 % interval that excludes zero (its verdict"
-               in t for t in d["text"])  # fmt: skip
-    (long,) = d["summary"]  # the better configuration's sentence, part2's rate after it
-    assert long.startswith("part2\\_long/o-obstacles") and "98.0 % of 1000" in long
-    assert long.endswith("(part2/o-obstacles\\_map: 94.0 % of 1500 pairs).")
-    assert "96.9 % to 98.7 %" in long and "the goal of 95 % is met" in long
-    assert "(only 2 seed(s); the goal asks for 3)" in long
+# Part II's goal sentences, comparisons and prose checks: tests/test_report_part2.py
 
 
 def test_campaign_table_shows_mean_and_iqm_of_the_finished_seeds(tmp_path):
@@ -454,11 +409,11 @@ def test_the_900_goal_sentence_reads_the_runs(tmp_path):
     ctx = Context(results=tmp_path)
     cells = group_cells(discover(ctx, "carracing"))
     static, rand = goal900_sentences(ctx, cells)
-    assert "static-colour goal (900" in static and "915 [880, 950]" in static
+    assert "static-colour target (900" in static and "915 [880, 950]" in static
     assert "per seed 950, 880" in static and "not settled" in static
     assert "only 2 of its 3 seeds" in static and "n = 2 seeds × 100 tracks" in static
     # above 800 with its whole interval, but on 1 seed: the issue's goal counts 3
-    assert "random-colour goal (800" in rand and "820 [820, 820]" in rand
+    assert "random-colour target (800" in rand and "820 [820, 820]" in rand
     assert ": above it so far; only 1 of its 3 seeds is done" in rand
     assert "30 of its 200 test episodes end before the 1000-frame limit" in static
     assert "scores 880 [860, 900] through `race8` and 905 with the exact continuous" in static
@@ -478,14 +433,14 @@ def test_the_900_goal_sentence_reads_the_runs(tmp_path):
     cells = group_cells(discover(ctx, "carracing"))
     rand = goal900_sentences(ctx, cells)[1]
     assert "820 [820, 820]" in rand and "per seed 820" in rand and ": above it so far" in rand
-    assert "; seed 0 resumed at 7 (from its committed float16 weights: optimizer new" in rand
+    assert "; seed 0 interrupted and continued at 7 (from its saved weights, fresh" in rand
     assert "; seed 1, stopped at 10 of 40 steps, is left out (it scores 600 [600, 600]" in rand
     # the conclusion's form: the same verdict, its caveats left to the section it points to
     short = goal900_sentences(ctx, cells, scale=False)[1]
-    head = rand.split("; seed 0 resumed")[0].replace("; per seed 820", "")
+    head = rand.split("; seed 0 interrupted")[0].replace("; per seed 820", "")
     assert short.startswith(head) and short.endswith(". (@sec-900)")
     assert "per seed" not in short
-    assert "resumed" not in short and "left out" not in short
+    assert "interrupted" not in short and "left out" not in short
     # the README's headline: the conclusion's two verdicts, a bullet each, above its table
     goals = readme_goals(ctx)
     static_short = goal900_sentences(ctx, cells, scale=False)[0]
@@ -594,7 +549,7 @@ def test_the_900_goal_reads_an_adopted_recipe_once_it_has_a_tested_run(tmp_path)
     # the conclusion's form: the recipe by its lever, its score and verdict, no caveats
     cells = group_cells(discover(ctx, "carracing"))
     short = goal900_sentences(ctx, cells, scale=False, adopted=adopted)[0]
-    assert short == ("Issue 13's static-colour goal (900 on 100 unseen static-colour tracks): the "
+    assert short == ("Our static-colour target (900 on 100 unseen static-colour tracks): the "
                      "`skip` recipe (`levers`) scores 950 [950, 950] (n = 1 seed × 100 tracks): "
                      "above it so far; only 1 of its 3 seeds is done. (@sec-900)")  # fmt: skip
 
@@ -781,27 +736,30 @@ def test_budget_text_labels_inexact_resumes():
                                         {"step": 8915, "replay": "refilled"},
                                         {"step": 0, "replay": "restart"}])  # fmt: skip
     assert budget_txt(both) == (
-        "1,000 (complete; resumed at 8,915 (replay refilled), at 0 (restarted from 0))"
+        "1,000 (complete; interrupted and continued at 8,915 (with an empty replay memory), "
+        "at 0 (from step 0))"
     )
     cloned = run(completed=True, resumes=[{"step": 600, "replay": "refilled", "from": "model.pt",
                                            "frames": 2400}])  # fmt: skip
     assert budget_txt(cloned) == (
-        "1,000 (complete; resumed at 600 (from its committed float16 weights: optimizer new, "
-        "replay refilled))"
+        "1,000 (complete; interrupted and continued at 600 (from its saved weights, fresh "
+        "optimizer and replay memory))"
     )
     stopped = run(total_steps=4000, completed=False, resumes=[{"step": 500, "replay": "refilled"}])
     assert budget_txt(stopped) == (
-        "1,000 of 4,000: stopped at 25% (resumed at 500 (replay refilled))"
+        "1,000 of 4,000: stopped at 25% (interrupted and continued at 500 (with an empty replay "
+        "memory))"
     )
     # a snapshot commit_finished took while the run trained on says so, not "stopped"
     snap = run(total_steps=4000, completed=False, stop_reason=build_report_snapshot_reason())
-    assert budget_txt(snap) == "1,000 of 4,000: at 25%, training on (a snapshot)"
+    assert budget_txt(snap) == "1,000 of 4,000: at 25%, still training"
     # a cell of seeds: the completed seed's inexact resume is named, the exact one is not
     seeds = [run(completed=True, seed=0, resumes=[{"step": 33275, "replay": "refilled"}]),
              run(completed=True, seed=1, resumes=[{"step": 300, "replay": "restored"}]),
              run(total_steps=4000, completed=False, seed=2)]  # fmt: skip
     assert seeds_budget_txt(seeds) == (
-        "2 of 3 complete; seed 0: resumed at 33,275 (replay refilled); "
+        "2 of 3 complete; seed 0: interrupted and continued at 33,275 (with an empty replay "
+        "memory); "
         "seed 2: 1,000 of 4,000: stopped at 25%"
     )
 
@@ -825,17 +783,20 @@ def test_mode_scale_sentence_quotes_the_pilot_and_the_best_cell_of_each_mode():
             groups = eval_groups(done, "large", "best", "static")
             if groups:
                 means.append(sum(sum(g) / len(g) for g in groups) / len(groups))
-    assert f" score {round(max(means)):,} [" in text.split("the best learned cells")[1]
+    assert f" score {round(max(means)):,} [" in text.split("the best learned settings")[1]
 
 
 def test_the_report_fits_the_page_limit_once_every_planned_run_is_in():
     """scripts/report_pages_full.py fills a temporary copy's results/ with stand-ins for every
     run the Part I specs plan (copies of finished runs) and builds the report there: the
     finished campaigns must fit the brief's 15 pages too, not only today's runs."""
+    import os
     import subprocess
 
+    # its stand-ins are copies of other runs: the prose's claims need not hold for them
+    env = {**os.environ, "REPORT_CHECKS": "warn"}
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "report_pages_full.py")],
-                         capture_output=True, text=True, timeout=600)  # fmt: skip
+                         capture_output=True, text=True, timeout=600, env=env)  # fmt: skip
     assert out.returncode == 0, out.stdout + out.stderr[-2000:]
     assert "limit 15" in out.stdout
 
@@ -1085,7 +1046,7 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
         "`tinylevers`: `dropout=0.1-double-continuous-s0`, `-s1` scores higher than the recipe"
     )
     assert "750 vs 550" in drop and "n = 2 seeds \u00d7 2 tracks vs n = 2 seeds" in drop
-    assert drop.endswith("tracks) (s1 resumed inexactly at 2)")
+    assert drop.endswith("tracks) (s1 interrupted at 2)")
     assert levers["n_step"].startswith(
         "`tinylevers`: `n_step=3-double-continuous-s0` stopped at 40%, not tested; "
     )
@@ -1096,8 +1057,8 @@ def test_lever_status_compares_a_tested_lever_with_the_recipe_and_labels_the_res
         "\u00d7 2 tracks)"
     )
     assert levers["batch_size"] == (
-        "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet (resumed "
-        "inexactly at 3); `-s1` stopped at 40%, not tested"
+        "`tinylevers`: `batch_size=16-double-continuous-s0` trained, not tested yet "
+        "(interrupted at 3); `-s1` stopped at 40%, not tested"
     )
     assert levers["lr_decay"] == (  # its two seeds in one entry
         "`tinylevers`: `lr_decay=small-double-continuous-s0`, `-s1` planned, not started"
@@ -1148,7 +1109,7 @@ def test_the_levers_figure_draws_each_lever_run_against_the_recipes_seeds(tmp_pa
     meta = json.loads(cfg.read_text())
     cfg.write_text(json.dumps({**meta, "stop_reason": build_report_snapshot_reason()}))
     (lever,) = levers900_curves(discover(ctx, "carracing"))["levers"]
-    assert lever["label"] == "tile_skip=true-s0 (snapshot at 50%)" and lever["stopped"]
+    assert lever["label"] == "tile_skip=true-s0 (training at 50%)" and lever["stopped"]
     fig_ctx = replace(ctx, figures=tmp_path / "fig")
     assert fig_levers900(fig_ctx, discover(ctx, "carracing")) is not None
     assert (tmp_path / "fig" / "report_carracing_levers.png").is_file()
@@ -1175,7 +1136,7 @@ def test_the_rgb_lever_row_compares_with_the_gray_recipe_and_splits_by_contrast(
     ctx = Context(results=tmp_path)
     car = discover(ctx, "carracing")
     text = rgb_lever_txt(ctx, car)
-    head = ("`part1_900_rgb`: `double-continuous-s0` (stopped at 25%, 1 inexact resume, "
+    head = ("`part1_900_rgb`: `double-continuous-s0` (stopped at 25%, 1 interruption, "
             "tested as it stopped) scores higher than the gray recipe on the 100 random-colour "
             "test tracks: 800 vs 700 (difference 100")  # fmt: skip
     assert text.startswith(head)
@@ -1336,7 +1297,7 @@ def test_random_colour_conclusion_counts_the_verdicts_and_names_the_largest_gain
     ctx = Context(results=tmp_path)
     cells = group_cells(discover(ctx, "carracing"))
     (summary,) = randomized_data(cells)["summary"]
-    head = "Training with random colours against the same recipe on standard colours (2 pairs"
+    head = "Training with random colours against the same setting on standard colours (2 pairs"
     assert summary.startswith(head + " on equal terms, larger test set")
     assert "on random-colour tracks higher in 2 of 2 (largest difference: Double Dueling DQN, " \
         "discrete, camp / camp: 600 vs 100, 500 [500, 500])" in summary  # fmt: skip
@@ -1353,3 +1314,112 @@ def test_random_colour_conclusion_counts_the_verdicts_and_names_the_largest_gain
     rand = f"on random-colour tracks higher ({pair}: 600 vs 100, 500 [500, 500])"
     std = f"on standard-colour tracks not told apart ({pair}: 700 vs 700, 0 [0, 0])"
     assert one.endswith(f": {rand}; {std}.")
+
+
+# The report as a paper: no lab-log language, every figure and table cited, within the page
+# limit, and the claims its prose makes checked against the data.
+
+LAB_LOG = [
+    r"\bissue \d+",
+    r"\bsession \d+",
+    r"\blever",
+    r"snapshot",
+    r"\b[0-9a-f]{7,40}\b",
+    r"load average",
+    r"replay refilled",
+    r"optimizer new",
+    r"resumed inexactly",
+]
+"""Lab-log phrases the PDF's text must not hold (case-insensitive)."""
+
+
+def pdf_text(pdf: Path) -> str:
+    """The PDF's text, zero-width spaces (the tables' break points) removed, and the names of
+    the variations' result folders (``part1_900_levers``, ``part2_levers``: paths a reader can
+    look up) blanked out."""
+    pypdf = pytest.importorskip("pypdf")
+    text = " ".join(p.extract_text() for p in pypdf.PdfReader(pdf).pages)
+    text = text.replace("\u200b\n", "").replace("\u200b", "")
+    return re.sub(r"\bpart[12]\w*_levers\b", "<folder>", text)
+
+
+def lab_log_hits(text: str) -> list[str]:
+    """Each LAB_LOG phrase found in ``text``, in the order they occur."""
+    hits = []
+    for pat in LAB_LOG:
+        hits += [m.group(0) for m in re.finditer(pat, text, flags=re.I)]
+    return sorted(hits, key=text.find)
+
+
+def test_lab_log_hits_finds_the_phrases_and_spares_upstream_references():
+    assert lab_log_hits("closed in session 10, see issue 13") == ["session 10", "issue 13"]
+    assert lab_log_hits("the lever, a snapshot at b96e9a3") == ["lever", "snapshot", "b96e9a3"]
+    assert lab_log_hits("Gymnasium bug report #1269; 2 seeds × 100 tracks") == []
+
+
+def test_every_figure_and_table_is_referenced_in_the_text():
+    src = {p.name: p.read_text() for p in (ROOT / "report").glob("*.typ")}
+    labels = {m for s in src.values() for m in re.findall(r"<((?:fig|tab):[\w-]+)>", s)}
+    refs = {m for s in src.values() for m in re.findall(r"@((?:fig|tab):[\w-]+)", s)}
+    assert labels, "no figure or table label found"
+    assert not labels - refs, f"never referenced: {sorted(labels - refs)}"
+    assert not refs - labels, f"references without a label: {sorted(refs - labels)}"
+
+
+def test_the_delivered_pdf_reads_as_a_paper():
+    """report/report.pdf as built by ``build_report.py --committed``: within 15 pages, with an
+    abstract and the method verdict on its first two pages, and none of the lab log's phrases
+    anywhere in its text."""
+    pypdf = pytest.importorskip("pypdf")
+    pdf = ROOT / "report" / "report.pdf"
+    reader = pypdf.PdfReader(pdf)
+    assert len(reader.pages) <= 15, len(reader.pages)
+    first = " ".join(p.extract_text() for p in reader.pages[:2])
+    assert "Abstract" in first and "Which method is best, and why" in first
+    hits = lab_log_hits(pdf_text(pdf))
+    assert not hits, hits
+
+
+def test_the_methods_verdict_is_checked_against_its_intervals():
+    """paper.verdict_data fails the build when the text's verdict no longer holds: a
+    discrete-mode method difference that excludes 0, or more resolved differences than chance
+    allows."""
+    from reportgen import paper
+
+    assert paper.tail_p(2, 16) > 0.05 and paper.tail_p(5, 16) < 0.05
+    with pytest.raises(paper.ReportCheckError, match="no longer holds"):
+        paper.check(False, "a claim", "its data")
+    ok = {"table": {"rows": [["m", "larger", "random", "3 / 3", "1", "0", "1 [0, 2]",
+                             "random higher"]]}}  # fmt: skip
+    assert paper.randomized_check(ok)
+    bad = {"table": {"rows": [["m", "larger", "random", "3 / 3", "1", "0", "1 [-1, 2]",
+                              "not told apart"]]}}  # fmt: skip
+    with pytest.raises(paper.ReportCheckError):
+        paper.randomized_check(bad)
+
+
+def test_the_verdict_numbers_are_the_method_tables(data):
+    """The verdict quotes the comparison's own numbers: its count of resolved differences is
+    the method table's, and its top setting's interval is the campaign table's."""
+    v = data["p1"]["verdict"]
+    rows = data["p1"]["method_table"]["rows"]
+    mine = [r for r in rows if r[0].startswith(CAMPAIGNS["methods"] + ": ")]
+    assert v["n_pairs"] == len(mine)
+    assert v["n_sig"] == sum(r[-1] != "not told apart" for r in mine)
+    camp = [r for r in data["p1"]["campaign_table"]["rows"] if r[0] == CAMPAIGNS["methods"]
+            and r[1] == v["top"]["method"] and r[3] == "standard colours"
+            and r[2].startswith(v["top"]["mode"])]  # fmt: skip
+    assert camp and camp[0][5] == v["top"]["txt"]
+
+
+def test_the_best_agents_are_in_every_mandatory_table(data):
+    """The agents the report headlines (goals.toml's adopted recipes) appear in the runs table,
+    the evaluation table, the 10-scenario table and the settings tables."""
+    for kind in ("static", "randomized"):
+        a = ADOPTED[kind]
+        for key in ("runs", "eval", "per_scenario"):
+            rows = data["p1"][key]["rows"]
+            assert any(f"[{a['campaign']}]" in r[0] or r[0].startswith(a["campaign"] + "/")
+                       for r in rows), (key, a["campaign"])  # fmt: skip
+    env = {r[0]: r[1] for r in data["p1"]["env_settings"]["rows"]}
+    assert "yes" in env.get("tile_skip_stop", ""), env.get("tile_skip_stop")

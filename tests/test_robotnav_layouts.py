@@ -332,3 +332,51 @@ def test_layout_bootstrap_resamples_layouts():
     assert abs(d_even.mean() - 0.9) < 0.005 and abs(d_mixed.mean() - 0.9) < 0.005
     width = [np.subtract(*np.percentile(d, [97.5, 2.5])) for d in (d_even, d_mixed)]
     assert width[1] > 1.5 * width[0]  # the spread between layouts widens the interval
+
+
+# --------------------------------------------------------------------------- narrow-gap style
+def test_the_default_layouts_stay_fixed():
+    # the committed runs were validated and tested on these worlds: they must never change
+    import zlib
+
+    def crc(seeds):
+        return zlib.crc32(repr([generate_layout(s).obstacles for s in seeds]).encode())
+
+    assert crc(TEST_LAYOUTS) == 2459709165
+    assert crc(VALIDATION_LAYOUTS) == 1132228715
+    assert crc(range(100)) == 2365989804
+
+
+def test_narrow_style_keeps_slits_and_passages_of_the_briefs_widths():
+    from robotnav_env.layouts import GAP_STYLES
+
+    passage, slit = GAP_STYLES["narrow"]
+    assert (passage, slit) == (0.7, 2 * ROBOT_RADIUS)
+    with_slit = 0
+    for seed in range(120):
+        sc = generate_layout(seed, gaps="narrow")
+        assert sc == generate_layout.__wrapped__(seed, gaps="narrow") and sc.name.endswith(
+            f"narrow-{seed}")  # fmt: skip
+        gaps = []
+        for i, a in enumerate(sc.obstacles):
+            pts = _outline(a)
+            gaps += [pts[:, 0].min(), pts[:, 1].min(), 10.0 - pts[:, 0].max(),
+                     10.0 - pts[:, 1].max()]  # fmt: skip
+            gaps += [float(b.distance(pts[:, 0], pts[:, 1]).min()) for b in sc.obstacles[i + 1 :]]
+        assert all(g <= slit + 0.01 or g >= passage - 1e-9 for g in gaps), seed
+        with_slit += any(0.01 < g <= slit for g in gaps)
+    assert with_slit > 60  # most layouts have a slit the robot cannot pass
+
+
+def test_narrow_style_env_pairs_are_winnable():
+    env = RobotNavEnv(scenario="random", layout_gaps="narrow", actions="creep",
+                      random_start_goal=True)  # fmt: skip
+    for seed in range(60):
+        _, info = env.reset(seed=seed)
+        assert env.scenario == generate_layout(info["layout_seed"], gaps="narrow")
+        assert winnable(env.scenario, info["pose"], info["goal"], env.actions, 0.4)[0]
+    check_env(env, skip_render_check=True)
+    with pytest.raises(ValueError, match="layout_gaps must be one of"):
+        RobotNavEnv(scenario="random", layout_gaps="tight")
+    with pytest.raises(ValueError, match="need scenario='random'"):
+        RobotNavEnv(scenario="obstacles", layout_gaps="narrow")

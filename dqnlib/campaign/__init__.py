@@ -14,6 +14,7 @@ A spec (TOML or JSON) holds the shared settings and the grid::
     steps = 125_000                 # budget per run, in agent steps
     methods = ["dqn", "double", "dueling", "double_dueling"]
     seeds = [0, 1, 2]
+    # n_envs = 2                    # optional: envs each training steps side by side (default 1)
     # main_modes = ["discrete"]     # optional: the main runs' modes (default: all of them)
     [dqn]                           # DQNConfig fields shared by every run
     lr = 2e-4

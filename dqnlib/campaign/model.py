@@ -65,6 +65,7 @@ class Campaign:
     test_per_kind: list[int] = field(default_factory=lambda: [5])
     test_pairs: int | None = None  # robotnav: held-out start/goal pairs of eval.json
     checkpoint_every: int = 10_000
+    n_envs: int = 1  # envs each training steps side by side (``train``'s list of envs)
     spec_path: Path | None = None
     baseline: str | None = None  # the campaign whose dir holds the main (baseline) runs
     factors: list[Factor] = field(default_factory=list)

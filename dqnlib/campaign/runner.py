@@ -144,10 +144,11 @@ def train_run(campaign: Campaign, run: RunSpec, progress: bool = False, log=prin
         resume = (d / "config.json").exists()
         for name in campaign.eval_files():  # evaluations of an earlier, shorter budget
             refuse_link(d / name).unlink(missing_ok=True)
-        env = make_env(run.env)
+        # n_envs > 1: envs stepped side by side (train's list of envs), each in its worker
+        envs = [make_env(run.env) for _ in range(campaign.n_envs)]
         try:
             res = train(
-                env,
+                envs if len(envs) > 1 else envs[0],
                 cfg,
                 run.steps,
                 d,
@@ -161,7 +162,8 @@ def train_run(campaign: Campaign, run: RunSpec, progress: bool = False, log=prin
                 allow_inexact_resume=allow_inexact_resume,
             )
         finally:
-            env.close()
+            for env in envs:
+                env.close()
     return res.stop_reason
 
 

@@ -29,7 +29,7 @@ except ImportError:  # Python 3.10
 
 SPEC_KEYS = {"name", "env", "steps", "methods", "seeds", "dqn", "env_settings", "modes",
              "main_modes", "validation", "test", "extra", "part", "checkpoint_every",
-             "description", "baseline", "vary", "closed"}  # fmt: skip
+             "description", "baseline", "vary", "closed", "n_envs"}  # fmt: skip
 EXTRA_KEYS = {"name", "methods", "modes", "seeds", "dqn", "env_settings", "steps"}
 SHARED_TABLES = ("dqn", "env_settings")
 """The tables of settings a spec shares with all its runs and an extra overrides."""
@@ -135,6 +135,7 @@ def parse_spec(path: str | Path, results: str | Path = "results") -> Campaign:
         test_per_kind=per_kind,
         test_pairs=pairs,
         checkpoint_every=_positive_int(spec, "checkpoint_every", where, 10_000),
+        n_envs=_positive_int(spec, "n_envs", where, 1),
         spec_path=path,
         factors=factors,
         closed=_parse_closed(spec.get("closed", {}), runs, where),

@@ -24,11 +24,24 @@ buffer and samples in proportion to TD-error priorities (Schaul et al., 2016, pr
 variant) through a :class:`SumTree`; its batches carry importance-sampling ``weights`` and
 the slots drawn, and its ``after_update`` turns the update's TD errors into new priorities
 (a uniform buffer's does nothing).
+
+:class:`PerEnvReplay` (``per_env.py``) holds one uniform buffer per env for a training that
+steps several envs side by side (``train``'s ``n_envs``), each env's transitions chained in
+its own buffer, and samples from their union.
 """
 
 from .base import Batch, Replay
 from .frames import FrameReplayBuffer
+from .per_env import PerEnvReplay
 from .prioritized import PrioritizedReplay, SumTree
 from .vector import ReplayBuffer
 
-__all__ = ["Batch", "Replay", "ReplayBuffer", "FrameReplayBuffer", "SumTree", "PrioritizedReplay"]
+__all__ = [
+    "Batch",
+    "Replay",
+    "ReplayBuffer",
+    "FrameReplayBuffer",
+    "SumTree",
+    "PrioritizedReplay",
+    "PerEnvReplay",
+]

@@ -28,6 +28,8 @@ The modules, each importing only those above it:
 - :mod:`~dqnlib.runs.policy`: model.pt, :class:`GreedyPolicy`, :func:`load_policy`;
 - :mod:`~dqnlib.runs.resume`: what a run dir holds to resume from, read and checked;
 - :mod:`~dqnlib.runs.training_run`: :class:`TrainingRun`, the bookkeeping of a training run.
+- :mod:`~dqnlib.runs.actors`: the envs a run steps (:class:`EnvSlots`: seeds, the checkpoint
+  barrier of several envs) and the process state a checkpoint keeps (RNGs, versions).
 
 >>> import tempfile, pathlib
 >>> d = pathlib.Path(tempfile.mkdtemp())
@@ -36,6 +38,14 @@ The modules, each importing only those above it:
 'hello'
 """
 
+from .actors import (
+    TRAIN_SEED_STRIDE,
+    EnvSlots,
+    episode_seed,
+    rng_states,
+    set_rng_states,
+    versions,
+)
 from .files import (
     EPISODE_FIELDS,
     CheckpointError,
@@ -110,14 +120,7 @@ from .rundir import (
     run_dir_is_locked,
     unlock_run_dir,
 )
-from .training_run import (
-    TRAIN_SEED_STRIDE,
-    TrainingRun,
-    episode_seed,
-    rng_states,
-    set_rng_states,
-    versions,
-)
+from .training_run import TrainingRun
 
 __all__ = [
     "CHECKPOINT_KEYS",
@@ -134,6 +137,7 @@ __all__ = [
     "Checkpoint",
     "CheckpointError",
     "CommittedRun",
+    "EnvSlots",
     "GreedyPolicy",
     "LinkedFileError",
     "Logs",

@@ -230,9 +230,11 @@ def load_into(module: torch.nn.Module, state: dict, path: str | os.PathLike) -> 
 # --- CSV logs ----------------------------------------------------------------------------------
 
 
-def append_episodes(path: str | os.PathLike, rows: Iterable[dict[str, Any]]) -> None:
-    """Append rows to ``episodes.csv`` (header written on creation) and flush to disk."""
-    append_rows(path, rows, EPISODE_FIELDS)
+def append_episodes(path: str | os.PathLike, rows: Iterable[dict[str, Any]],
+                    fields: Sequence[str] = EPISODE_FIELDS) -> None:  # fmt: skip
+    """Append rows to ``episodes.csv`` (header written on creation) and flush to disk
+    (``fields``: EPISODE_FIELDS, and ``env`` after them for a run of several envs)."""
+    append_rows(path, rows, fields)
 
 
 def append_rows(path: str | os.PathLike, rows: Iterable[dict[str, Any]], fields) -> None:

@@ -4,7 +4,6 @@ weights, validation, checkpoints and resume, so that ``train()`` reads as the al
 from __future__ import annotations
 
 import os
-import platform
 import random
 import secrets
 import time
@@ -16,6 +15,7 @@ import torch
 
 from .. import kernels
 from ..config import DQNConfig
+from .actors import EnvSlots, episode_seed, rng_states, set_rng_states, versions
 from .files import (
     EPISODE_FIELDS,
     CheckpointError,
@@ -48,43 +48,6 @@ from .rundir import (
     run_dir_contents,
     unlock_run_dir,
 )
-
-TRAIN_SEED_STRIDE = 100_000
-"""Training episode e of seed s resets with seed s * TRAIN_SEED_STRIDE + e (evaluation seeds start
-at 10**9, so the two never meet)."""
-
-
-def episode_seed(seed: int, episode: int) -> int:
-    """The reset seed of training episode ``episode``: reproducible and resumable."""
-    return seed * TRAIN_SEED_STRIDE + episode
-
-
-def rng_states() -> dict[str, Any]:
-    """Python's and torch's global RNG states (CUDA's too, where present)."""
-    states = {"python": random.getstate(), "torch": torch.get_rng_state()}
-    if torch.cuda.is_available():
-        states["cuda"] = torch.cuda.get_rng_state_all()
-    return states
-
-
-def set_rng_states(states: dict[str, Any]) -> None:
-    v, internal, gauss = states["python"]
-    random.setstate((v, tuple(internal), gauss))
-    torch.set_rng_state(states["torch"])
-    if "cuda" in states and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(states["cuda"])
-
-
-def versions() -> dict[str, str]:
-    """Versions of Python and the packages a run depends on."""
-    out = {"python": platform.python_version()}
-    for name in ("torch", "gymnasium", "numpy", "pymunk", "cv2"):
-        try:
-            mod = __import__(name)
-            out[name] = str(getattr(mod, "__version__", "?"))
-        except ImportError:
-            pass
-    return out
 
 
 class TrainingRun:
@@ -137,6 +100,7 @@ class TrainingRun:
         overwrite: bool = False,
         validation=None,
         allow_inexact_resume: bool = False,
+        n_envs: int = 1,
     ):
         self.agent, self.replay, self.config = agent, replay, config
         self.allow_inexact_resume = allow_inexact_resume
@@ -152,11 +116,11 @@ class TrainingRun:
         self.best_val, self.best_val_weights, self.last_val = -np.inf, None, 0
         self.episodes: list[dict[str, float]] = []
         self.stop_reason = "budget"
-        self.mid_episode = False  # replay's last transition neither terminated nor truncated
         self.ckpt_replay: str | None = None  # the replay file the current checkpoint.pt names
         self._resume_from: str | None = None  # "model.pt": resumed without checkpoint.pt
         self.ckpt_frames = 0
-        self._new_episode()
+        self.slots = EnvSlots(n_envs)  # the episode each env plays, its seed stream
+        self.episode_fields = EPISODE_FIELDS + (("env",) if n_envs > 1 else ())
         self._lock: int | None = None
         self._short_replay_logged = False
         if self.run_dir is not None:
@@ -191,6 +155,8 @@ class TrainingRun:
             "versions": versions(),
             "runtime": kernels.runtime(),  # this (re)start's; not compared on resume
         }
+        if self.slots.n > 1:  # absent: one env, as every run before n_envs was
+            meta["n_envs"] = self.slots.n
         keep_replay = None
         if resume:
             refuse_links(run_dir)  # a resume uses the run's files: none may lead outside it
@@ -237,7 +203,7 @@ class TrainingRun:
         """Rewrite the logs with only the rows the resume keeps (it logs the rest again)."""
         run_dir = self.run_dir
         if logs.episodes is not None:
-            write_rows(run_dir / "episodes.csv", EPISODE_FIELDS, logs.episodes[1])
+            write_rows(run_dir / "episodes.csv", self.episode_fields, logs.episodes[1])
         self.episodes = read_episodes(run_dir) if self.episode else []
         if logs.validation is not None:
             write_rows(run_dir / "validation.csv", *logs.validation)
@@ -247,6 +213,11 @@ class TrainingRun:
         Returns the saved config.json and the name of the replay file restored (or None)."""
         run_dir, ckpt_path, agent = self.run_dir, self.ckpt_path, self.agent
         saved = saved_config(run_dir, meta)
+        if saved.get("n_envs", 1) != self.slots.n:
+            raise ValueError(
+                f"{run_dir}: the run steps n_envs={saved.get('n_envs', 1)} envs, not "
+                f"{self.slots.n}: resume it with as many (--n-envs, a spec's n_envs)"
+            )
         if not ckpt_path.exists():
             if self._resume_from_model(saved):  # a stopped run's committed files, no checkpoint
                 self._resume_kind, self._resume_from = "refilled", "model.pt"
@@ -281,6 +252,7 @@ class TrainingRun:
         except (KeyError, TypeError, ValueError, RuntimeError) as e:
             raise CheckpointError(f"{ckpt_path}: unusable RNG states ({e!r})") from e
         self.step, self.frames, self.episode = ck["step"], ck["frames"], ck["episode"]
+        self.slots.played = list(ck.get("env_episodes", [self.episode]))
         self.wall_offset = ck["wall_time"]
         self.best_mean = ck["best_mean"]
         self.best_weights = ck.get("best_weights")
@@ -322,6 +294,8 @@ class TrainingRun:
         torch.manual_seed(seed)
         self.step, self.frames, self.episode = steps, found.frames, len(rows)
         self.episodes = rows
+        n = self.slots.n
+        self.slots.played = [sum(int(r.get("env", 0)) == k for r in rows) for k in range(n)]
         self.wall_offset = rows[-1]["wall_time"] if rows else 0.0
         best_mean = best_rolling_mean([r["return"] for r in rows], self.window)
         if best_mean is not None and ("best_train" in weights or self.validation is None):
@@ -377,7 +351,8 @@ class TrainingRun:
                 "rng": rng_states(),
                 "replay_saved": with_replay,
                 "replay_file": replay_file,
-            },
+            }
+            | ({"env_episodes": list(self.slots.played)} if self.slots.n > 1 else {}),
             self.ckpt_path,
         )
         remove_replays(self.run_dir, keep=replay_file)
@@ -418,12 +393,15 @@ class TrainingRun:
         return row
 
     # ------------------------------------------------------------------ the loop's calls
-    def _new_episode(self) -> None:
-        self.ep_return, self.ep_len, self.ep_losses, self.ep_early = 0.0, 0, [], False
+    @property
+    def mid_episode(self) -> bool:
+        """An env's replay ends mid-episode (its last transition neither terminated nor
+        truncated): a replay saved now could not take the resumed run's new episodes."""
+        return self.slots.under_way()
 
-    def start(self, env) -> Any:
-        """Reset ``env`` for the run's next episode (its seed follows from the episode count)."""
-        obs, _ = env.reset(seed=episode_seed(self.config.seed, self.episode))
+    def start(self, env, k: int = 0) -> Any:
+        """Reset env ``k`` for its next episode (the seed follows from its episode count)."""
+        obs, _ = env.reset(seed=episode_seed(self.config.seed, self.slots.seed_index(k)))
         return obs
 
     def should_update(self, replay_len: int) -> bool:
@@ -432,63 +410,80 @@ class TrainingRun:
         Called before the step's transition is stored (the env is still stepping it), with the
         step counter not yet advanced: the update of step t sees the t - 1 transitions before it.
         """
+        return self.updates_due(1, replay_len) > 0
+
+    def updates_due(self, n_steps: int, replay_len: int) -> int:
+        """The updates that the next ``n_steps`` agent steps (one per env stepped) are due:
+        one per multiple of ``train_every`` they reach, so the updates per env step are those
+        of one env whatever the number of envs; none before warm-up ends (see
+        :meth:`should_update`, the one-env case)."""
         c = self.config
-        if (self.step + 1) % c.train_every != 0:
-            return False
+        due = (self.step + n_steps) // c.train_every - self.step // c.train_every
+        if due == 0:
+            return 0
         if replay_len >= c.learning_starts:
-            return True
+            return due
         # A frame buffer whose frame ring wraps first (very short episodes) evicts transitions
         # before it holds learning_starts sampleable ones, and may never get there: once it
         # evicts it is as full as it gets, so warm-up is over.
         evicting = getattr(self.replay, "num_added", replay_len) > replay_len
         if not (evicting and replay_len >= c.batch_size):
-            return False
+            return 0
         if not self._short_replay_logged:
             self._short_replay_logged = True
             self.log(
                 f"replay holds at most ~{replay_len} sampleable transitions (short episodes), "
                 f"fewer than learning_starts={c.learning_starts}: updates start now"
             )
-        return True
+        return due
 
     def log_loss(self, loss: float) -> bool:
-        """Record an update's loss; False (and ``stop_reason`` set) if it is not finite."""
+        """Record an update's loss (in the episodes under way); False (and ``stop_reason``
+        set) if it is not finite."""
         if not np.isfinite(loss):
             self.stop_reason = f"non-finite loss ({loss}) at step {self.step + 1}"
             self.log(f"stopping: {self.stop_reason}; the last checkpoint is kept as it was")
             self.close()  # the run ends here, writing nothing more
             return False
-        self.ep_losses.append(loss)
+        for k, ep in enumerate(self.slots.playing):
+            if k not in self.slots.waiting:
+                ep.losses.append(loss)
         return True
 
-    def record_step(self, reward: float, terminated: bool, truncated: bool, info: dict) -> None:
-        """Count one agent step of the current episode."""
-        self.mid_episode = not (terminated or truncated)
+    def record_step(self, reward: float, terminated: bool, truncated: bool, info: dict,
+                    k: int = 0) -> None:  # fmt: skip
+        """Count one agent step of env ``k``'s episode."""
+        ep = self.slots.playing[k]
+        ep.under_way = not (terminated or truncated)
         self.step += 1
         self.frames += int(info.get("frames", 1))
-        self.ep_return += float(reward)
-        self.ep_len += 1
+        ep.ret += float(reward)
+        ep.length += 1
         stop = 2 if info.get("tile_skip") else int(bool(info.get("early_stop", False)))
-        self.ep_early = self.ep_early or stop
+        ep.early = ep.early or stop
 
-    def end_episode(self, epsilon: float) -> dict[str, Any] | None:
-        """Log the finished episode, update the rolling mean and best weights, checkpoint when
-        due. Returns the logged row, or None when a stop condition (goal, max episodes) fired."""
+    def end_episode(self, epsilon: float, k: int = 0) -> dict[str, Any] | None:
+        """Log env ``k``'s finished episode, update the rolling mean and best weights,
+        checkpoint when due (with several envs: once all have ended an episode, see
+        :class:`~dqnlib.runs.actors.EnvSlots`). Returns the logged row, or None when a stop
+        condition (goal, max episodes) fired. :meth:`starts` then says which envs to reset."""
+        slots, ep = self.slots, self.slots.playing[k]
         row = {
             "episode": self.episode,
             "steps": self.step,
             "frames": self.frames,
-            "return": self.ep_return,
-            "length": self.ep_len,
+            "return": ep.ret,
+            "length": ep.length,
             "epsilon": epsilon,
             "wall_time": round(self.wall_time(), 3),
-            "mean_loss": float(np.mean(self.ep_losses)) if self.ep_losses else float("nan"),
-            "early_stop": int(self.ep_early),
-        }
+            "mean_loss": float(np.mean(ep.losses)) if ep.losses else float("nan"),
+            "early_stop": int(ep.early),
+        } | ({"env": k} if slots.n > 1 else {})
         self.episodes.append(row)
         self.episode += 1
+        slots.played[k] += 1
         if self.run_dir is not None:
-            append_episodes(self.run_dir / "episodes.csv", [row])
+            append_episodes(self.run_dir / "episodes.csv", [row], self.episode_fields)
         recent = [e["return"] for e in self.episodes[-self.window :]]
         self.mean = float(np.mean(recent))
         full = len(recent) == self.window
@@ -496,10 +491,16 @@ class TrainingRun:
             self.best_mean, self.best_weights = self.mean, half_state(self.agent.online)
         if self.validation is not None and self.step - self.last_val >= self.validation.every:
             self.validate()
-        if self.step - self.last_ckpt >= self.checkpoint_every:
-            self.checkpoint(self.save_replay)
-            self.last_ckpt = self.step
-        self._new_episode()
+        slots.playing[k] = type(ep)()
+        if self.step - self.last_ckpt < self.checkpoint_every:
+            slots.to_start.append(k)
+        else:  # due: env k waits for the others; the last to end takes the checkpoint
+            slots.waiting.append(k)
+            if len(slots.waiting) == slots.n:
+                self.checkpoint(self.save_replay)
+                self.last_ckpt = self.step
+                slots.to_start += slots.waiting
+                slots.waiting = []
         if self.stop_at is not None and full and self.mean > self.stop_at:
             self.stop_reason = f"goal: mean of last {self.window} returns {self.mean:.1f} > "
             self.stop_reason += f"{self.stop_at}"
@@ -508,6 +509,10 @@ class TrainingRun:
             self.stop_reason = f"max_episodes ({self.max_episodes})"
             return None
         return row
+
+    def starts(self) -> list[int]:
+        """The envs to reset before the next step (each once)."""
+        return self.slots.starts()
 
     def _mark_completion(self, step: int | None = None, frames: int | None = None) -> None:
         """config.json says whether the run reached its budget, and if not, why (``step`` and

@@ -14,10 +14,11 @@ from .runs import Run, control_of, eval_groups, group_cells, rolling, validation
 from .stats import estimate
 
 
-def savefig(ctx: Context, fig, name: str) -> str:
-    """Write ``fig`` to ``ctx.figures``/<name> (no software tag: the same bytes each build)."""
+def savefig(ctx: Context, fig, name: str, rect=None) -> str:
+    """Write ``fig`` to ``ctx.figures``/<name> (no software tag: the same bytes each build);
+    ``rect``: the part of the figure tight_layout fills (room below for a legend)."""
     ctx.figures.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    fig.tight_layout(rect=rect)
     fig.savefig(ctx.figures / name, dpi=150, metadata={"Software": None})
     import matplotlib.pyplot as plt
 
@@ -59,7 +60,7 @@ def fig_curves(ctx: Context, runs: list[Run]) -> str | None:
     cells = group_cells(runs)
     controls = sorted({control_of(m[0]) for m in cells.values()})
     fig, axes = plt.subplots(
-        1, len(controls), figsize=(5.2 * len(controls), 3.4), squeeze=False, sharey=True
+        1, len(controls), figsize=(5.2 * len(controls), 4.6), squeeze=False, sharey=True
     )
     for ax, ctrl in zip(axes[0], controls, strict=True):
         for cell, members in cells.items():
@@ -90,8 +91,9 @@ def fig_curves(ctx: Context, runs: list[Run]) -> str | None:
         ax.set_xlabel("env frames (thousands)")
         ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1e3:.0f}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6.5, loc="lower right")
-    axes[0][0].set_ylabel(f"training return, {WINDOW}-episode mean")
+        # below the panel, never over the curves
+        ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), frameon=False)
+    axes[0][0].set_ylabel(f"training return\n({WINDOW}-episode mean)")
     return savefig(ctx, fig, "report_carracing_curves.png")
 
 
@@ -162,7 +164,7 @@ def fig_epsilon(ctx: Context, runs: list[Run]) -> str | None:
             r.dqn.get("eps_decay_steps", 0),
         )
         sched.setdefault(key, []).append(r)
-    fig, ax = plt.subplots(figsize=(6.5, 2.4))
+    fig, ax = plt.subplots(figsize=(9.0, 2.2))
     for (s0, s1, n), members in sched.items():
         end = max(r.steps for r in members)
         xs = np.linspace(0, end, 400)
@@ -176,7 +178,7 @@ def fig_epsilon(ctx: Context, runs: list[Run]) -> str | None:
             xs,
             [linear_epsilon(int(x), s0, s1, n) for x in xs],
             lw=1.2,
-            label=textwrap_label(f"{s0:g} → {s1:g} over {n:,} steps: {names}", 70),
+            label=textwrap_label(f"{s0:g} → {s1:g} over {n:,} steps: {names}", 60),
         )
         r0 = members[0]
         ax.plot(
@@ -189,7 +191,7 @@ def fig_epsilon(ctx: Context, runs: list[Run]) -> str | None:
     ax.set_xlabel("agent step (each line ends at its runs' last logged step)")
     ax.set_ylabel("ε")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=6.5)
+    ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return savefig(ctx, fig, "report_carracing_epsilon.png")
 
 
@@ -258,8 +260,15 @@ def fig_campaign_curves(ctx: Context, runs: list[Run]) -> str | None:
     if root is None:
         return None
     fig = plot_campaign_curves(root, completed_only=True)
-    fig.set_size_inches(12, 3.0)
-    return savefig(ctx, fig, "report_carracing_campaign_curves.png")
+    fig.set_size_inches(12, 3.6)
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    for ax in fig.axes:  # one legend below the panels, never over the curves
+        if ax.get_legend():
+            ax.get_legend().remove()
+        ax.set_ylabel("")
+    fig.axes[0].set_ylabel("return (mean over seeds,\nband: min-max)")
+    fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=7, frameon=False)
+    return savefig(ctx, fig, "report_carracing_campaign_curves.png", rect=(0, 0.14, 1, 1))
 
 
 def levers900_curves(runs: list[Run]) -> dict | None:
@@ -284,7 +293,7 @@ def levers900_curves(runs: list[Run]) -> dict | None:
         label = r.path.name.replace("-double-continuous", "")
         if not r.completed:  # a snapshot (commit_finished --snapshot-every): it trains on
             still = str(r.meta.get("stop_reason") or "").startswith("snapshot")
-            label += f" ({'snapshot' if still else 'stopped'} at {r.steps / max(r.budget, 1):.0%})"
+            label += f" ({'training' if still else 'stopped'} at {r.steps / max(r.budget, 1):.0%})"
         levers.append({"label": label, "x": c[0], "y": c[1], "stopped": not r.completed})
     if not levers:
         return None
@@ -312,11 +321,11 @@ def fig_levers900(ctx: Context, runs: list[Run]) -> str | None:
     data = levers900_curves(runs)
     if data is None:
         return None
-    fig, ax = plt.subplots(figsize=(6.4, 2.7))
+    fig, ax = plt.subplots(figsize=(8.4, 2.9))
     rec = data["recipe"]
     if rec is not None:
         ax.plot(rec["x"], rec["mean"], color="k", lw=1.4,
-                label=f"the recipe, {rec['n']} seeds (min–max band)")  # fmt: skip
+                label=f"the long setup, {rec['n']} seeds (min–max band)")  # fmt: skip
         ax.fill_between(rec["x"], rec["min"], rec["max"], color="k", alpha=0.12)
     for c in data["levers"]:
         (line,) = ax.plot(c["x"], c["y"], lw=1.0, label=c["label"])
@@ -326,7 +335,7 @@ def fig_levers900(ctx: Context, runs: list[Run]) -> str | None:
     ax.xaxis.set_major_formatter(lambda v, _: f"{v / 1e6:.1f}")
     ax.set_ylabel("validation mean return", fontsize=8)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=6.5, loc="lower right")
+    ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return savefig(ctx, fig, "report_carracing_levers.png")
 
 

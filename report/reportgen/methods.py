@@ -85,7 +85,7 @@ def eval_sentences(cells: dict[str, list[Run]]) -> list[str]:
         out.append(
             f"The brief's 10-scenario evaluation is noisy: its 95 % intervals are "
             f"{fmt(min(widths))} to {fmt(max(widths))} points wide "
-            f"(up to {max(len(m) for m in cells.values())} seed(s) per cell), "
+            f"(up to {max(len(m) for m in cells.values())} seeds per setting), "
             "so differences of that size between two runs are not evidence; "
             + (
                 "the larger test sets (@tab:eval) narrow them."
@@ -122,22 +122,37 @@ def method_pairs(cells: dict[str, list[Run]]) -> list[tuple[str, str, str, list,
     return out
 
 
-def method_table(cells: dict[str, list[Run]]) -> dict | None:
-    """Each pair of method_pairs on the largest test set both have: means, the difference
-    with its 95 % bootstrap CI (seeds, then tracks), and the verdict that CI allows."""
-    rows = []
+def pair_stats(cells: dict[str, list[Run]]) -> list[dict]:
+    """Each pair of method_pairs on the largest test set both have: its scope, the two names,
+    the test set, the groups' sizes, the means and the difference's 95 % bootstrap CI (seeds,
+    then tracks): the numbers of @tab:methods, for the table and the verdicts that cite it."""
+    out = []
     for scope, a, b, ma, mb in method_pairs(cells):
         pr, ga, gb = common(ma, mb)
         if not pr:
             continue
         xa, xb, lo, hi = difference(a, ga, b, gb, f"in {scope} mode, on {PROTO_TXT[pr]}")
+        out.append({"scope": scope, "a": a, "b": b, "proto": pr, "ga": ga, "gb": gb,
+                    "xa": xa, "xb": xb, "lo": lo, "hi": hi,
+                    "same_method": a not in METHOD_NAMES.values()})  # fmt: skip
+    return out
+
+
+def method_table(cells: dict[str, list[Run]]) -> dict | None:
+    """Each pair of method_pairs on the largest test set both have: means, the difference
+    with its 95 % bootstrap CI (seeds, then tracks), and the verdict that CI allows."""
+    rows = []
+    for p in pair_stats(cells):
+        scope, a, b, ga, gb = p["scope"], p["a"], p["b"], p["ga"], p["gb"]
+        xa, xb, lo, hi = p["xa"], p["xb"], p["lo"], p["hi"]
         verdict = "A higher" if lo > 0 else "A lower" if hi < 0 else "not told apart"
-        rows.append([scope, a, b, f"{len(ga[0])} tracks" if pr == "large" else "10 scenarios",
+        rows.append([scope, a, b,
+                     f"{len(ga[0])} tracks" if p["proto"] == "large" else "10 scenarios",
                      f"{len(ga)} / {len(gb)}", fmt(xa), fmt(xb),
                      f"{fmt(xa - xb)} [{fmt(lo)}, {fmt(hi)}]", verdict])  # fmt: skip
     if not rows:
         return None
-    return {"header": ["campaign: context", "A", "B", "test set", "seeds A / B", "mean A",
+    return {"header": ["experiment: context", "A", "B", "test set", "seeds A / B", "mean A",
                        "mean B", "A - B [95 % CI]", "verdict"], "rows": rows}  # fmt: skip
 
 
@@ -166,7 +181,7 @@ def campaign_table(cells: dict[str, list[Run]]) -> dict | None:
                      ci_txt(eb) if brief else "–"])  # fmt: skip
     if not rows:
         return None
-    return {"header": ["campaign", "method", "control", "training colours", "seeds finished",
+    return {"header": ["experiment", "method", "control", "training colours", "seeds finished",
                        "larger test set: mean [95 % CI]", "IQM [95 % CI]",
                        "10 scenarios: mean [95 % CI]"], "rows": rows}  # fmt: skip
 
@@ -227,7 +242,7 @@ def q_gap_table(cells: dict[str, list[Run]], last: int = 3) -> dict | None:
                      f"{sign}estimates" if sign else "not resolved (CI includes 0)"])  # fmt: skip
     if not rows:
         return None
-    return {"header": ["cell", "seeds", f"Q(s0) - discounted return, last {last} validations "
+    return {"header": ["setting", "seeds", f"Q(s0) - discounted return, last {last} validations "
                        "[95 % CI]", "bias"], "rows": rows}  # fmt: skip
 
 
@@ -359,10 +374,10 @@ def randomized_data(cells: dict[str, list[Run]]) -> dict:
             if kind_txt == "random":
                 part += f" (largest difference: {max(got)[2]})"
             parts.append(part)
-        summary.append(f"Training with random colours against the same recipe on standard "
+        summary.append(f"Training with random colours against the same setting on standard "
                        f"colours ({n} pair{'s' if n > 1 else ''} on equal terms, larger test "
                        f"set, @tab:random): " + "; ".join(parts) + ".")  # fmt: skip
-    table = {"header": ["method, control [campaigns: random / standard]", "test set",
+    table = {"header": ["method, control [experiments: random / standard]", "test set",
                         "test colours", "seeds", "random-colour training",
                         "standard-colour training", "difference [95 % CI]", "verdict"],
              "rows": rows} if rows else None  # fmt: skip

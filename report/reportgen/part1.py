@@ -24,6 +24,16 @@ from .methods import (
     q_gap_table,
     randomized_data,
 )
+from .paper import (
+    best_agents,
+    check,
+    contrast_data,
+    randomized_check,
+    study_checks,
+    tail_data,
+    variations_table,
+    verdict_data,
+)
 from .pilot import action_set_pilot, mode_scale_sentence
 from .runs import (
     METHOD_NAMES,
@@ -35,12 +45,12 @@ from .runs import (
     discover,
     eval_groups,
     group_cells,
+    inexact_resumes_txt,
     is_study,
-    seeds_budget_txt,
     validation_rows,
 )
 from .settings import env_table, hp_table
-from .stats import estimate, n_txt
+from .stats import estimate
 from .study import study_spec_data
 from .text import ci_txt, code, fmt
 from .towards900 import goal900_sentences
@@ -67,13 +77,29 @@ def part1_data(ctx: Context) -> dict:
     d["q_text"] = q_gap_sentences(cells)
     d["q_table"] = q_gap_table(cells)
     d["has_validation"] = any(validation_rows(r) for r in runs)
-    goal_head, stopped = goal_head_txt(runs)
+    d["verdict"] = verdict_data(cells)
+    d["best"] = best_agents(ctx, cells)
+    d["tail"] = tail_data(ctx, d["best"])
+    d["contrast"] = contrast_data(ctx)
+    d["variations"] = variations_table(ctx)
+    d["stopped"] = [r.name for r in runs if not r.completed]
+    d["interrupted"] = len([r for r in runs if r.completed and inexact_resumes_txt(r)])
+    # every run, but one training right now in this checkout (a checkpoint, budget not reached:
+    # never the case in a clean clone or with --committed)
+    every = [r for r in discover(ctx, "carracing")
+             if r.completed or not (r.path / "checkpoint.pt").is_file()]  # fmt: skip
+    goal_head, stopped = goal_head_txt(every)
+    missed = [r.name for r in every if not r.last20() > GOAL]
+    check(all("action_repeat=2" in n for n in missed),
+          "the only CarRacing runs below the brief's bar are study runs at action repeat 2 "
+          "(hyperparameter section)", f"below the bar: {missed}")  # fmt: skip
     # the body's sentence follows p1.unfinished, which names the stopped runs (page limit)
-    d["goal_text"] = goal_head + (" (named above)." if stopped else ".")
-    d["goal_conclusion"] = goal_head + (" (named in @sec-runs)." if stopped else ".")
+    d["goal_text"] = goal_head + "."
+    d["goal_conclusion"] = goal_head + "."
     d["train_vs_eval"] = train_vs_eval(runs)
-    d["kernels_text"] = kernels_text(ctx, runs)
+    d["kernels_text"] = kernels_text(ctx, runs)  # the appendix
     d["randomized"] = randomized_data(cells)
+    d["randomized_check"] = randomized_check(d["randomized"])
     d["goal900"] = goal900_sentences(ctx, cells)
     d["conclusion"] = (  # the pairwise comparisons stay in the body (page limit)
         [d["goal_conclusion"]]
@@ -82,6 +108,7 @@ def part1_data(ctx: Context) -> dict:
         + d["randomized"]["summary"]
     )
     d["study"] = study_spec_data(ctx)
+    d["study"]["checks"] = study_checks(d["study"])
     d["r900"] = r900_data(ctx, runs, d["goal900"], d["study"].get("counts", {}))
     # the study's runs differ from their baseline in one setting each: its own table shows it
     d["hp"] = hp_table(runs, image=True)
@@ -130,7 +157,7 @@ def runs_table(cells: dict[str, list[Run]]) -> dict:
                 control_of(r),
                 colours_of(r),
                 ", ".join(str(x.seed) for x in members),
-                seeds_budget_txt(members),
+                budget_brief(members),
                 f"{sum(x.frames for x in members):,}",
                 str(sum(len(x.episodes) for x in members)),
                 f"{sum(x.wall_s() for x in members) / 60:.0f}",
@@ -154,6 +181,19 @@ def runs_table(cells: dict[str, list[Run]]) -> dict:
         ],
         "rows": rows,
     }
+
+
+def budget_brief(members: list[Run]) -> str:
+    """A setting's budget in a table cell: how many seeds completed it, the stopped ones'
+    share (their interruptions are counted in the limitations, not here)."""
+    done = [m for m in members if m.completed]
+    budgets = sorted({m.budget for m in members if m.budget})
+    text = f"{len(done)} of {len(members)} complete" + (
+        f" ({budgets[0]:,})" if len(budgets) == 1 else ""
+    )
+    stopped = [f"s{m.seed} stopped at {m.steps / max(m.budget, 1):.0%}"
+               for m in members if not m.completed]  # fmt: skip
+    return text + ("; " + ", ".join(stopped) if stopped else "")
 
 
 def unfinished_txt(runs: list[Run]) -> str:
@@ -182,13 +222,19 @@ def eval_table(cells: dict[str, list[Run]]) -> dict:
                 for kind in ("static", "randomized"):
                     g = eval_groups(members, proto, pol, kind)
                     row.append(ci_txt(estimate(g)) if g else "–")
-                g = eval_groups(members, proto, pol)
-                row.append(n_txt(g).removeprefix("n = ") if g else "–")
+                gs = eval_groups(members, proto, pol, "static")
+                gr = eval_groups(members, proto, pol, "randomized")
+                # per colour kind: the tracks each of the row's two columns rests on
+                row.append(
+                    f"{len(gs)} seed{'s' * (len(gs) > 1)} × {len(gs[0])} + {len(gr[0])} tracks"
+                    if gs and gr
+                    else "–"
+                )
             row[0] = cell_label(cell, members)
             rows.append(row)
     return {
         "header": [
-            "cell",
+            "setting",
             "policy",
             "10-scen. static",
             "10-scen. random",
@@ -213,7 +259,7 @@ def per_scenario_table(cells: dict[str, list[Run]]) -> dict:
         per.append([cell_label(cell, members), str(len(evs)), *scen_txt, fmt(float(scen.mean()))])
     return {
         "header": [
-            "cell",
+            "setting",
             "seeds",
             *(f"S{i}" for i in range(1, 6)),
             *(f"R{i}" for i in range(1, 6)),
@@ -230,11 +276,11 @@ def goal_head_txt(runs: list[Run]) -> tuple[str, list[Run]]:
     stopped = [r for r in reached if not r.completed]
     missed = [r for r in runs if r not in reached]
     goal_head = (
-        f"{len(reached)} of {len(runs)} CarRacing runs meet the brief's bar, a mean training "
-        f"return above {GOAL:.0f} over their last {WINDOW} episodes"
-        + (" (not: " + ", ".join(code(r.name) for r in missed) + ")" if missed else "")
-        + (f"; {len(stopped)} of them stopped before their budget, so theirs are the last "
-           f"{WINDOW} episodes so far" if stopped else "")
+        f"{len(reached)} of all {len(runs)} committed CarRacing runs (the comparisons, the "
+        f"hyperparameter study and the variations included) meet the brief's bar, a mean "
+        f"training return above {GOAL:.0f} over their last {WINDOW} episodes"
+        + (" (not: " + ", ".join(f"{code(r.name)}, {fmt(r.last20(), 0)}" for r in missed)
+           + ")" if missed else "")
     )  # fmt: skip
     return goal_head, stopped
 
@@ -256,6 +302,6 @@ def train_vs_eval(runs: list[Run]) -> list[str]:
     return [
         f"The best {WINDOW}-episode training mean is not a test score: it lies above the run's "
         f"10-scenario interval for {above} of {n} runs, inside it for {inside} and below it for "
-        f"{below}. (The campaign's runs choose their reported policy on validation tracks; the "
-        "older single runs chose it by this training mean.)"
+        f"{below}. (Runs that validate report the policy chosen on validation tracks; the "
+        "others the one at this training mean.)"
     ]

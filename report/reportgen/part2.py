@@ -1,8 +1,11 @@
 """Part II, robot navigation: its runs pooled per configuration (its seeds), the held-out
-success rates with Wilson intervals against the goals of goals.toml, the comparisons on the
-same start/goal pairs, and the settings and environment tables, as data.json's ``p2``."""
+success rates with the two-level bootstrap of Part I (seeds, then start/goal pairs) against
+our targets of goals.toml, the comparisons on the same start/goal pairs, and the settings and
+environment tables, as data.json's ``p2`` (part2_facts adds the numbers the prose cites)."""
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 
@@ -12,8 +15,15 @@ from .context import Context
 from .goals import RN_GOALS, RN_GROUPS, WINDOW
 from .runs import Run, discover, rn_planned, seeds_budget_txt
 from .settings import hp_table, show
-from .stats import rate_difference, verdicts, wilson
+from .stats import difference, estimate
 from .text import esc, fmt, load, pct, pct1, signed
+
+SCENARIO_WORDS = {"empty": "borders only", "obstacles": "obstacles", "random": "generated worlds"}
+"""How a scenario is named in the report's labels."""
+OBS_WORDS = {"PoseOnly": "pose", "PoseAndLocalMapInline": "pose + map"}
+"""How an observation mode is named in the report's labels."""
+QUALIFIERS = {"part2_select": "best by validation success"}
+"""What a group of runs (its folder) changes beyond what its label already says."""
 
 
 def rn_tests(ev: dict) -> dict[str, dict]:
@@ -41,12 +51,47 @@ def rn_configs(runs: list[Run]) -> dict[str, list[Run]]:
     return out
 
 
+def rn_label(members: list[Run]) -> str:
+    """A configuration as the report names it: scenario, observation, budget, and what else
+    it changes (its varied factor, or its group's qualifier).
+
+    >>> class R:
+    ...     env = {"scenario": "obstacles", "mode": "PoseAndLocalMapInline"}
+    ...     budget, campaign = 150_000, "part2_levers"
+    ...     class path: name = "lr=0.0002-double_dueling-obstacles_map-s0"
+    >>> rn_label([R()])
+    'obstacles, pose + map, 150k, lr=0.0002'
+    """
+    r = members[0]
+    if r.campaign == "ablation":
+        return f"ablation run {r.path.name}"
+    scen = str(r.env.get("scenario"))
+    parts = [SCENARIO_WORDS.get(scen, scen), OBS_WORDS.get(str(r.env.get("mode")), "?"),
+             f"{round(r.budget / 1000)}k"]  # fmt: skip
+    factor = varied_factor(r.path.name)
+    if factor:
+        parts.append(factor)
+    elif (r.campaign or "") in QUALIFIERS:
+        parts.append(QUALIFIERS[r.campaign])
+    return ", ".join(parts)
+
+
+def rn_labels(configs: dict[str, list[Run]]) -> dict[str, str]:
+    """configuration -> its label (rn_label), made unique by the configuration's name where
+    two would read the same."""
+    labels = {c: rn_label(m) for c, m in configs.items()}
+    counts: dict[str, int] = {}
+    for v in labels.values():
+        counts[v] = counts.get(v, 0) + 1
+    return {c: (v if counts[v] == 1 else f"{v} ({c})") for c, v in labels.items()}
+
+
 def rn_pooled(members: list[Run], pol: str = "best", part: str = "held_out") -> dict:
-    """Outcomes of a configuration's evaluated runs, pooled; the others listed. A campaign's
-    run (its dir has the frozen spec.toml beside it) counts only once it is complete, since it
-    may still be training; an ablation run that stopped early counts and is marked
-    (``stopped``: the runs that stopped before their budget)."""
-    done, left, per_seed, oc = [], [], [], []
+    """Outcomes of a configuration's evaluated runs, pooled (``outcomes``) and per seed
+    (``groups``: 1.0 for each success); the others listed. A campaign's run (its dir has the
+    frozen spec.toml beside it) counts only once it is complete, since it may still be
+    training; an ablation run that stopped early counts and is marked (``stopped``)."""
+    done, left, per_seed, oc, groups = [], [], [], [], []
     for r in members:
         t = (rn_tests(r.evals.get("eval.json") or {}).get(pol) or {}).get(part)
         managed = (r.path.parent / "spec.toml").exists() or (r.path.parent / "spec.json").exists()
@@ -54,17 +99,24 @@ def rn_pooled(members: list[Run], pol: str = "best", part: str = "held_out") -> 
             done.append(r)
             per_seed.append(t["outcomes"].count("success") / len(t["outcomes"]))
             oc += t["outcomes"]
+            groups.append([float(o == "success") for o in t["outcomes"]])
         else:
             left.append(r)
     stopped = [r for r in done if not r.completed]
-    return {"done": done, "left": left, "per_seed": per_seed, "outcomes": oc, "stopped": stopped}
+    return {"done": done, "left": left, "per_seed": per_seed, "outcomes": oc,
+            "groups": groups, "stopped": stopped}  # fmt: skip
 
 
-def rn_rate_txt(oc: list[str]) -> str:
-    """The success rate of outcomes with its Wilson 95 % interval."""
-    k, n = oc.count("success"), len(oc)
-    lo, hi = wilson(k, n)
-    return f"{pct1(k / n)} [{pct1(lo)}, {pct1(hi)}]"
+def rn_estimate(p: dict) -> tuple[float, float, float]:
+    """A pooled configuration's success rate: the mean over seeds of each seed's rate, with
+    the 95 % bootstrap interval over seeds, then start/goal pairs (one seed: pairs only)."""
+    return estimate(p["groups"])
+
+
+def rn_rate_txt(p: dict) -> str:
+    """'93.5 % [90.9, 95.7]': rn_estimate in percent."""
+    m, lo, hi = rn_estimate(p)
+    return f"{pct1(m)} [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
 def rn_group(run: Run) -> str:
@@ -73,34 +125,45 @@ def rn_group(run: Run) -> str:
 
 
 def part2_data(ctx: Context) -> dict:
-    """data.json's ``p2``: Part II's tables and sentences."""
+    """data.json's ``p2``: Part II's tables, sentences and the numbers its prose cites."""
+    from .part2_facts import check_discussion, part2_facts
+
     runs = discover(ctx, "robotnav")
     configs = rn_configs(runs)
+    labels = rn_labels(configs)
     d: dict = {"n_runs": len(runs), "n_configs": len(configs)}
-    d["runs"] = rn_runs_table(configs)
-    d["tests"] = rn_tests_table(configs)
-    d["hard"] = rn_hard_table(configs)
-    d["text"] = part2_sentences(configs)
-    d["compare"] = part2_compare_table(configs)
-    d["summary"] = part2_summary(configs) or d["text"][:1]  # the conclusion's (page limit)
-    firsts = [m[0] for m in configs.values()]
-    d["hp"] = hp_table(firsts, image=False, label=rn_config, budgets=False)
-    d["env_settings"], d["env_common"] = rn_env_tables(configs)
+    # the single-seed ablation runs are the measurements of the changes table, not configs
+    shown = {c: m for c, m in configs.items() if rn_group(m[0]) != "ablation"}
+    d["ablation"] = [m[0].path.name for c, m in configs.items() if c not in shown]
+    d["env_settings"], d["env_common"] = rn_env_tables(shown, labels)
+    d["runs"] = rn_runs_table(shown, labels, d["env_settings"])
+    d["tests"] = rn_tests_table(shown, labels)
+    d["hard"] = rn_hard_table(configs, labels)
+    d["text"] = part2_sentences(configs, labels)
+    d["compare"] = part2_compare_table(configs, labels)
+    d["variants"] = variants_sentence(d["compare"])
+    check_discussion(configs, d["compare"])
+    d["summary"] = part2_summary(configs, labels) or d["text"][:1]  # the conclusion's
+    by_run = {m[0].name: labels[c] for c, m in configs.items()}
+    firsts = [m[0] for m in shown.values()]
+    d["hp"] = hp_table(firsts, image=False, label=lambda r: by_run.get(r.name, r.name),
+                       budgets=False)  # fmt: skip
     d["changes"] = env_changes(ctx)
     d["env"] = robotnav_env_facts()
+    d["facts"] = part2_facts(ctx, configs, labels)
     return d
 
 
-def rn_runs_table(configs: dict[str, list[Run]]) -> dict:
-    """One row per configuration: its seeds' training summed or averaged."""
+def rn_runs_table(configs: dict[str, list[Run]], labels: dict[str, str], env: dict) -> dict:
+    """One row per configuration: its own env settings (``env``: rn_env_tables'), and its
+    seeds' training summed or averaged."""
     rows = []
+    own = dict(env["rows"])
     for cfg, members in configs.items():
-        r0 = members[0]
         rows.append(
             [
-                cfg,
-                str(r0.env.get("scenario")),
-                str(r0.env.get("mode")),
+                labels[cfg],
+                own.get(labels[cfg], "–"),
                 ", ".join(str(r.seed) for r in members),
                 seeds_budget_txt(members),
                 str(sum(len(r.episodes) for r in members)),
@@ -110,15 +173,16 @@ def rn_runs_table(configs: dict[str, list[Run]]) -> dict:
             ]
         )
     return {
-        "header": ["configuration", "scenario", "observation", "seeds", "agent steps of budget",
-                   "episodes", "wall min (sum)", f"best {WINDOW}-ep", f"last {WINDOW}-ep"],
+        "header": ["configuration", "env settings", "seeds", "agent steps of budget", "episodes",
+                   "wall min (sum)", f"best {WINDOW}-ep", f"last {WINDOW}-ep"],
         "rows": rows,
     }  # fmt: skip
 
 
-def rn_tests_table(configs: dict[str, list[Run]]) -> dict:
-    """Per configuration and policy (a lever's best only): the held-out outcomes pooled over
-    its evaluated seeds, and the default pair's outcome per seed."""
+def rn_tests_table(configs: dict[str, list[Run]], labels: dict[str, str]) -> dict:
+    """Per configuration and policy (the final policy for the main ones only): the held-out
+    success (seed mean with its two-level bootstrap interval), per seed, and the default
+    pair's outcome per seed."""
     rows = []
     for cfg, members in configs.items():
         pols = ("best", "final") if rn_group(members[0]) == "main" else ("best",)
@@ -133,26 +197,26 @@ def rn_tests_table(configs: dict[str, list[Run]]) -> dict:
             n = len(oc)
             rows.append(
                 [
-                    cfg,
+                    labels[cfg],
                     pol,
                     f"{len(p['done'])} of {rn_planned(members)}"
                     + (f" ({len(p['stopped'])} stopped early)" if p["stopped"] else ""),
                     ", ".join(pct1(x) for x in p["per_seed"]),
                     str(n),
-                    rn_rate_txt(oc),
+                    rn_rate_txt(p),
                     pct1(oc.count("collision") / n),
                     pct1(oc.count("timeout") / n),
                     " ".join(t["outcomes"][0][0].upper() for t in dflt if t) or "–",
                 ]
             )
     return {
-        "header": ["configuration", "policy", "seeds done", "success per seed", "n pairs",
-                   "success pooled [Wilson 95 %]", "collision", "timeout", "default pair"],
+        "header": ["configuration", "policy", "seeds", "success per seed", "pairs",
+                   "success [95 % CI]", "collision", "timeout", "default pair"],
         "rows": rows,
     }  # fmt: skip
 
 
-def rn_hard_table(configs: dict[str, list[Run]]) -> dict:
+def rn_hard_table(configs: dict[str, list[Run]], labels: dict[str, str]) -> dict:
     """Per main configuration: each named hard case's outcome per seed (best policy)."""
     rows = []
     for cfg, members in configs.items():
@@ -165,13 +229,13 @@ def rn_hard_table(configs: dict[str, list[Run]]) -> dict:
             for name, out in zip(hc["names"], hc["outcomes"], strict=True) if hc else ():
                 cases.setdefault(name, []).append(out[0].upper())
         if cases:
-            rows.append([cfg, "; ".join(f"{n.replace('_', ' ')}: {''.join(o)}"
-                                        for n, o in cases.items())])  # fmt: skip
+            rows.append([labels[cfg], "; ".join(f"{n.replace('_', ' ')}: {''.join(o)}"
+                                                for n, o in cases.items())])  # fmt: skip
     return {"header": ["configuration", "named case: outcome per seed (best policy)"],
             "rows": rows}  # fmt: skip
 
 
-def rn_env_tables(configs: dict[str, list[Run]]) -> tuple[dict, str]:
+def rn_env_tables(configs: dict[str, list[Run]], labels: dict[str, str]) -> tuple[dict, str]:
     """The env settings each configuration has of its own (one row each), and the ones all
     share (one line)."""
     env_rows = []
@@ -181,22 +245,33 @@ def rn_env_tables(configs: dict[str, list[Run]]) -> tuple[dict, str]:
     ]
     common = {k: v for k, v in (extras[0] if extras else {}).items()
               if all(e.get(k, object()) == v for e in extras)}  # fmt: skip
-    for (cfg, members), extra in zip(configs.items(), extras, strict=True):
-        r = members[0]
+    for cfg, extra in zip(configs, extras, strict=True):
         own = {k: v for k, v in extra.items() if k not in common}
-        env_rows.append(
-            [
-                cfg,
-                str(r.env.get("scenario")),
-                str(r.env.get("mode")),
-                ", ".join(f"{k}={show(v)}" for k, v in own.items()) or "–",
-            ]
-        )
-    table = {
-        "header": ["configuration", "scenario", "observation", "its own env settings"],
-        "rows": env_rows,
-    }
+        env_rows.append([labels[cfg], ", ".join(f"{k}={show(v)}" for k, v in own.items()) or "–"])
+    table = {"header": ["configuration", "its own env settings"], "rows": env_rows}
     return table, ", ".join(f"{k}={show(v)}" for k, v in common.items()) or "none"
+
+
+CHANGE_WORDING = (
+    (re.compile(r" on the campaign runner"), ""),
+    (re.compile(r"\(part2_levers, same seeds\)"), "(same seeds)"),
+    (re.compile(r" \(git [0-9a-f]{7,40}\)"), ""),
+    (re.compile(r",? back to back at [0-9:]+ UTC \(load average [^)]*\)"), ", back to back"),
+)
+"""The build's notes in env_changes.json that a reader does not need: where a run came from
+and the machine's state during a timing (the JSON keeps them)."""
+
+
+def change_text(text: str) -> str:
+    """An env_changes.json cell as the table prints it (CHANGE_WORDING applied).
+
+    >>> change_text("the old (git b96e9a3) and the new env, back to back at 09:29 UTC "
+    ...             "(load average about 2.5 from other jobs), copied")
+    'the old and the new env, back to back, copied'
+    """
+    for pat, repl in CHANGE_WORDING:
+        text = pat.sub(repl, text)
+    return text
 
 
 def env_changes(ctx: Context) -> dict | None:
@@ -207,52 +282,71 @@ def env_changes(ctx: Context) -> dict | None:
     return {
         "header": ["change", "why", "before", "after"],
         "rows": [
-            [str(c.get(k, "")) for k in ("change", "why", "before", "after")]
+            [change_text(str(c.get(k, ""))) for k in ("change", "why", "before", "after")]
             for c in changes
             if isinstance(c, dict)
         ],
     }
 
 
-def rn_goal_sentence(cfg: str, members: list[Run], p: dict, brief: bool = False) -> str:
-    """One configuration's pooled held-out success with its interval, checked against its goal;
-    ``brief`` (the conclusion): without the per-seed rates and the collision rate, which the
-    body's tables give."""
+def rn_goal_sentence(cfg: str, members: list[Run], p: dict, brief: bool = False,
+                     label: str | None = None) -> str:  # fmt: skip
+    """One configuration's held-out success with its interval, checked against our target;
+    ``brief`` (the conclusion): without the per-seed rates and the collision rate."""
     r0 = members[0]
     key = (str(r0.env.get("scenario")), str(r0.env.get("mode")))
+    name = label or cfg
     n_all, n_done = rn_planned(members), len(p["done"])
     if not p["outcomes"]:
-        return esc(f"{cfg}: no finished, evaluated run yet ({n_all} planned).")
+        return esc(f"{name}: no finished, evaluated run yet ({n_all} planned).")
     oc = p["outcomes"]
-    rate, (lo, hi) = oc.count("success") / len(oc), wilson(oc.count("success"), len(oc))
+    rate, lo, hi = rn_estimate(p)
+    ci = f"95 % CI {pct1(lo)} to {pct1(hi)}"
     if brief:
-        txt = (f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds): {pct1(rate)} of "
-               f"{len(oc)} held-out pairs (Wilson 95 % {pct1(lo)} to {pct1(hi)})")  # fmt: skip
+        txt = f"{name} ({n_done} of {n_all} seeds): {pct1(rate)} of {len(oc)} held-out pairs ({ci})"
     else:
         txt = (
-            f"{cfg} ({key[0]}, {key[1]}; {n_done} of {n_all} seeds finished): best policies "
-            f"reach the goal on {pct1(rate)} of {len(oc)} held-out pairs pooled (Wilson 95 % "
-            f"{pct1(lo)} to {pct1(hi)}; per seed {', '.join(pct1(x) for x in p['per_seed'])}), "
+            f"{name} ({n_done} of {n_all} seeds finished): best policies reach the goal on "
+            f"{pct1(rate)} of {len(oc)} held-out pairs ({ci}; per seed "
+            f"{', '.join(pct1(x) for x in p['per_seed'])}), "
             f"{pct1(oc.count('collision') / len(oc))} collisions"
         )
     goal = RN_GOALS.get(key)
     if goal is not None:
         if lo >= goal:
-            verdict = f"the goal of {pct(goal)} is met" + ("" if brief else ", with the whole "
-                                                            "interval above it")  # fmt: skip
+            verdict = f"our target of {pct(goal)} is met" + ("" if brief else ", with the whole "
+                                                             "interval above it")  # fmt: skip
         elif rate >= goal:
-            verdict = f"the goal of {pct(goal)} is met by the point estimate, not by the interval"
+            verdict = f"our target of {pct(goal)} is met by the mean, not by the interval"
         else:
-            verdict = f"the goal of {pct(goal)} is not met"
+            verdict = f"our target of {pct(goal)} is not met"
+        if lo < goal and pct1(lo) == pct1(goal):
+            verdict += f" (its low end is {100 * lo:.2f} %)"
         if n_done < 3:
-            verdict += f" (only {n_done} seed(s); the goal asks for 3)"
+            verdict += f" (only {n_done} seed(s); the target asks for 3)"
         txt += f"; {verdict}"
     return esc(txt + ".")
 
 
+def varied_factor(name: str) -> str:
+    """The factor a one-factor variant run changes (``<factor>=<value>-<method>-<mode>-s<n>``),
+    '' for any other run.
+
+    >>> varied_factor("map_size=15-double_dueling-obstacles_map-s1")
+    'map_size=15'
+    >>> varied_factor("40k-double_dueling-empty_pose-s0"), varied_factor("obstacles_map_65k")
+    ('', '')
+    """
+    try:
+        run = RunName.parse(name)
+    except ValueError:
+        return ""
+    return run.prefix if "=" in run.prefix else ""
+
+
 def varied_cell(name: str) -> str:
-    """The cell a lever run varies: its name ``<factor>=<value>-<method>-<mode>-s<seed>``
-    without the factor's value and the seed; '' for a name that is no lever run's.
+    """The configuration a one-factor variant run varies: its name without the factor's
+    value and the seed; '' for a name that is no such run's.
 
     >>> varied_cell("map_size=15-double_dueling-obstacles_map-s1")
     'double_dueling-obstacles_map'
@@ -268,10 +362,10 @@ def varied_cell(name: str) -> str:
     return f"{run.method}-{run.mode}" if "=" in run.prefix else ""
 
 
-def part2_pairs(configs: dict[str, list[Run]]) -> list[tuple[str, list, str, list, str]]:
-    """The comparisons of Part II: the local map against PoseOnly among obstacles (seeds
-    pooled); every other main configuration and every lever against part2's runs of the same
-    seeds. (a, a's outcomes, b, b's outcomes, on what)."""
+def part2_pairs(configs: dict[str, list[Run]]) -> list[tuple[str, dict, str, dict, str]]:
+    """The comparisons of Part II: the local map against PoseOnly among obstacles (all
+    seeds); every other main configuration and every one-factor variant against part2's runs
+    of the same seeds. (a, a's pooled outcomes, b, b's, on what)."""
     main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
     pooled = {c: rn_pooled(m) for c, m in main.items()}
     out = []
@@ -280,14 +374,14 @@ def part2_pairs(configs: dict[str, list[Run]]) -> list[tuple[str, list, str, lis
         by_key.setdefault((str(m[0].env.get("scenario")), str(m[0].env.get("mode"))), cfg)
     a, b = by_key.get(("obstacles", "PoseAndLocalMapInline")), by_key.get(("obstacles", "PoseOnly"))
     if a and b and pooled[a]["outcomes"] and pooled[b]["outcomes"]:
-        out.append((a, pooled[a]["outcomes"], b, pooled[b]["outcomes"], "seeds pooled"))
+        out.append((a, pooled[a], b, pooled[b], "all seeds"))
     others = [c for c, m in main.items() if m[0].campaign != "part2"]
     others += [c for c, m in configs.items() if rn_group(m[0]) == "lever"]
     for cfg in others:
         m = configs[cfg]
         if rn_group(m[0]) == "lever":
             tail = varied_cell(m[0].path.name)
-        else:  # another campaign's configuration: part2's of the same scenario and observation
+        else:  # another group's configuration: part2's of the same scenario and observation
             key = (m[0].env.get("scenario"), m[0].env.get("mode"))
             twin = next((c for c, m2 in main.items() if m2[0].campaign == "part2"
                          and (m2[0].env.get("scenario"), m2[0].env.get("mode")) == key),
@@ -300,72 +394,96 @@ def part2_pairs(configs: dict[str, list[Run]]) -> list[tuple[str, list, str, lis
         seeds = {r.seed for r in p["done"]}
         base = rn_pooled([r for r in configs[base_cfg] if r.seed in seeds])
         if len(base["done"]) == len(seeds):
-            out.append((cfg, p["outcomes"], base_cfg, base["outcomes"],
-                        f"same seeds ({len(seeds)})"))  # fmt: skip
+            out.append((cfg, p, base_cfg, base, f"same seeds ({len(seeds)})"))
     return out
 
 
-def part2_compare_table(configs: dict[str, list[Run]]) -> dict | None:
-    """part2_pairs as rows: both success rates, the difference with its bootstrap 95 % CI
-    over start/goal pairs, and the verdict that CI allows."""
+def rate_diff(a: str, pa: dict, b: str, pb: dict, what: str):
+    """(rate a, rate b, 95 % CI low, high of a - b): stats.difference on the per-seed 0/1
+    outcomes, seeds then pairs resampled on each side, as Part I's differences of returns."""
+    return difference(a, pa["groups"], b, pb["groups"], what)
+
+
+def part2_compare_table(configs: dict[str, list[Run]], labels: dict[str, str]) -> dict | None:
+    """part2_pairs as rows: both success rates, the difference with its 95 % bootstrap CI
+    (seeds, then pairs), and the verdict that CI allows."""
     rows = []
-    for a, oa, b, ob, what in part2_pairs(configs):
-        ra, rb, lo, hi = rate_difference(a, oa, b, ob, what)
+    for a, pa, b, pb, what in part2_pairs(configs):
+        ra, rb, lo, hi = rate_diff(a, pa, b, pb, what)
         verdict = "A more goals" if lo > 0 else "A fewer goals" if hi < 0 else "not told apart"
-        rows.append([a, b, what, f"{len(oa)} / {len(ob)}", pct1(ra), pct1(rb),
+        rows.append([labels[a], labels[b], what, pct1(ra), pct1(rb),
                      f"{signed(100 * (ra - rb), 1)} [{signed(100 * lo, 1)}, "
                      f"{signed(100 * hi, 1)}]",
                      verdict])  # fmt: skip
     if not rows:
         return None
-    return {"header": ["A", "B", "on", "pairs A / B", "success A", "success B",
+    return {"header": ["A", "B", "seeds", "success A", "success B",
                        "A - B, points [95 % CI]", "verdict"], "rows": rows}  # fmt: skip
 
 
-def part2_sentences(configs: dict[str, list[Run]]) -> list[str]:
-    """The main configurations against their goals (pooled over seeds with Wilson intervals,
-    finished runs only), then what the comparison table shows."""
+def variants_sentence(table: dict | None) -> str | None:
+    r"""What the one-factor variants of @tab:rn-compare show: those whose interval excludes
+    zero, with their differences, then how many cannot be told apart from the runs they vary.
+
+    >>> t = {"rows": [["m, lr=1", "m", "s", "", "", "-0.7 [-3.9, +2.5]", "not told apart"],
+    ...               ["m, size=15", "m", "s", "", "", "-7.7 [-14.6, -0.8]", "A fewer goals"]]}
+    >>> s = variants_sentence(t)
+    >>> s.startswith("Of the 2 one-factor variants, size=15 (−7.7 \\[−14.6, −0.8\\] points)")
+    True
+    >>> s.endswith("it varies, on the same seeds; the other 1 cannot be told apart from them.")
+    True
+    """
+    rows = [r for r in (table or {}).get("rows", []) if r[0].startswith(r[1] + ", ")]
+    if not rows:
+        return None
+    parts = []
+    for verdict, word in (("A fewer goals", "fewer"), ("A more goals", "more")):
+        these = [f"{r[0][len(r[1]) + 2:]} ({r[5].replace('-', '−')} points)"
+                 for r in rows if r[-1] == verdict]  # fmt: skip
+        if these:
+            one = len(these) == 1
+            parts.append(f"{' and '.join(these)} reach{'es' if one else ''} {word} goals than "
+                         f"the runs {'it varies' if one else 'they vary'}")  # fmt: skip
+    rest = sum(r[-1] == "not told apart" for r in rows)
+    txt = f"Of the {len(rows)} one-factor variants, "
+    if parts:
+        txt += "; ".join(parts) + ", on the same seeds"
+        txt += f"; the other {rest} cannot be told apart from them." if rest else "."
+    else:
+        txt += f"none can be told apart from the runs they vary (all {rest} intervals hold 0)."
+    return esc(txt)
+
+
+def part2_sentences(configs: dict[str, list[Run]], labels: dict[str, str]) -> list[str]:
+    """The main configurations that the conclusion does not name, against our targets."""
     main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
     if not main:
-        return ["No Part II campaign run (experiments/part2.toml) is committed yet."]
-    # the goal sentences of part2_summary close the report (Conclusion); here the others, in
-    # one paragraph of brief sentences (@tab:tests has their per-seed rates)
+        return ["No Part II run (experiments/part2.toml) is committed yet."]
     shown = {best for best, _ in part2_goal_configs(main)}
-    others = [rn_goal_sentence(cfg, m, rn_pooled(m), brief=True)
+    others = [rn_goal_sentence(cfg, m, rn_pooled(m), brief=True, label=labels[cfg])
               for cfg, m in main.items() if cfg not in shown]  # fmt: skip
-    out = [" ".join(others)] if others else []
-    table = part2_compare_table(configs)
-    if table:
-        # the count only: the table's verdict column names each (page limit)
-        txt = verdicts(
-            "@tab:rn-compare compares configurations on the same start/goal pairs",
-            table["rows"],
-            None,
-        )
-        out.append(txt + " (its verdict column).")
-    return out
+    return [" ".join(others)] if others else []
 
 
-def part2_summary(configs: dict[str, list[Run]]) -> list[str]:
-    """For the conclusion: per goal, the brief goal sentence of the main configuration that
+def part2_summary(configs: dict[str, list[Run]], labels: dict[str, str]) -> list[str]:
+    """For the conclusion: per target, the brief sentence of the main configuration that
     reaches the most held-out goals, and part2's headline configuration's rate after it where
-    that is another (the body's tables show every configuration on the same pairs)."""
+    that is another."""
     main = {c: m for c, m in configs.items() if rn_group(m[0]) == "main"}
     out = []
     for best, head in part2_goal_configs(main):
         pb, ph = rn_pooled(main[best]), rn_pooled(main[head])
-        text = rn_goal_sentence(best, main[best], pb, brief=True)
+        text = rn_goal_sentence(best, main[best], pb, brief=True, label=labels[best])
         if best != head:
-            n, k = len(ph["outcomes"]), ph["outcomes"].count("success")
-            text = text[:-1] + esc(f" ({head}: {pct1(k / n)} of {n} pairs).")
+            text = text[:-1] + esc(f" ({labels[head]}: {rn_rate_txt(ph)}).")
         out.append(text)
     return out
 
 
 def part2_goal_configs(main: dict[str, list[Run]]) -> list[tuple[str, str]]:
-    """Per goal of RN_GOALS with an evaluated main configuration: (the one that reaches the most
-    held-out goals, part2's headline configuration, else the first), the two alike where the
-    headline one is not beaten."""
+    """Per target of RN_GOALS with an evaluated main configuration: (the one that reaches the
+    most held-out goals, part2's headline configuration, else the first), the two alike where
+    the headline one is not beaten."""
     out = []
     for key in RN_GOALS:
         cands = {c: rn_pooled(m) for c, m in main.items()
@@ -373,7 +491,7 @@ def part2_goal_configs(main: dict[str, list[Run]]) -> list[tuple[str, str]]:
         cands = {c: p for c, p in cands.items() if p["outcomes"]}
         if not cands:
             continue
-        rate = {c: p["outcomes"].count("success") / len(p["outcomes"]) for c, p in cands.items()}
+        rate = {c: rn_estimate(p)[0] for c, p in cands.items()}
         head = next((c for c in cands if main[c][0].campaign == "part2"), next(iter(cands)))
         best = max(rate, key=rate.get)
         out.append((best if rate[best] > rate[head] else head, head))

@@ -30,7 +30,7 @@ def action_set_pilot_900(ctx: Context) -> str:
     )  # fmt: skip
     ref = pilot["summary"]["per_set"].get("exact_continuous")
     text = (
-        f"A second pilot for issue 13's longer recipe (`results/carracing/"
+        f"A second pilot for the long training setup (`results/carracing/"
         f"action_set_pilot_900.json`, {b['tracks']} other tracks, faster target speeds in the "
         f"tuning grid) ranks `{best}` first: {ci_txt((b['mean_return'], *b['ci95']))}, laps "
         f"{b['laps_completed_text']}; {others}"
@@ -107,6 +107,6 @@ def mode_scale_sentence(ctx: Context, cells: dict[str, list[Run]]) -> str:
         f"{best[m][3]} tracks)" for m in modes)  # fmt: skip
     return (
         f"For scale, the pilot's scripted driver (privileged car state and track line, no "
-        f"learning, {n} pilot tracks) scores {sets}; the best learned cells score {agents} on "
+        f"learning, {n} pilot tracks) scores {sets}; the best learned settings score {agents} on "
         "the standard-colour tracks of the larger test set (other tracks: a scale, not a bound)."
     )

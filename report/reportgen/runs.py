@@ -12,7 +12,7 @@ from dqnlib.analysis import inexact_resumes
 from dqnlib.naming import seed_group
 
 from .context import ROOT, Context
-from .goals import WINDOW
+from .goals import ADOPTED, WINDOW
 from .text import load
 
 METHOD_NAMES = {
@@ -181,7 +181,7 @@ def budget_txt(run: Run) -> str:
     still = str(run.meta.get("stop_reason") or "").startswith("snapshot")
     return (
         f"{run.steps:,} of {run.budget:,}: "
-        + (f"at {share:.0%}, training on (a snapshot)" if still else f"stopped at {share:.0%}")
+        + (f"at {share:.0%}, still training" if still else f"stopped at {share:.0%}")
         + (f" ({inexact})" if inexact else "")
     )
 
@@ -194,15 +194,17 @@ def inexact_resumes_txt(run: Run, brief: bool = False) -> str:
     if not rs:
         return ""
     if brief:
-        return "resumed inexactly at " + ", ".join(f"{int(r.get('step', 0)):,}" for r in rs)
-    what = {"refilled": "replay refilled", "restart": "restarted from 0"}
+        return "interrupted at " + ", ".join(f"{int(r.get('step', 0)):,}" for r in rs)
+    what = {"refilled": "with an empty replay memory", "restart": "from step 0"}
 
     def how(r: dict) -> str:  # "from": "model.pt": its checkpoint was gone (a fresh clone)
         if r.get("from") == "model.pt":
-            return "from its committed float16 weights: optimizer new, replay refilled"
+            return "from its saved weights, fresh optimizer and replay memory"
         return what[r["replay"]]
 
-    return "resumed " + ", ".join(f"at {int(r.get('step', 0)):,} ({how(r)})" for r in rs)
+    return "interrupted and continued " + ", ".join(
+        f"at {int(r.get('step', 0)):,} ({how(r)})" for r in rs
+    )
 
 
 def stopped_brief(run: Run) -> str:
@@ -210,7 +212,7 @@ def stopped_brief(run: Run) -> str:
     its resumes were inexact (inexact_resumes_txt names them)."""
     n = len(inexact_resumes(run.meta))
     return (f"stopped at {budget_share(run):.0%}"
-            + (f", {n} inexact resume{'s' * (n > 1)}" if n else "")
+            + (f", {n} interruption{'s' * (n > 1)}" if n else "")
             + ", tested as it stopped")  # fmt: skip
 
 
@@ -225,7 +227,8 @@ def control_of(run: Run) -> str:
 def colours_of(run: Run) -> str:
     """The training colours, and RGB frames where the run does not see gray ones."""
     kind = "random colours" if run.env.get("randomize") else "standard colours"
-    return kind + (", RGB frames" if run.env.get("grayscale") is False else "")
+    return (kind + (", RGB frames" if run.env.get("grayscale") is False else "")
+            + (", tile-skip stop" if run.env.get("tile_skip_stop") else ""))  # fmt: skip
 
 
 def cell_of(run: Run) -> str:
@@ -247,10 +250,24 @@ def cell_label(cell: str, members: list[Run]) -> str:
     return cell + ("" if all(r.completed for r in members) else " (stopped early)")
 
 
+def is_headline(run: Run) -> bool:
+    """A run of a recipe goals.toml adopts as a best agent (``[carracing.adopted.*]``: its
+    campaign and run-name prefix up to the seed): reported like the main runs, in every table
+    and figure, though a levers campaign trained it."""
+    return any(
+        run.campaign == a["campaign"]
+        and run.path.name.startswith(a["prefix"])
+        and run.path.name[len(a["prefix"]) :].isdigit()
+        for a in ADOPTED.values()
+    )
+
+
 def is_study(run: Run) -> bool:
     """A run that varies one factor around a baseline (a study's or a levers campaign's
     ``<factor>=<value>-...`` run), or any run of a study campaign: never pooled with the main
-    runs of its method and mode."""
+    runs of its method and mode. A best agent's runs (is_headline) are not study runs."""
+    if is_headline(run):
+        return False
     return "=" in run.path.name or any(
         w in run.campaign.lower() for w in ("study", "sweep", "hparam", "ablation")
     )

@@ -57,12 +57,31 @@ def study_spec_data(ctx: Context, spec: Path | None = None) -> dict:
         return {"text": [intro + " The table, the figure and the effect of each factor appear "
                          "here when its runs are committed.", *([length] if length else [])],
                 **empty}  # fmt: skip
-    rows, panels, text = study_values(campaign, runs, planned, base)
+    rows, panels, text, fx = study_values(campaign, runs, planned, base)
     text = [intro, *text]
     text += [length] if length else []
     base_means = [float(np.mean(x)) for x in base]
+    resolved = sum(v["resolved"] for vals in fx.values() for v in vals.values())
+    compared = sum(len(vals) for vals in fx.values())
     return {
         "text": text,
+        "fx": fx,
+        "base": {
+            "mean": fmt(float(np.mean(base_means))),
+            "txt": ci_txt(estimate(base)),
+            "seeds": len(base),
+            "tracks": len(base[0]) if base else 0,
+        },
+        "n_compared": compared,
+        "n_resolved": resolved,
+        "chance": f"{compared * 0.05:.1f}",
+        "n_factors": len(campaign.factors),
+        "steps": f"{main.steps:,}",
+        "base_auc": rows[0][-1],
+        "frames": {k: f"{main.steps * k:,}" for k in (1, 2, 4, 8)},
+        "base_setting": {f.name: f.baseline_label for f in campaign.factors},
+        "seeds": sorted({r["seed"] for r in planned}),
+        "length": length,
         "counts": counts,
         "table": {
             "header": ["factor", "value", "seeds done", "test mean [95 % CI]", "validation AUC"],
@@ -77,7 +96,7 @@ def study_spec_data(ctx: Context, spec: Path | None = None) -> dict:
 def study_intro(campaign, main, runs: list[dict], planned: list[dict], done: list[dict],
                 base: list) -> str:  # fmt: skip
     """The study's first sentences: what it varies around which recipe, how many of its runs
-    are done, the baseline's seeds, and the done runs committed without their weights."""
+    are done, and the baseline's seeds."""
     recipe = f"{METHOD_NAMES[main.method]}, {main.mode} mode"
     n_values = sum(len(f.labels) for f in campaign.factors)
     extra = sorted(r["seed"] for r in runs if r.get("extra_seed") and r["completed"])
@@ -96,15 +115,6 @@ def study_intro(campaign, main, runs: list[dict], planned: list[dict], done: lis
         f"campaign's own). {len(done)} of its {len(planned)} runs are done; the baseline has "
         f"{len(base)} finished seed{'s' if len(base) != 1 else ''}{extra_txt}."
     )
-    removed = [r for r in done if (r["dir"] / "model_removed.json").exists()]
-    if removed:  # scripts/commit_finished.py --drop-weights
-        seeds = sorted({r["seed"] for r in removed})
-        intro += (
-            f" To keep {code('results/')} small, {len(removed)} of the done runs (seed"
-            f"{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}) are committed "
-            f"without their weights: each run's {code('model_removed.json')} holds the sha256 of "
-            "the weights its evaluation files were measured on."
-        )
     return intro
 
 
@@ -117,6 +127,7 @@ def study_values(campaign, runs: list[dict], planned: list[dict], base: list):
                                    if r["factor"] == "baseline" and r["completed"]])))
              if base else "–"]]  # fmt: skip
     effects, flat, single, panels = [], [], [], []
+    fx: dict[str, dict[str, dict]] = {}  # factor -> value -> numbers for the discussion
     for f in campaign.factors:
         panel = []
         for label in f.labels:
@@ -131,6 +142,16 @@ def study_values(campaign, runs: list[dict], planned: list[dict], base: list):
             if g and base:
                 ma, mb, lo, hi = difference(f"{f.name}={label}", g, "baseline", base, "study")
                 what = f"{f.name} = {label}"
+                fx.setdefault(f.name, {})[label] = {
+                    "mean": fmt(ma),
+                    "diff": signed(ma - mb),
+                    "ci": f"[{signed(lo)}, {signed(hi)}]",
+                    "lo": lo,
+                    "hi": hi,
+                    "seeds": len(g),
+                    "resolved": bool(lo > 0 or hi < 0),
+                    "auc": fmt(float(np.nanmean(aucs))) if aucs else "–",
+                }
                 if len(g) < 2:  # no seed-to-seed spread in its interval: no verdict yet
                     single.append(f"{what} ({signed(ma - mb)})")
                 elif lo > 0 or hi < 0:
@@ -141,7 +162,7 @@ def study_values(campaign, runs: list[dict], planned: list[dict], base: list):
                     flat.append(f"{what} ({signed(ma - mb)} [{signed(lo)}, {signed(hi)}])")
         base_value = next(iter(f.baseline_setting.values()), None)
         panels.append((f.name, f.baseline_label, panel, base_value if f.numeric() else None))
-    return rows, panels, effects_txt(effects, flat, single)
+    return rows, panels, effects_txt(effects, flat, single), fx
 
 
 def effects_txt(effects: list[str], flat: list[str], single: list[str]) -> list[str]:
@@ -203,8 +224,8 @@ def training_length_text(dirs: list[Path], steps: int, every: int, tracks: int) 
     n = len(curves)
     return (
         f"Training length has no runs of its own: it is read off the baseline's validation "
-        f"curves ({n} seed{'s' if n != 1 else ''}, {tracks} validation tracks each time, "
-        f"@fig:curves for the training returns). Their mean validation return is {pts} agent "
+        f"curves ({n} seed{'s' if n != 1 else ''}, {tracks} validation tracks each time). "
+        f"Their mean validation return is {pts} agent "
         f"steps; over the last 40 % of the budget ({marks[2]:,} to {marks[-1]:,} steps) it "
         f"changed by {', '.join(signed(g) for g in gain)} per seed (mean "
         f"{signed(float(np.mean(gain)))}), a reading on few seeds and tracks, not a test."

@@ -82,7 +82,7 @@ def goal900_verdict(
     seeds = "" if brief else "; per seed " + ", ".join(fmt(float(np.mean(x))) for x in g)
     colours = "random-colour" if kind == "randomized" else "static-colour"
     return (
-        f"Issue 13's {colours} goal ({fmt(goal)} on 100 unseen {colours} tracks): {subject} "
+        f"Our {colours} target ({fmt(goal)} on 100 unseen {colours} tracks): {subject} "
         f"scores {ci_txt(est)} ({n_txt(g)}{seeds}): {verdict}"
         + (""
            if n_done >= n_planned
@@ -208,7 +208,7 @@ def goal900_stopped(members: list[Run]) -> list[str]:
         g = [ev[kind]["returns"]]
         colours = "random-colour" if randomized else "static-colour"
         out.append(
-            f"Issue 13's {colours} goal ({fmt(GOAL900[kind])} on 100 unseen {colours} tracks): "
+            f"Our {colours} target ({fmt(GOAL900[kind])} on 100 unseen {colours} tracks): "
             f"no run of `{RECIPE}` trained {'with' if randomized else 'without'} random "
             f"colours has completed its budget. `{r.name}`, stopped at {r.steps:,} of "
             f"{r.budget:,} steps, scores {ci_txt(estimate(g))} on "
