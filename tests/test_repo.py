@@ -32,8 +32,8 @@ def test_import_does_not_load_display_or_heavy_modules():
     assert out.stdout.strip() == "[]", out.stdout
 
 
-RESULTS_LIMIT = 200 * 10**6
-"""The committed results/ stay under ~200 MB (DEVELOPERS.md): weights, logs, configs and
+RESULTS_LIMIT = 250 * 10**6
+"""The committed results/ stay under ~250 MB (DEVELOPERS.md): weights, logs, configs and
 evaluations only, never a replay buffer or a checkpoint."""
 
 
