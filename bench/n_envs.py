@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.env_speed import cpu_model  # noqa: E402
+from bench.timing import time_calls  # noqa: E402
 
 SPEC = ROOT / "experiments" / "part1_900.toml"
 VARIANTS = {  # name: (n_envs, overlap: None = train's default, workers for n_envs > 1)
@@ -87,23 +88,11 @@ def child(variant: str, steps: int, learning_starts: int | None, device: str | N
     cfg, env_config = recipe(learning_starts)
     spent = {"act": 0.0, "update": 0.0, "env wait": 0.0}
 
-    def timed(cls, name, key):
-        f = getattr(cls, name)
-
-        def wrapper(*a, **k):
-            t = time.perf_counter()
-            try:
-                return f(*a, **k)
-            finally:
-                spent[key] += time.perf_counter() - t
-
-        setattr(cls, name, wrapper)
-
-    timed(DQNAgent, "act", "act")
-    timed(DQNAgent, "act_batch", "act")
-    timed(DQNAgent, "update", "update")
-    timed(EnvWorker, "step_wait", "env wait")
-    timed(InProcessEnv, "step_wait", "env wait")
+    time_calls(spent, DQNAgent, "act", "act")
+    time_calls(spent, DQNAgent, "act_batch", "act")
+    time_calls(spent, DQNAgent, "update", "update")
+    time_calls(spent, EnvWorker, "step_wait", "env wait")
+    time_calls(spent, InProcessEnv, "step_wait", "env wait")
     envs = [make_env(env_config) for _ in range(n_envs)]
     r0 = resource.getrusage(resource.RUSAGE_SELF)
     rc0 = resource.getrusage(resource.RUSAGE_CHILDREN)

@@ -42,6 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.env_speed import cpu_model  # noqa: E402
+from bench.timing import time_calls  # noqa: E402
 
 SMALL = [[16, 8, 4], [32, 4, 2]]
 NATURE = [[32, 8, 4], [64, 4, 2], [64, 3, 1]]
@@ -81,7 +82,7 @@ NO_FLUSH = {"small_inproc_noflush"}
 measured without it: it did not exist)."""
 NO_KEEP = {"small_inproc_nokeep"}
 """Variants with glibc's default freeing (dqnlib.kernels.keep_freed_memory off; results files
-from before session 22 measured that: it did not exist). Every variant records its minor page
+from before the kernels existed measured that). Every variant records its minor page
 faults per agent step and its user and system CPU seconds."""
 ENV = {"continuous": True, "action_set": "basic5", "early_stop_patience": 25}
 RGB = {"grayscale": False, "randomize": True}
@@ -109,22 +110,10 @@ def child(variant: str, steps: int) -> dict:
     cfg = DQNConfig(**{**BASE, **overrides})
     spent = {"act": 0.0, "update": 0.0, "env wait": 0.0}
 
-    def timed(cls, name, key):
-        f = getattr(cls, name)
-
-        def wrapper(*a, **k):
-            t = time.perf_counter()
-            try:
-                return f(*a, **k)
-            finally:
-                spent[key] += time.perf_counter() - t
-
-        setattr(cls, name, wrapper)
-
-    timed(DQNAgent, "act", "act")
-    timed(DQNAgent, "update", "update")
-    timed(EnvWorker, "step_wait", "env wait")
-    timed(InProcessEnv, "step_wait", "env wait")
+    time_calls(spent, DQNAgent, "act", "act")
+    time_calls(spent, DQNAgent, "update", "update")
+    time_calls(spent, EnvWorker, "step_wait", "env wait")
+    time_calls(spent, InProcessEnv, "step_wait", "env wait")
     r0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     env = ENV | (RGB if variant.startswith("rgb_") else {})
