@@ -50,7 +50,7 @@ reads the local map as an image through two convolutions (`map_conv`, 'same' pad
 features join the three pose values before the streams.
 
 #fig(data.fig.rn_network, [Q-networks of the robot runs, one per distinct input size and hidden
-layout.], width: 68%) <fig:rnnet>
+layout.], width: 60%) <fig:rnnet>
 
 == Training
 #if b != none [
@@ -72,7 +72,7 @@ returns (means over seeds).]) <tab:rn-runs>
 #figure(tbl(p2.hp, size: 5.5pt, cols: (auto, 1fr, 1.5fr)), caption: [Agent settings of the robot
 configurations.]) <tab:hp-rn>
 #fig(data.fig.rn_curves, [Training return of the main configurations: mean of the seeds with
-their range (20-episode rolling mean) and the validation return.], width: 52%) <fig:rncurves>
+their range (20-episode rolling mean) and the validation return.], width: 46%) <fig:rncurves>
 
 == Tests with other start and goal positions
 #if pr != none [
@@ -119,7 +119,7 @@ pair's outcome per seed (S success, C collision, T timeout).]) <tab:tests>
 #figure(tbl(p2.hard, size: 5.5pt, cols: (auto, 1fr)), caption: [Named hard cases per main
 configuration: outcome per seed (S success, C collision, T timeout), best policy.]) <tab:hard>
 #fig(data.fig.rn_traj, [Greedy trajectories on held-out start/goal pairs and the default pair
-(S success, C collision, T timeout).], width: 50%) <fig:traj>
+(S success, C collision, T timeout).], width: 44%) <fig:traj>
 
 #figure(tbl-or(p2.compare, [no two configurations are evaluated yet], size: 5.5pt),
   caption: [Configurations compared on the same held-out pairs (best policies): the local map
@@ -140,7 +140,7 @@ configuration: outcome per seed (S success, C collision, T timeout), best policy
   #if lay.fig != none [
     #fig((file: lay.fig, missing: none), [Success per held-out layout (dots: seeds) and
     trajectories on the hardest layouts (green success, red collision, orange
-    timeout).], width: 70%) <fig:worlds>
+    timeout).], width: 58%) <fig:worlds>
   ]
 ]
 
@@ -164,8 +164,9 @@ What we would change next, in order of expected gain:
   free path (a distance map of the world, computed once per layout) stops rewarding a drive into
   the obstacle in front of the goal, the main failure left.
 + *Train on generated worlds.* A policy trained on one layout can learn that layout instead of
-  reading its map; drawing a new layout per episode forces it to use the map#if lay != none [
-  (@sec-worlds)].
+  reading its map; drawing a new layout per episode forces it to use the map#if lay != none [;
+  @sec-worlds measures how far that carries to the brief's world, whose narrow slits the
+  generated layouts leave out]. A wider map view comes with it.
 + *A convolution over the map, trained longer.* The map is an image; treating it as a flat
   vector makes a larger window (`map_size=15`) harder to learn at the same budget. The
   convolutional variant did not pay at 150k steps, but longer training paid for the flat

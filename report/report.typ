@@ -452,4 +452,4 @@ perturbs their training a little.
 #md(p1.kernels_text) #md(data.bench.text)
 ]
 
-#[#set text(size: 8.5pt); #bibliography("refs.yml", title: "References", style: "ieee")]
+#[#set text(size: 8pt); #columns(2, bibliography("refs.yml", title: "References", style: "ieee"))]
